@@ -1,4 +1,60 @@
-"""The `vitagloc` command: one subcommand per module in vitagloc.commands."""
-def main() -> int:
-    print("hi")
-    return 0
+"""The `vitagloc` command line: one subcommand per module in `vitagloc.commands`.
+
+Each command module exposes `register(subparsers) -> None`, which adds its parser and sets
+`func=run` where `run(args) -> int`. Expected failures raise `UserError`; they become one line on
+stderr and exit code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from vitagloc import __version__
+from vitagloc.errors import UserError
+
+COMMANDS: tuple[str, ...] = (
+    "sim",
+    "serve",
+    "replay",
+    "demo",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The top-level parser with every command registered."""
+    parser = argparse.ArgumentParser(
+        prog="vitagloc",
+        description=(
+            "Localization for warehouse robots: wheel encoders, IMU yaw and fiducial-marker "
+            "fixes fused in a GTSAM factor graph, streamed over Eclipse Zenoh."
+        ),
+    )
+    parser.add_argument("--version", action="version", version=f"vitagloc {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        importlib.import_module(f"vitagloc.commands.{name}").register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the `vitagloc` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except UserError as exc:
+        print(f"vitagloc {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"vitagloc {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,348 @@
+"""Typed configuration: marker maps, robots, Zenoh profiles and simulator scenarios.
+
+Every file is read once, at the edge (the CLI or the service start), validated here into the
+frozen dataclasses below, and then passed in. Names without a path (`warehouse`) resolve to the
+YAML files shipped in this package (`config/maps/warehouse.yaml`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vitagloc.config.yamlio import ConfigError, Node, load_yaml
+
+CONFIG_DIR = Path(__file__).resolve().parent
+UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+ANGLE_UNITS = {"rad": 1.0, "deg": math.pi / 180.0}
+FAMILY_PREFIXES = ("vitag", "aruco:", "apriltag:")
+
+
+def resolve(name_or_path: str | Path, folder: str) -> Path:
+    """A path as given if it exists or looks like a path, else `config/<folder>/<name>.yaml`."""
+    p = Path(name_or_path)
+    if p.exists() or p.suffix in (".yaml", ".yml") or len(p.parts) > 1:
+        return p
+    return CONFIG_DIR / folder / f"{p}.yaml"
+
+
+def available(folder: str) -> list[str]:
+    """Names of the YAML files shipped in `config/<folder>/`."""
+    return sorted(p.stem for p in (CONFIG_DIR / folder).glob("*.yaml"))
+
+
+# ---------------------------------------------------------------- marker map
+
+
+@dataclass(frozen=True)
+class MarkerSpec:
+    """One marker of the map: centre (x, y, z) in metres, `yaw` of its face normal, size S."""
+
+    id: int
+    x: float
+    y: float
+    z: float
+    yaw: float
+    size: float
+    family: str
+
+
+@dataclass(frozen=True)
+class Shelf:
+    """An axis-aligned shelf footprint (metres); the simulator's walls and the plots' racks."""
+
+    x0: float
+    y0: float
+    x1: float
+    y1: float
+
+
+@dataclass(frozen=True)
+class MarkerMap:
+    """The markers of a site, keyed by (family, id), plus optional shelf footprints."""
+
+    markers: dict[tuple[str, int], MarkerSpec]
+    shelves: tuple[Shelf, ...] = ()
+    source: str = ""
+
+    def get(self, marker_id: int, family: str = "vitag") -> MarkerSpec | None:
+        """The marker with this id and family, or None."""
+        return self.markers.get((family, marker_id))
+
+    def __len__(self) -> int:
+        return len(self.markers)
+
+
+def _family(node: Node, name: str, default: str) -> str:
+    fam = node.string(name, default)
+    if not (fam == "vitag" or fam.startswith(("aruco:", "apriltag:"))):
+        node.fail(name, "vitag, aruco:DICT_… or apriltag:36h11", fam)
+    return fam
+
+
+def parse_marker_map(data: Any, source: str) -> MarkerMap:
+    """Validate a marker map (the dict form of a map YAML)."""
+    root = Node(data, source)
+    root.check_unknown({"units", "angle_units", "defaults", "markers", "shelves", "name", "description"})
+    units = root.string("units", "m", choices=tuple(UNITS))
+    scale = UNITS[units]
+    ang = ANGLE_UNITS[root.string("angle_units", "rad", choices=tuple(ANGLE_UNITS))]
+    defaults = root.child("defaults")
+    defaults.check_unknown({"size", "z", "family"})
+    d_size = defaults.number("size", 0.15 / scale, positive=True)
+    d_z = defaults.number("z", 0.0)
+    d_family = _family(defaults, "family", "vitag")
+    markers_raw = root.data.get("markers")
+    if not isinstance(markers_raw, dict) or not markers_raw:
+        root.fail("markers", "a mapping of marker id → {x, y, yaw}", markers_raw)
+    markers: dict[tuple[str, int], MarkerSpec] = {}
+    for raw_id, entry in markers_raw.items():
+        try:
+            mid = int(raw_id)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{source}: markers.{raw_id}: expected an integer marker id") from None
+        if mid < 0 or str(mid) != str(raw_id).strip():
+            raise ConfigError(f"{source}: markers.{raw_id}: expected a non-negative integer id")
+        n = Node(entry, source, f"markers.{mid}")
+        n.check_unknown({"x", "y", "z", "yaw", "size", "family"})
+        fam = _family(n, "family", d_family)
+        key = (fam, mid)
+        if key in markers:
+            raise ConfigError(f"{source}: markers.{mid}: duplicate id for family {fam}")
+        markers[key] = MarkerSpec(
+            id=mid,
+            x=n.number("x") * scale,
+            y=n.number("y") * scale,
+            z=n.number("z", d_z) * scale,
+            yaw=n.number("yaw") * ang,
+            size=n.number("size", d_size, positive=True) * scale,
+            family=fam,
+        )
+    shelves = []
+    raw_shelves = root.data.get("shelves") or []
+    if not isinstance(raw_shelves, list):
+        root.fail("shelves", "a list of {x: [x0, x1], y: [y0, y1]}", raw_shelves)
+    for i, s in enumerate(raw_shelves):
+        n = Node(s, source, f"shelves[{i}]")
+        xs, ys = n.numbers("x", 2), n.numbers("y", 2)
+        shelves.append(Shelf(min(xs) * scale, min(ys) * scale, max(xs) * scale, max(ys) * scale))
+    return MarkerMap(markers, tuple(shelves), source)
+
+
+def load_marker_map(name_or_path: str | Path) -> MarkerMap:
+    """Load and validate a marker map file (a name resolves to config/maps/NAME.yaml)."""
+    p = resolve(name_or_path, "maps")
+    return parse_marker_map(load_yaml(p), str(p))
+
+
+# ---------------------------------------------------------------- robot
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """Wheel geometry: differential drive (two driven wheels) is the model of this release."""
+
+    model: str = "diff_drive"
+    wheel_radius: float = 0.05
+    wheel_base: float = 0.40
+    ticks_per_rev: int = 4096
+
+
+@dataclass(frozen=True)
+class OdomNoise:
+    """Sigma of one odometry increment, a random walk in distance and turn angle.
+
+    sigma_i = sqrt(floor_i² + per_sqrt_m_i²·|d| + [yaw only] per_sqrt_rad²·|dθ|), so the
+    variance over a stretch grows with its length, not with how often the encoders are read.
+    """
+
+    floor: tuple[float, float, float] = (1e-4, 1e-4, 1e-4)
+    per_sqrt_m: tuple[float, float, float] = (0.01, 0.01, 0.01)
+    per_sqrt_rad: float = 0.03
+
+    def sigma(self, dx: float, dy: float, dyaw: float) -> tuple[float, float, float]:
+        """Per-axis sigma (x, y, yaw) for an increment."""
+        d = math.hypot(dx, dy)
+        f, k = self.floor, self.per_sqrt_m
+        return (
+            math.sqrt(f[0] ** 2 + k[0] ** 2 * d),
+            math.sqrt(f[1] ** 2 + k[1] ** 2 * d),
+            math.sqrt(f[2] ** 2 + k[2] ** 2 * d + self.per_sqrt_rad**2 * abs(dyaw)),
+        )
+
+
+@dataclass(frozen=True)
+class ImuNoise:
+    """Yaw increment noise: sqrt(white² + random_walk²·dt), in rad and rad/√s."""
+
+    white: float = 0.0001
+    random_walk: float = 0.003
+
+    def sigma(self, dt: float) -> float:
+        """Sigma of a yaw increment over `dt` seconds."""
+        return math.sqrt(self.white**2 + self.random_walk**2 * max(dt, 0.0))
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Pinhole intrinsics, distortion, and the optical frame's pose in base_link."""
+
+    fx: float = 600.0
+    fy: float = 600.0
+    cx: float = 320.0
+    cy: float = 240.0
+    dist: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)
+    width: int = 640
+    height: int = 480
+    rate: float = 10.0
+    T_base_camera: np.ndarray = field(default_factory=lambda: np.eye(4))
+
+    @property
+    def K(self) -> np.ndarray:
+        """The 3×3 camera matrix."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """Everything the estimator and the simulator need to know about one robot."""
+
+    name: str = "r1"
+    kinematics: Kinematics = Kinematics()
+    odom_noise: OdomNoise = OdomNoise()
+    imu_noise: ImuNoise = ImuNoise()
+    fix_sigma: tuple[float, float, float] = (0.05, 0.05, 0.05)
+    camera: CameraConfig = CameraConfig()
+    source: str = ""
+
+
+# Camera body frame (x forward, y left, z up) → OpenCV optical frame (z forward, x right, y down).
+R_BODY_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+
+def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Rotation Rz(yaw)·Ry(pitch)·Rx(roll) (ROS fixed-axis roll-pitch-yaw)."""
+    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
+                              math.cos(yaw), math.sin(yaw))
+    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    return rz @ ry @ rx
+
+
+def _extrinsic(n: Node) -> np.ndarray:
+    """T_base_camera: `matrix` (4×4, optical frame) or `xyz` + `rpy` of the camera body frame."""
+    n.check_unknown({"xyz", "rpy", "matrix"})
+    if n.has("matrix"):
+        m = n.data["matrix"]
+        arr = np.array(m, dtype=float) if isinstance(m, list) else None
+        if arr is None or arr.shape != (4, 4) or not np.all(np.isfinite(arr)):
+            n.fail("matrix", "a 4×4 list of numbers", m)
+        rot = arr[:3, :3]
+        if not np.allclose(rot @ rot.T, np.eye(3), atol=1e-6) or np.linalg.det(rot) < 0:
+            n.fail("matrix", "a rigid transform (orthonormal rotation)", m)
+        return arr
+    t = np.eye(4)
+    t[:3, :3] = rpy_matrix(*n.numbers("rpy", 3, [0.0, 0.0, 0.0])) @ R_BODY_OPTICAL
+    t[:3, 3] = n.numbers("xyz", 3, [0.0, 0.0, 0.0])
+    return t
+
+
+def parse_robot(data: Any, source: str) -> RobotConfig:
+    """Validate a robot file (the dict form of a robot YAML)."""
+    root = Node(data, source)
+    root.check_unknown({"name", "kinematics", "noise", "camera", "description"})
+    k = root.child("kinematics")
+    k.check_unknown({"model", "wheel_radius", "wheel_base", "ticks_per_rev"})
+    kin = Kinematics(
+        model=k.string("model", "diff_drive", choices=("diff_drive",)),
+        wheel_radius=k.number("wheel_radius", 0.05, positive=True),
+        wheel_base=k.number("wheel_base", 0.40, positive=True),
+        ticks_per_rev=k.integer("ticks_per_rev", 4096, minimum=1),
+    )
+    noise = root.child("noise")
+    noise.check_unknown({"odom", "imu_yaw", "fix"})
+    o = noise.child("odom")
+    o.check_unknown({"floor", "per_sqrt_m", "per_sqrt_rad"})
+    odom = OdomNoise(
+        tuple(o.numbers("floor", 3, list(OdomNoise.floor), positive=True)),  # type: ignore[arg-type]
+        tuple(o.numbers("per_sqrt_m", 3, list(OdomNoise.per_sqrt_m))),  # type: ignore[arg-type]
+        o.number("per_sqrt_rad", OdomNoise.per_sqrt_rad, minimum=0.0),
+    )
+    i = noise.child("imu_yaw")
+    i.check_unknown({"white", "random_walk"})
+    imu = ImuNoise(i.number("white", ImuNoise.white, positive=True),
+                   i.number("random_walk", ImuNoise.random_walk, minimum=0.0))
+    f = noise.child("fix")
+    f.check_unknown({"sigma"})
+    fix_sigma = tuple(f.numbers("sigma", 3, [0.05, 0.05, 0.05], positive=True))
+    c = root.child("camera")
+    c.check_unknown({"intrinsics", "T_base_camera", "rate"})
+    ci = c.child("intrinsics")
+    ci.check_unknown({"fx", "fy", "cx", "cy", "dist", "width", "height"})
+    dist = ci.data.get("dist", [0.0] * 5)
+    if not isinstance(dist, list) or len(dist) not in (4, 5, 8) or not all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in dist
+    ):
+        ci.fail("dist", "a list of 4, 5 or 8 numbers (OpenCV order k1 k2 p1 p2 [k3 …])", dist)
+    cam = CameraConfig(
+        fx=ci.number("fx", 600.0, positive=True),
+        fy=ci.number("fy", 600.0, positive=True),
+        cx=ci.number("cx", 320.0),
+        cy=ci.number("cy", 240.0),
+        dist=tuple(float(v) for v in dist),
+        width=ci.integer("width", 640, minimum=1),
+        height=ci.integer("height", 480, minimum=1),
+        rate=c.number("rate", 10.0, positive=True),
+        T_base_camera=_extrinsic(c.child("T_base_camera")),
+    )
+    return RobotConfig(root.string("name", "r1"), kin, odom, imu, fix_sigma, cam, source)  # type: ignore[arg-type]
+
+
+def load_robot(name_or_path: str | Path) -> RobotConfig:
+    """Load and validate a robot file (a name resolves to config/robots/NAME.yaml)."""
+    p = resolve(name_or_path, "robots")
+    return parse_robot(load_yaml(p), str(p))
+
+
+# ---------------------------------------------------------------- zenoh
+
+
+@dataclass(frozen=True)
+class ZenohSettings:
+    """How a node joins the Zenoh network.
+
+    `endpoint` is the rendezvous: the service listens there and every other node connects
+    there, so that peers meet on loopback with multicast scouting off. `listen`/`connect`
+    (the CLI's --listen/--connect) replace that default for this node.
+    """
+
+    mode: str = "peer"
+    endpoint: str = "tcp/127.0.0.1:7447"
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+    multicast_scouting: bool = False
+    config_file: str | None = None
+
+
+def parse_zenoh(data: Any, source: str) -> ZenohSettings:
+    """Validate a Zenoh profile."""
+    root = Node(data, source)
+    root.check_unknown({"mode", "endpoint", "listen", "connect", "multicast_scouting"})
+    return ZenohSettings(
+        mode=root.string("mode", "peer", choices=("peer", "client")),
+        endpoint=root.string("endpoint", "tcp/127.0.0.1:7447"),
+        listen=tuple(root.strings("listen")),
+        connect=tuple(root.strings("connect")),
+        multicast_scouting=root.boolean("multicast_scouting", False),
+    )
+
+
+def load_zenoh(name_or_path: str | Path = "default") -> ZenohSettings:
+    """Load a Zenoh profile (a name resolves to config/zenoh/NAME.yaml)."""
+    p = resolve(name_or_path, "zenoh")
+    return parse_zenoh(load_yaml(p), str(p))

@@ -1,0 +1,26 @@
+# The default robot: a differential-drive base with a forward-left camera.
+# Units: metres, radians, seconds. Every key is optional; these are the defaults.
+name: r1
+kinematics:
+  model: diff_drive        # two driven wheels with encoders
+  wheel_radius: 0.05       # m, nominal
+  wheel_base: 0.40         # m, distance between the wheel contact points
+  ticks_per_rev: 4096      # encoder ticks per wheel revolution
+noise:                     # what the estimator assumes when a measurement carries no sigma
+  odom:                    # sigma of one increment: sqrt(floor² + per_sqrt_m²·|d| + per_sqrt_rad²·|dyaw|)
+    floor: [0.0001, 0.0001, 0.0001]   # m, m, rad
+    per_sqrt_m: [0.01, 0.01, 0.01]    # m/√m, m/√m, rad/√m
+    per_sqrt_rad: 0.03                # rad/√rad (yaw only)
+  imu_yaw:                 # sigma of a yaw increment over dt: sqrt(white² + random_walk²·dt)
+    white: 0.0001          # rad
+    random_walk: 0.003     # rad/√s
+  fix:
+    sigma: [0.05, 0.05, 0.05]   # x, y (m), yaw (rad) of a fix that carries no covariance
+camera:
+  rate: 10                 # Hz
+  intrinsics: {fx: 600.0, fy: 600.0, cx: 320.0, cy: 240.0, dist: [0, 0, 0, 0, 0], width: 640, height: 480}
+  # Pose of the camera body frame (x along the optical axis, y left, z up) in base_link;
+  # the OpenCV optical frame follows from it. `matrix: 4×4` gives the optical frame directly.
+  T_base_camera:
+    xyz: [0.15, 0.10, 0.30]
+    rpy: [0.0, 0.0, 0.785398]   # looking 45° to the left of forward

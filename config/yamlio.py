@@ -1,0 +1,180 @@
+"""Strict YAML reading with error messages that name the file, the key and what was expected.
+
+`Node` wraps a parsed mapping and remembers its key path, so a validator can say
+`robot.yaml: noise.odom.per_metre: expected a list of 3 numbers, got 'abc'` instead of a traceback.
+Duplicate keys are an error (PyYAML would silently keep the last one — a moved marker hides that way).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from vitagloc.errors import UserError
+
+
+class ConfigError(UserError):
+    """A configuration file that cannot be used; the message names file, key and expectation."""
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """SafeLoader that rejects duplicate mapping keys."""
+
+
+def _construct_mapping(loader: _StrictLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
+    mapping: dict = {}
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in mapping:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key {key!r}", key_node.start_mark
+            )
+        mapping[key] = loader.construct_object(value_node, deep=deep)
+    return mapping
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def load_yaml(path: str | Path) -> Any:
+    """Parse a YAML file strictly; any problem is a ConfigError naming the file (and line)."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: file not found") from None
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{p}: not UTF-8 text") from None
+    try:
+        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
+        where = f" line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ConfigError(f"{p}:{where}: invalid YAML: {problem}") from None
+
+
+class Node:
+    """A mapping from a config file plus the key path that led to it, for precise errors."""
+
+    def __init__(self, data: Any, source: str, path: str = "") -> None:
+        self.source = source
+        self.path = path
+        if data is None:
+            data = {}
+        if not isinstance(data, dict):
+            self.fail("", "a mapping", data)
+        self.data: dict = data
+
+    def key(self, name: str) -> str:
+        """The dotted path of `name` under this node."""
+        return f"{self.path}.{name}" if self.path else str(name)
+
+    def fail(self, name: str, expected: str, got: Any) -> None:
+        """Raise the one-line error for key `name`."""
+        where = self.key(name) if name != "" else (self.path or "top level")
+        raise ConfigError(f"{self.source}: {where}: expected {expected}, got {got!r}")
+
+    def has(self, name: str) -> bool:
+        """Whether the key is present and not null."""
+        return self.data.get(name) is not None
+
+    def child(self, name: str, required: bool = False) -> Node:
+        """The sub-mapping under `name` (empty when absent and not required)."""
+        if name not in self.data:
+            if required:
+                raise ConfigError(f"{self.source}: {self.key(name)}: missing (required)")
+            return Node({}, self.source, self.key(name))
+        value = self.data[name]
+        if value is not None and not isinstance(value, dict):
+            self.fail(name, "a mapping", value)
+        return Node(value, self.source, self.key(name))
+
+    def number(self, name: str, default: float | None = None, *, positive: bool = False,
+               minimum: float | None = None) -> float:
+        """A finite number (optionally > 0 or ≥ minimum)."""
+        if name not in self.data or self.data[name] is None:
+            if default is None:
+                raise ConfigError(f"{self.source}: {self.key(name)}: missing (expected a number)")
+            return float(default)
+        v = self.data[name]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            self.fail(name, "a finite number", v)
+        if positive and v <= 0:
+            self.fail(name, "a positive number", v)
+        if minimum is not None and v < minimum:
+            self.fail(name, f"a number ≥ {minimum}", v)
+        return float(v)
+
+    def integer(self, name: str, default: int | None = None, *, minimum: int | None = None) -> int:
+        """An integer (optionally ≥ minimum)."""
+        if name not in self.data or self.data[name] is None:
+            if default is None:
+                raise ConfigError(f"{self.source}: {self.key(name)}: missing (expected an integer)")
+            return default
+        v = self.data[name]
+        if isinstance(v, bool) or not isinstance(v, int):
+            self.fail(name, "an integer", v)
+        if minimum is not None and v < minimum:
+            self.fail(name, f"an integer ≥ {minimum}", v)
+        return int(v)
+
+    def numbers(self, name: str, n: int, default: list[float] | None = None, *,
+                positive: bool = False) -> list[float]:
+        """A list of exactly n finite numbers."""
+        if name not in self.data or self.data[name] is None:
+            if default is None:
+                raise ConfigError(f"{self.source}: {self.key(name)}: missing (expected {n} numbers)")
+            return list(default)
+        v = self.data[name]
+        ok = isinstance(v, list) and len(v) == n and all(
+            not isinstance(x, bool) and isinstance(x, (int, float)) and math.isfinite(x) for x in v
+        )
+        if not ok or (positive and min(v) <= 0):
+            self.fail(name, f"a list of {n} {'positive ' if positive else ''}numbers", v)
+        return [float(x) for x in v]
+
+    def string(self, name: str, default: str | None = None, *, choices: tuple[str, ...] | None = None) -> str:
+        """A string (optionally one of `choices`)."""
+        if name not in self.data or self.data[name] is None:
+            if default is None:
+                raise ConfigError(f"{self.source}: {self.key(name)}: missing (expected a string)")
+            return default
+        v = self.data[name]
+        if not isinstance(v, str):
+            self.fail(name, "a string", v)
+        if choices is not None and v not in choices:
+            self.fail(name, "one of " + ", ".join(choices), v)
+        return v
+
+    def boolean(self, name: str, default: bool) -> bool:
+        """true or false."""
+        v = self.data.get(name, default)
+        if v is None:
+            return default
+        if not isinstance(v, bool):
+            self.fail(name, "true or false", v)
+        return v
+
+    def strings(self, name: str, default: list[str] | None = None) -> list[str]:
+        """A list of strings."""
+        v = self.data.get(name)
+        if v is None:
+            return list(default or [])
+        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+            self.fail(name, "a list of strings", v)
+        return list(v)
+
+    def check_unknown(self, allowed: set[str]) -> None:
+        """Reject keys this node does not know (a typo would otherwise be silently ignored)."""
+        for k in self.data:
+            if k not in allowed:
+                raise ConfigError(
+                    f"{self.source}: {self.key(str(k))}: unknown key (expected one of "
+                    f"{', '.join(sorted(allowed))})"
+                )

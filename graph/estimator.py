@@ -1,0 +1,238 @@
+"""What every estimation method shares: the measurement stream in, pose estimates out.
+
+`Estimator` owns the timeline (odometry/IMU pairing, one key per odometry step, fixes placed
+at their own time) and the start-up rule; a backend (iSAM2, dead reckoning, …) only says what
+a step, a fix and an update mean for it. The same object serves a log replay and the live
+service: `feed` takes one measurement and returns the online estimates it produced.
+
+Start-up: with a known initial pose, key 0 sits at the first odometry time with that prior.
+Without one, steps are kept until the first fix that falls inside them; that fix anchors the
+chain (moved along the odometry to the nearest key), and every earlier step is kept, so the
+smoothed trajectory covers the whole run. Nothing is published before that.
+"""
+
+from __future__ import annotations
+
+import bisect
+from abc import ABC, abstractmethod
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+from vitagloc.config.loader import RobotConfig
+from vitagloc.geometry import compose, inverse
+from vitagloc.graph.timeline import OdomImuSync, Step
+from vitagloc.messages import Fix, ImuYaw, InitialPose, Measurement, Odom, PoseEstimate
+
+Pose = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class EstimatorOptions:
+    """Knobs shared by every method."""
+
+    use_imu: bool = True
+    use_fixes: bool = True
+    imu_wait: float = 0.2
+    covariance: bool = True  # compute the marginal covariance of every online estimate
+
+
+@dataclass(frozen=True)
+class PlacedFix:
+    """A fix moved along the odometry from its own time to the nearest key's time."""
+
+    key: int
+    x: float
+    y: float
+    yaw: float
+    cov: np.ndarray
+    fix: Fix
+
+
+class Estimator(ABC):
+    """Base of every method: timeline, start-up and fix placement; backends do the estimation."""
+
+    name = "base"
+
+    def __init__(self, robot: RobotConfig, initial: InitialPose | None = None,
+                 options: EstimatorOptions | None = None) -> None:
+        self.robot = robot
+        self.initial = initial
+        self.options = options or EstimatorOptions()
+        self.sync = OdomImuSync(self.options.imu_wait)
+        self.key_times: list[float] = []
+        self._increments: list[Pose] = [(0.0, 0.0, 0.0)]  # odometry from key k-1 to key k
+        self._local: list[Pose] = []  # dead-reckoned key poses before start-up (local frame)
+        self._pre_steps: list[Step] = []
+        self._waiting: list[tuple[float, int, Fix]] = []  # fixes ahead of the last key
+        self._seq = 0
+        self.started = False
+        self.counts: Counter[str] = Counter()
+        self.fix_sigma_default = np.diag(np.asarray(robot.fix_sigma) ** 2)
+
+    # ------------------------------------------------------------------ backend hooks
+    @abstractmethod
+    def _begin(self, pose0: Pose, sigma: tuple[float, float, float] | None) -> None:
+        """Create key 0 at `pose0` (with a prior when `sigma` is given)."""
+
+    @abstractmethod
+    def _add_step(self, key: int, step: Step, guess: Pose) -> None:
+        """Add key `key` reached from key-1 by `step`; `guess` is a dead-reckoned initial value."""
+
+    @abstractmethod
+    def _add_fix(self, placed: PlacedFix) -> bool:
+        """Add a fix at a key; return False if the backend refused it (it is then counted)."""
+
+    @abstractmethod
+    def _update(self) -> None:
+        """Fold everything added since the last update into the estimate."""
+
+    @abstractmethod
+    def _estimate(self, key: int, covariance: bool) -> tuple[Pose, np.ndarray | None]:
+        """Current estimate of one key, and its covariance in map axes if asked."""
+
+    @abstractmethod
+    def trajectory(self) -> list[PoseEstimate]:
+        """The final (smoothed, for smoothers) estimate of every key."""
+
+    # ------------------------------------------------------------------ stream
+    def feed(self, m: Measurement) -> list[PoseEstimate]:
+        """Take one measurement; return the online estimates it produced (often none)."""
+        if isinstance(m, Odom):
+            return self._on_steps(self.sync.add_odom(m))
+        if isinstance(m, ImuYaw):
+            if not self.options.use_imu:
+                return []
+            return self._on_steps(self.sync.add_imu(m))
+        if isinstance(m, Fix):
+            self.counts["fixes_received"] += 1
+            if not self.options.use_fixes:
+                self.counts["fixes_ignored"] += 1
+                return []
+            return self._on_fix(m)
+        return []
+
+    def finish(self) -> list[PoseEstimate]:
+        """End of stream: release held steps and fixes that can still be placed."""
+        out = self._on_steps(self.sync.flush())
+        dropped = len(self._waiting)
+        if dropped:
+            self.counts["fixes_after_end"] += dropped
+            self._waiting.clear()
+        return out
+
+    @property
+    def last_key(self) -> int:
+        """Index of the newest key (-1 before the first)."""
+        return len(self.key_times) - 1
+
+    def stats(self) -> dict[str, int]:
+        """Counters of everything received, used, dropped or rejected, by reason."""
+        c = dict(self.counts)
+        c.update({k: v for k, v in self.sync.counts.items() if v})
+        return c
+
+    # ------------------------------------------------------------------ internals
+    def _on_steps(self, steps: list[Step]) -> list[PoseEstimate]:
+        out: list[PoseEstimate] = []
+        for step in steps:
+            if not self.key_times:
+                self.key_times.append(step.t0)
+                self._local.append((0.0, 0.0, 0.0))
+                if self.initial is not None:
+                    i = self.initial
+                    self._begin((i.x, i.y, i.yaw), i.sigma)
+                    self.started = True
+            self.key_times.append(step.t1)
+            self._increments.append((step.dx, step.dy, step.dyaw))
+            key = self.last_key
+            if self.started:
+                self._add_step(key, step, self._guess(step))
+                self._place_waiting()
+                self._update()
+                out.append(self._online(key))
+            else:
+                self._pre_steps.append(step)
+                self._local.append(compose(self._local[-1], self._motion(step)))
+                if self._waiting:
+                    out.extend(self._try_start())
+        return out
+
+    def _motion(self, step: Step) -> Pose:
+        dyaw = step.imu_dyaw if step.imu_dyaw is not None else step.dyaw
+        return (step.dx, step.dy, dyaw)
+
+    def _guess(self, step: Step) -> Pose:
+        """Dead-reckoned initial value for the new key from the previous key's estimate."""
+        prev, _ = self._estimate(self.last_key - 1, covariance=False)
+        return compose(prev, self._motion(step))
+
+    def _online(self, key: int) -> PoseEstimate:
+        pose, cov = self._estimate(key, self.options.covariance)
+        return PoseEstimate(self.key_times[key], pose[0], pose[1], pose[2],
+                            None if cov is None else tuple(float(v) for v in cov.ravel()))
+
+    def _on_fix(self, fix: Fix) -> list[PoseEstimate]:
+        if self.key_times and fix.t < self.key_times[0]:
+            self.counts["fixes_before_start"] += 1
+            return []
+        bisect.insort(self._waiting, (fix.t, self._seq, fix))
+        self._seq += 1
+        if not self.started:
+            return self._try_start()
+        if self._place_waiting():
+            self._update()
+            return [self._online(self.last_key)]
+        return []
+
+    def _place_waiting(self) -> int:
+        """Place every waiting fix whose time is covered by the keys so far; return how many."""
+        if not self.key_times:
+            return 0
+        added = 0
+        t_last = self.key_times[-1]
+        while self._waiting and self._waiting[0][0] <= t_last:
+            _, _, fix = self._waiting.pop(0)
+            if self._add_fix(self._place(fix)):
+                self.counts["fixes_used"] += 1
+                added += 1
+        return added
+
+    def _place(self, fix: Fix) -> PlacedFix:
+        """Move a fix from its time to the nearest key along the odometry of that step."""
+        times = self.key_times
+        j = bisect.bisect_left(times, fix.t)
+        j = min(max(j, 0), len(times) - 1)
+        if j > 0 and (fix.t - times[j - 1]) < (times[j] - fix.t):
+            j -= 1
+        pose: Pose = (fix.x, fix.y, fix.yaw)
+        dt = times[j] - fix.t
+        if dt > 0 and j > 0:  # key after the fix: move forward along step j
+            f = dt / (times[j] - times[j - 1])
+            pose = compose(pose, tuple(f * v for v in self._increments[j]))  # type: ignore[arg-type]
+        elif dt < 0 and j + 1 < len(times):  # key before the fix: move back along step j+1
+            f = -dt / (times[j + 1] - times[j])
+            pose = compose(pose, inverse(tuple(f * v for v in self._increments[j + 1])))  # type: ignore[arg-type]
+        cov = fix.cov_matrix()
+        if cov is None:
+            cov = self.fix_sigma_default
+        return PlacedFix(j, pose[0], pose[1], pose[2], cov, fix)
+
+    def _try_start(self) -> list[PoseEstimate]:
+        """Start from the first fix inside the kept steps, then replay them into the backend."""
+        if not self.key_times or self._waiting[0][0] > self.key_times[-1]:
+            return []
+        _, _, fix = self._waiting[0]
+        placed = self._place(fix)
+        anchor = (placed.x, placed.y, placed.yaw)
+        pose0 = compose(anchor, inverse(self._local[placed.key]))
+        self._begin(pose0, None)
+        self.started = True
+        for k, step in enumerate(self._pre_steps, start=1):
+            self._add_step(k, step, compose(pose0, self._local[k]))
+        self._pre_steps.clear()
+        self._place_waiting()
+        self._update()
+        self.counts["started_from_fix"] = 1
+        return [self._online(self.last_key)]

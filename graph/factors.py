@@ -1,0 +1,57 @@
+"""The factors vitagloc builds, one function each, so residual tests can call them directly.
+
+Pose keys are plain integers (one per odometry step). Covariances given in map axes are turned
+into the body (tangent-space) axes GTSAM's Pose2 priors use.
+"""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+
+from vitagloc.geometry import rotate_cov
+
+# The IMU heading factor is a BetweenFactorPose2 whose translation rows carry no information:
+# a sigma this large makes their weight ~1e-6 of one odometry step's, i.e. nothing, while the
+# yaw row is exactly wrap(yaw_j - yaw_i - dyaw) / sigma — a yaw-only between-factor in C++.
+FREE_TRANSLATION_SIGMA = 1.0e3
+
+
+def odom_factor(i: int, j: int, dx: float, dy: float, dyaw: float,
+                sigma: tuple[float, float, float]) -> gtsam.BetweenFactorPose2:
+    """Encoder odometry: body-frame motion from pose i to pose j."""
+    noise = gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigma, dtype=float))
+    return gtsam.BetweenFactorPose2(i, j, gtsam.Pose2(dx, dy, dyaw), noise)
+
+
+def imu_yaw_factor(i: int, j: int, dyaw: float, sigma: float) -> gtsam.BetweenFactorPose2:
+    """IMU heading increment between poses i and j; constrains yaw only."""
+    noise = gtsam.noiseModel.Diagonal.Sigmas(
+        np.array([FREE_TRANSLATION_SIGMA, FREE_TRANSLATION_SIGMA, sigma])
+    )
+    return gtsam.BetweenFactorPose2(i, j, gtsam.Pose2(0.0, 0.0, dyaw), noise)
+
+
+def map_cov_to_body(cov_map: np.ndarray, yaw: float) -> np.ndarray:
+    """A pose covariance in map axes (x, y, yaw) → the body axes of a pose at heading `yaw`."""
+    return rotate_cov(cov_map, -yaw)
+
+
+def fix_prior_factor(key: int, x: float, y: float, yaw: float,
+                     cov_map: np.ndarray) -> gtsam.PriorFactorPose2:
+    """A marker fix: a prior on pose `key`, with the fix's covariance given in map axes."""
+    cov_body = map_cov_to_body(cov_map, yaw)
+    noise = gtsam.noiseModel.Gaussian.Covariance(0.5 * (cov_body + cov_body.T))
+    return gtsam.PriorFactorPose2(key, gtsam.Pose2(x, y, yaw), noise)
+
+
+def pose_prior_factor(key: int, x: float, y: float, yaw: float,
+                      sigma: tuple[float, float, float]) -> gtsam.PriorFactorPose2:
+    """A known start pose, sigmas in map axes."""
+    return fix_prior_factor(key, x, y, yaw, np.diag(np.asarray(sigma, dtype=float) ** 2))
+
+
+def pose_tuple(p: gtsam.Pose2) -> tuple[float, float, float]:
+    """(x, y, yaw) of a GTSAM Pose2."""
+    return (p.x(), p.y(), p.theta())
+

@@ -1,0 +1,25 @@
+"""The estimation methods by name, behind the one `Estimator` interface."""
+
+from __future__ import annotations
+
+from vitagloc.config.loader import RobotConfig
+from vitagloc.errors import UserError
+from vitagloc.graph.dead_reckoning import DeadReckoning
+from vitagloc.graph.estimator import Estimator, EstimatorOptions
+from vitagloc.graph.isam2 import Isam2Smoother
+from vitagloc.messages import InitialPose
+
+METHODS: dict[str, type[Estimator]] = {
+    "isam2": Isam2Smoother,
+    "dr": DeadReckoning,
+}
+
+
+def make_estimator(method: str, robot: RobotConfig, initial: InitialPose | None = None,
+                   options: EstimatorOptions | None = None) -> Estimator:
+    """An estimator of the named method; an unknown name is a UserError listing the known ones."""
+    try:
+        cls = METHODS[method]
+    except KeyError:
+        raise UserError(f"unknown method '{method}' (known: {', '.join(METHODS)})") from None
+    return cls(robot, initial, options)

@@ -1,0 +1,46 @@
+"""Accuracy against truth: absolute trajectory error without alignment (the markers fix the frame)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from vitagloc.messages import PoseEstimate, Truth
+
+
+@dataclass(frozen=True)
+class AteResult:
+    """Position error statistics over the truth samples covered by the estimate."""
+
+    rmse: float
+    max: float
+    mean: float
+    n: int
+    errors: np.ndarray
+    times: np.ndarray
+
+
+def ate(estimate: Sequence[PoseEstimate], truth: Sequence[Truth]) -> AteResult:
+    """Position error at each truth time inside the estimate's span, the estimate interpolated.
+
+    No alignment: the map frame is fixed by the markers, so an offset is an error.
+    """
+    if len(estimate) < 2 or not truth:
+        return AteResult(math.nan, math.nan, math.nan, 0, np.zeros(0), np.zeros(0))
+    et = np.array([p.t for p in estimate])
+    order = np.argsort(et, kind="stable")
+    et = et[order]
+    ex = np.array([estimate[i].x for i in order])
+    ey = np.array([estimate[i].y for i in order])
+    tt = np.array([m.t for m in truth])
+    inside = (tt >= et[0]) & (tt <= et[-1])
+    tt = tt[inside]
+    if len(tt) == 0:
+        return AteResult(math.nan, math.nan, math.nan, 0, np.zeros(0), np.zeros(0))
+    tx = np.array([m.x for m in truth])[inside]
+    ty = np.array([m.y for m in truth])[inside]
+    err = np.hypot(np.interp(tt, et, ex) - tx, np.interp(tt, et, ey) - ty)
+    return AteResult(float(np.sqrt(np.mean(err**2))), float(err.max()), float(err.mean()), len(err), err, tt)

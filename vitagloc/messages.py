@@ -1,0 +1,253 @@
+"""Measurement records and their validation: one small dataclass per kind.
+
+The log (LOG_FORMAT.md) and the Zenoh wire format carry the same fields, so both decode
+through `from_fields` here. Validation is strict: a missing field, a wrong type, a non-finite
+number or a covariance that is not symmetric positive definite raises `MessageError`, which the
+caller counts and reports without stopping the run.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Union
+
+import numpy as np
+
+
+class MessageError(ValueError):
+    """A record that cannot be used: the message names the field and the problem."""
+
+
+@dataclass(frozen=True)
+class Odom:
+    """Body-frame motion of base_link from the previous odom record's `t` to this `t`."""
+
+    t: float
+    dx: float
+    dy: float
+    dyaw: float
+    sigma: tuple[float, float, float] | None = None
+
+    kind = "odom"
+
+
+@dataclass(frozen=True)
+class ImuYaw:
+    """Heading read from the IMU at `t`; a constant offset to the map frame is allowed."""
+
+    t: float
+    yaw: float
+    sigma: float | None = None
+
+    kind = "imu_yaw"
+
+
+@dataclass(frozen=True)
+class Fix:
+    """Pose of base_link in map at `t` from a marker; `cov` is 3×3 row-major in map axes."""
+
+    t: float
+    x: float
+    y: float
+    yaw: float
+    cov: tuple[float, ...] | None = None
+    marker: int | None = None
+    family: str | None = None
+    range: float | None = None
+    alt: tuple[float, float, float] | None = None
+
+    kind = "fix"
+
+    def cov_matrix(self) -> np.ndarray | None:
+        """The covariance as a 3×3 array, or None when the robot defaults apply."""
+        return None if self.cov is None else np.array(self.cov, dtype=float).reshape(3, 3)
+
+
+@dataclass(frozen=True)
+class Truth:
+    """Ground-truth position (and optionally heading) of base_link in map at `t`."""
+
+    t: float
+    x: float
+    y: float
+    yaw: float | None = None
+
+    kind = "truth"
+
+
+Measurement = Union[Odom, ImuYaw, Fix, Truth]
+
+
+@dataclass(frozen=True)
+class InitialPose:
+    """A known start pose with its standard deviations (x, y, yaw)."""
+
+    x: float
+    y: float
+    yaw: float
+    sigma: tuple[float, float, float] = (0.05, 0.05, 0.02)
+
+
+@dataclass(frozen=True)
+class PoseEstimate:
+    """One published pose: map-frame (x, y, yaw) at `t` with its 3×3 covariance in map axes."""
+
+    t: float
+    x: float
+    y: float
+    yaw: float
+    cov: tuple[float, ...] | None = None
+
+
+def _number(d: dict[str, Any], key: str, *, optional: bool = False) -> float | None:
+    if key not in d or d[key] is None:
+        if optional:
+            return None
+        raise MessageError(f"missing field '{key}'")
+    v = d[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise MessageError(f"field '{key}' must be a number, got {type(v).__name__}")
+    v = float(v)
+    if not math.isfinite(v):
+        raise MessageError(f"field '{key}' is not finite ({v})")
+    return v
+
+
+def _numbers(d: dict[str, Any], key: str, n: int) -> tuple[float, ...] | None:
+    if key not in d or d[key] is None:
+        return None
+    v = d[key]
+    if not isinstance(v, (list, tuple)) or len(v) != n:
+        raise MessageError(f"field '{key}' must be a list of {n} numbers")
+    out = []
+    for i, item in enumerate(v):
+        if isinstance(item, bool) or not isinstance(item, (int, float)):
+            raise MessageError(f"field '{key}[{i}]' must be a number")
+        f = float(item)
+        if not math.isfinite(f):
+            raise MessageError(f"field '{key}[{i}]' is not finite ({f})")
+        out.append(f)
+    return tuple(out)
+
+
+def _sigma3(d: dict[str, Any]) -> tuple[float, float, float] | None:
+    s = _numbers(d, "sigma", 3)
+    if s is not None and min(s) <= 0.0:
+        raise MessageError("field 'sigma' must be positive")
+    return s  # type: ignore[return-value]
+
+
+def check_covariance(cov: tuple[float, ...], key: str = "cov") -> tuple[float, ...]:
+    """Return `cov` if it is a symmetric positive definite 3×3 matrix, else raise MessageError."""
+    m = np.array(cov, dtype=float).reshape(3, 3)
+    if not np.allclose(m, m.T, rtol=1e-6, atol=1e-12):
+        raise MessageError(f"field '{key}' is not symmetric")
+    try:
+        np.linalg.cholesky(m)
+    except np.linalg.LinAlgError:
+        raise MessageError(f"field '{key}' is not positive definite") from None
+    return tuple(float(v) for v in ((m + m.T) / 2.0).ravel())
+
+
+def odom_from_fields(d: dict[str, Any]) -> Odom:
+    """Validate an odom record."""
+    return Odom(_number(d, "t"), _number(d, "dx"), _number(d, "dy"), _number(d, "dyaw"), _sigma3(d))
+
+
+def imu_from_fields(d: dict[str, Any]) -> ImuYaw:
+    """Validate an imu_yaw record; `sigma` may be a number or a one-element list."""
+    sigma = d.get("sigma")
+    if isinstance(sigma, (list, tuple)):
+        if len(sigma) != 1:
+            raise MessageError("field 'sigma' of imu_yaw must be one number")
+        d = {**d, "sigma": sigma[0]}
+    s = _number(d, "sigma", optional=True)
+    if s is not None and s <= 0.0:
+        raise MessageError("field 'sigma' must be positive")
+    return ImuYaw(_number(d, "t"), _number(d, "yaw"), s)
+
+
+def fix_from_fields(d: dict[str, Any]) -> Fix:
+    """Validate a fix record; `sigma` becomes a diagonal `cov`."""
+    cov = _numbers(d, "cov", 9)
+    if cov is not None:
+        cov = check_covariance(cov)
+    else:
+        s = _sigma3(d)
+        if s is not None:
+            cov = (s[0] ** 2, 0.0, 0.0, 0.0, s[1] ** 2, 0.0, 0.0, 0.0, s[2] ** 2)
+    marker = d.get("marker")
+    if marker is not None and (isinstance(marker, bool) or not isinstance(marker, int)):
+        raise MessageError("field 'marker' must be an integer id")
+    family = d.get("family")
+    if family is not None and not isinstance(family, str):
+        raise MessageError("field 'family' must be a string")
+    alt = d.get("alt")
+    alt_pose = None
+    if alt is not None:
+        if not isinstance(alt, dict):
+            raise MessageError("field 'alt' must be an object {x, y, yaw}")
+        try:
+            alt_pose = (_number(alt, "x"), _number(alt, "y"), _number(alt, "yaw"))
+        except MessageError as exc:
+            raise MessageError(f"in 'alt': {exc}") from None
+    rng = _number(d, "range", optional=True)
+    return Fix(
+        _number(d, "t"),
+        _number(d, "x"),
+        _number(d, "y"),
+        _number(d, "yaw"),
+        cov,
+        marker,
+        family,
+        rng,
+        alt_pose,  # type: ignore[arg-type]
+    )
+
+
+def truth_from_fields(d: dict[str, Any]) -> Truth:
+    """Validate a truth record."""
+    return Truth(_number(d, "t"), _number(d, "x"), _number(d, "y"), _number(d, "yaw", optional=True))
+
+
+PARSERS = {
+    "odom": odom_from_fields,
+    "imu_yaw": imu_from_fields,
+    "fix": fix_from_fields,
+    "truth": truth_from_fields,
+}
+
+
+def from_fields(kind: str, d: dict[str, Any]) -> Measurement:
+    """Validate a record of a known `kind` (raises MessageError, KeyError for an unknown kind)."""
+    return PARSERS[kind](d)
+
+
+def to_fields(m: Measurement) -> dict[str, Any]:
+    """A measurement as plain JSON fields (without `kind`), omitting unset optional fields."""
+    if isinstance(m, Odom):
+        d: dict[str, Any] = {"t": m.t, "dx": m.dx, "dy": m.dy, "dyaw": m.dyaw}
+        if m.sigma is not None:
+            d["sigma"] = list(m.sigma)
+    elif isinstance(m, ImuYaw):
+        d = {"t": m.t, "yaw": m.yaw}
+        if m.sigma is not None:
+            d["sigma"] = m.sigma
+    elif isinstance(m, Fix):
+        d = {"t": m.t, "x": m.x, "y": m.y, "yaw": m.yaw}
+        if m.cov is not None:
+            d["cov"] = list(m.cov)
+        for key in ("marker", "family", "range"):
+            v = getattr(m, key)
+            if v is not None:
+                d[key] = v
+        if m.alt is not None:
+            d["alt"] = {"x": m.alt[0], "y": m.alt[1], "yaw": m.alt[2]}
+    elif isinstance(m, Truth):
+        d = {"t": m.t, "x": m.x, "y": m.y}
+        if m.yaw is not None:
+            d["yaw"] = m.yaw
+    else:
+        raise TypeError(f"not a measurement: {m!r}")
+    return d

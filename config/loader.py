@@ -87,7 +87,9 @@ def _family(node: Node, name: str, default: str) -> str:
 def parse_marker_map(data: Any, source: str) -> MarkerMap:
     """Validate a marker map (the dict form of a map YAML)."""
     root = Node(data, source)
-    root.check_unknown({"units", "angle_units", "defaults", "markers", "shelves", "name", "description"})
+    root.check_unknown(
+        {"units", "angle_units", "defaults", "markers", "shelves", "name", "description"}
+    )
     units = root.string("units", "m", choices=tuple(UNITS))
     scale = UNITS[units]
     ang = ANGLE_UNITS[root.string("angle_units", "rad", choices=tuple(ANGLE_UNITS))]
@@ -104,7 +106,9 @@ def parse_marker_map(data: Any, source: str) -> MarkerMap:
         try:
             mid = int(raw_id)
         except (TypeError, ValueError):
-            raise ConfigError(f"{source}: markers.{raw_id}: expected an integer marker id") from None
+            raise ConfigError(
+                f"{source}: markers.{raw_id}: expected an integer marker id"
+            ) from None
         if mid < 0 or str(mid) != str(raw_id).strip():
             raise ConfigError(f"{source}: markers.{raw_id}: expected a non-negative integer id")
         n = Node(entry, source, f"markers.{mid}")
@@ -226,8 +230,14 @@ R_BODY_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 
 def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """Rotation Rz(yaw)·Ry(pitch)·Rx(roll) (ROS fixed-axis roll-pitch-yaw)."""
-    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
-                              math.cos(yaw), math.sin(yaw))
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(roll),
+        math.sin(roll),
+        math.cos(pitch),
+        math.sin(pitch),
+        math.cos(yaw),
+        math.sin(yaw),
+    )
     rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
     ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
     rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
@@ -275,8 +285,10 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
     )
     i = noise.child("imu_yaw")
     i.check_unknown({"white", "random_walk"})
-    imu = ImuNoise(i.number("white", ImuNoise.white, positive=True),
-                   i.number("random_walk", ImuNoise.random_walk, minimum=0.0))
+    imu = ImuNoise(
+        i.number("white", ImuNoise.white, positive=True),
+        i.number("random_walk", ImuNoise.random_walk, minimum=0.0),
+    )
     f = noise.child("fix")
     f.check_unknown({"sigma"})
     fix_sigma = tuple(f.numbers("sigma", 3, [0.05, 0.05, 0.05], positive=True))
@@ -285,8 +297,13 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
     ci = c.child("intrinsics")
     ci.check_unknown({"fx", "fy", "cx", "cy", "dist", "width", "height"})
     dist = ci.data.get("dist", [0.0] * 5)
-    if not isinstance(dist, list) or len(dist) not in (4, 5, 8) or not all(
-        isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in dist
+    if (
+        not isinstance(dist, list)
+        or len(dist) not in (4, 5, 8)
+        or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            for v in dist
+        )
     ):
         ci.fail("dist", "a list of 4, 5 or 8 numbers (OpenCV order k1 k2 p1 p2 [k3 …])", dist)
     cam = CameraConfig(

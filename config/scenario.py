@@ -77,7 +77,9 @@ class Scenario:
     seed: int = 1
     start: tuple[float, float, float] = (0.0, 0.0, 0.0)
     initial_known: bool = True
-    rates: dict[str, float] = field(default_factory=lambda: {"odom": 100.0, "imu": 100.0, "camera": 10.0})
+    rates: dict[str, float] = field(
+        default_factory=lambda: {"odom": 100.0, "imu": 100.0, "camera": 10.0}
+    )
     path: PathSpec = PathSpec(waypoints=((0.0, 0.0), (10.0, 0.0)))
     encoders: EncoderErrors = EncoderErrors()
     imu: ImuErrors = ImuErrors()
@@ -93,14 +95,38 @@ def _pair(n: Node, name: str, default: tuple[float, float]) -> tuple[float, floa
 def parse_scenario(data: Any, source: str) -> Scenario:
     """Validate a scenario (the dict form of a scenario YAML)."""
     root = Node(data, source)
-    root.check_unknown({"name", "description", "map", "robot", "duration", "seed", "start",
-                        "initial_known", "rates", "path", "encoders", "imu", "camera"})
+    root.check_unknown(
+        {
+            "name",
+            "description",
+            "map",
+            "robot",
+            "duration",
+            "seed",
+            "start",
+            "initial_known",
+            "rates",
+            "path",
+            "encoders",
+            "imu",
+            "camera",
+        }
+    )
     p = root.child("path", required=True)
     p.check_unknown({"waypoints", "loop", "speed", "max_yaw_rate", "max_accel", "lookahead"})
     wps = p.data.get("waypoints")
-    if not isinstance(wps, list) or len(wps) < 2 or not all(
-        isinstance(w, list) and len(w) == 2 and all(isinstance(c, (int, float)) and not isinstance(c, bool)
-                                                    and math.isfinite(c) for c in w) for w in wps
+    if (
+        not isinstance(wps, list)
+        or len(wps) < 2
+        or not all(
+            isinstance(w, list)
+            and len(w) == 2
+            and all(
+                isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
+                for c in w
+            )
+            for w in wps
+        )
     ):
         p.fail("waypoints", "a list of at least two [x, y] points", wps)
     path = PathSpec(
@@ -113,21 +139,40 @@ def parse_scenario(data: Any, source: str) -> Scenario:
     )
     r = root.child("rates")
     r.check_unknown({"odom", "imu", "camera"})
-    rates = {k: r.number(k, 100.0 if k != "camera" else 10.0, minimum=0.0) for k in ("odom", "imu", "camera")}
+    rates = {
+        k: r.number(k, 100.0 if k != "camera" else 10.0, minimum=0.0)
+        for k in ("odom", "imu", "camera")
+    }
     if rates["odom"] <= 0:
         r.fail("odom", "a positive rate in Hz", rates["odom"])
     e = root.child("encoders")
     e.check_unknown({"radius_error", "wheel_base_error", "noise"})
-    enc = EncoderErrors(_pair(e, "radius_error", EncoderErrors.radius_error),
-                        e.number("wheel_base_error", EncoderErrors.wheel_base_error),
-                        e.number("noise", EncoderErrors.noise, minimum=0.0))
+    enc = EncoderErrors(
+        _pair(e, "radius_error", EncoderErrors.radius_error),
+        e.number("wheel_base_error", EncoderErrors.wheel_base_error),
+        e.number("noise", EncoderErrors.noise, minimum=0.0),
+    )
     i = root.child("imu")
     i.check_unknown({"offset", "white", "bias_rate", "bias_walk"})
-    imu = ImuErrors(i.number("offset", ImuErrors.offset), i.number("white", ImuErrors.white, minimum=0.0),
-                    i.number("bias_rate", ImuErrors.bias_rate), i.number("bias_walk", ImuErrors.bias_walk, minimum=0.0))
+    imu = ImuErrors(
+        i.number("offset", ImuErrors.offset),
+        i.number("white", ImuErrors.white, minimum=0.0),
+        i.number("bias_rate", ImuErrors.bias_rate),
+        i.number("bias_walk", ImuErrors.bias_walk, minimum=0.0),
+    )
     c = root.child("camera")
-    c.check_unknown({"max_range", "max_view_deg", "min_px", "latency", "range_sigma", "bearing_sigma",
-                     "orient_sigma", "outlier_rate"})
+    c.check_unknown(
+        {
+            "max_range",
+            "max_view_deg",
+            "min_px",
+            "latency",
+            "range_sigma",
+            "bearing_sigma",
+            "orient_sigma",
+            "outlier_rate",
+        }
+    )
     cam = CameraErrors(
         max_range=c.number("max_range", CameraErrors.max_range, positive=True),
         max_view_deg=c.number("max_view_deg", CameraErrors.max_view_deg, positive=True),

@@ -1,8 +1,8 @@
 """Strict YAML reading with error messages that name the file, the key and what was expected.
 
 `Node` wraps a parsed mapping and remembers its key path, so a validator can say
-`robot.yaml: noise.odom.per_metre: expected a list of 3 numbers, got 'abc'` instead of a traceback.
-Duplicate keys are an error (PyYAML would silently keep the last one — a moved marker hides that way).
+`robot.yaml: noise.odom.floor: expected a list of 3 numbers, got 'abc'`, not a traceback.
+Duplicate keys are an error: PyYAML would silently keep the last one, and a moved marker hides so.
 """
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ def load_yaml(path: str | Path) -> Any:
     except UnicodeDecodeError:
         raise ConfigError(f"{p}: not UTF-8 text") from None
     try:
-        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
+        return yaml.load(text, Loader=_StrictLoader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
         where = f" line {mark.line + 1}, column {mark.column + 1}" if mark else ""
@@ -95,8 +95,14 @@ class Node:
             self.fail(name, "a mapping", value)
         return Node(value, self.source, self.key(name))
 
-    def number(self, name: str, default: float | None = None, *, positive: bool = False,
-               minimum: float | None = None) -> float:
+    def number(
+        self,
+        name: str,
+        default: float | None = None,
+        *,
+        positive: bool = False,
+        minimum: float | None = None,
+    ) -> float:
         """A finite number (optionally > 0 or ≥ minimum)."""
         if name not in self.data or self.data[name] is None:
             if default is None:
@@ -124,22 +130,32 @@ class Node:
             self.fail(name, f"an integer ≥ {minimum}", v)
         return int(v)
 
-    def numbers(self, name: str, n: int, default: list[float] | None = None, *,
-                positive: bool = False) -> list[float]:
+    def numbers(
+        self, name: str, n: int, default: list[float] | None = None, *, positive: bool = False
+    ) -> list[float]:
         """A list of exactly n finite numbers."""
         if name not in self.data or self.data[name] is None:
             if default is None:
-                raise ConfigError(f"{self.source}: {self.key(name)}: missing (expected {n} numbers)")
+                raise ConfigError(
+                    f"{self.source}: {self.key(name)}: missing (expected {n} numbers)"
+                )
             return list(default)
         v = self.data[name]
-        ok = isinstance(v, list) and len(v) == n and all(
-            not isinstance(x, bool) and isinstance(x, (int, float)) and math.isfinite(x) for x in v
+        ok = (
+            isinstance(v, list)
+            and len(v) == n
+            and all(
+                not isinstance(x, bool) and isinstance(x, (int, float)) and math.isfinite(x)
+                for x in v
+            )
         )
         if not ok or (positive and min(v) <= 0):
             self.fail(name, f"a list of {n} {'positive ' if positive else ''}numbers", v)
         return [float(x) for x in v]
 
-    def string(self, name: str, default: str | None = None, *, choices: tuple[str, ...] | None = None) -> str:
+    def string(
+        self, name: str, default: str | None = None, *, choices: tuple[str, ...] | None = None
+    ) -> str:
         """A string (optionally one of `choices`)."""
         if name not in self.data or self.data[name] is None:
             if default is None:

@@ -7,7 +7,9 @@ import math
 from vitagloc.config.loader import Kinematics
 
 
-def diff_drive_increment(ticks_left: int, ticks_right: int, kin: Kinematics) -> tuple[float, float, float]:
+def diff_drive_increment(
+    ticks_left: int, ticks_right: int, kin: Kinematics
+) -> tuple[float, float, float]:
     """(dx, dy, dyaw) of base_link for one sampling period of a differential drive.
 
     Uses the exact arc for a constant-curvature step: the chord of length 2R·sin(dθ/2) at

@@ -23,8 +23,12 @@ class DeadReckoning(Estimator):
 
     name = "dr"
 
-    def __init__(self, robot: RobotConfig, initial: InitialPose | None = None,
-                 options: EstimatorOptions | None = None) -> None:
+    def __init__(
+        self,
+        robot: RobotConfig,
+        initial: InitialPose | None = None,
+        options: EstimatorOptions | None = None,
+    ) -> None:
         super().__init__(robot, initial, options)
         self._poses: list[Pose] = []
         self._covs: list[np.ndarray] = []
@@ -44,7 +48,9 @@ class DeadReckoning(Estimator):
         if use_imu:
             syaw = step.imu_sigma or self.robot.imu_noise.sigma(step.t1 - step.t0)
         c, s = math.cos(prev[2]), math.sin(prev[2])
-        F = np.array([[1, 0, -s * step.dx - c * step.dy], [0, 1, c * step.dx - s * step.dy], [0, 0, 1]])
+        F = np.array(
+            [[1, 0, -s * step.dx - c * step.dy], [0, 1, c * step.dx - s * step.dy], [0, 0, 1]]
+        )
         G = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
         Q = np.diag([sx**2, sy**2, syaw**2])
         self._covs.append(F @ self._covs[key - 1] @ F.T + G @ Q @ G.T)
@@ -60,4 +66,4 @@ class DeadReckoning(Estimator):
         return self._poses[key], (self._covs[key] if covariance else None)
 
     def trajectory(self) -> list[PoseEstimate]:
-        return [PoseEstimate(t, *p) for t, p in zip(self.key_times, self._poses)]
+        return [PoseEstimate(t, *p) for t, p in zip(self.key_times, self._poses, strict=True)]

@@ -55,8 +55,12 @@ class Estimator(ABC):
 
     name = "base"
 
-    def __init__(self, robot: RobotConfig, initial: InitialPose | None = None,
-                 options: EstimatorOptions | None = None) -> None:
+    def __init__(
+        self,
+        robot: RobotConfig,
+        initial: InitialPose | None = None,
+        options: EstimatorOptions | None = None,
+    ) -> None:
         self.robot = robot
         self.initial = initial
         self.options = options or EstimatorOptions()
@@ -170,8 +174,13 @@ class Estimator(ABC):
 
     def _online(self, key: int) -> PoseEstimate:
         pose, cov = self._estimate(key, self.options.covariance)
-        return PoseEstimate(self.key_times[key], pose[0], pose[1], pose[2],
-                            None if cov is None else tuple(float(v) for v in cov.ravel()))
+        return PoseEstimate(
+            self.key_times[key],
+            pose[0],
+            pose[1],
+            pose[2],
+            None if cov is None else tuple(float(v) for v in cov.ravel()),
+        )
 
     def _on_fix(self, fix: Fix) -> list[PoseEstimate]:
         if self.key_times and fix.t < self.key_times[0]:

@@ -17,8 +17,9 @@ from vitagloc.geometry import rotate_cov
 FREE_TRANSLATION_SIGMA = 1.0e3
 
 
-def odom_factor(i: int, j: int, dx: float, dy: float, dyaw: float,
-                sigma: tuple[float, float, float]) -> gtsam.BetweenFactorPose2:
+def odom_factor(
+    i: int, j: int, dx: float, dy: float, dyaw: float, sigma: tuple[float, float, float]
+) -> gtsam.BetweenFactorPose2:
     """Encoder odometry: body-frame motion from pose i to pose j."""
     noise = gtsam.noiseModel.Diagonal.Sigmas(np.asarray(sigma, dtype=float))
     return gtsam.BetweenFactorPose2(i, j, gtsam.Pose2(dx, dy, dyaw), noise)
@@ -37,16 +38,18 @@ def map_cov_to_body(cov_map: np.ndarray, yaw: float) -> np.ndarray:
     return rotate_cov(cov_map, -yaw)
 
 
-def fix_prior_factor(key: int, x: float, y: float, yaw: float,
-                     cov_map: np.ndarray) -> gtsam.PriorFactorPose2:
+def fix_prior_factor(
+    key: int, x: float, y: float, yaw: float, cov_map: np.ndarray
+) -> gtsam.PriorFactorPose2:
     """A marker fix: a prior on pose `key`, with the fix's covariance given in map axes."""
     cov_body = map_cov_to_body(cov_map, yaw)
     noise = gtsam.noiseModel.Gaussian.Covariance(0.5 * (cov_body + cov_body.T))
     return gtsam.PriorFactorPose2(key, gtsam.Pose2(x, y, yaw), noise)
 
 
-def pose_prior_factor(key: int, x: float, y: float, yaw: float,
-                      sigma: tuple[float, float, float]) -> gtsam.PriorFactorPose2:
+def pose_prior_factor(
+    key: int, x: float, y: float, yaw: float, sigma: tuple[float, float, float]
+) -> gtsam.PriorFactorPose2:
     """A known start pose, sigmas in map axes."""
     return fix_prior_factor(key, x, y, yaw, np.diag(np.asarray(sigma, dtype=float) ** 2))
 
@@ -54,4 +57,3 @@ def pose_prior_factor(key: int, x: float, y: float, yaw: float,
 def pose_tuple(p: gtsam.Pose2) -> tuple[float, float, float]:
     """(x, y, yaw) of a GTSAM Pose2."""
     return (p.x(), p.y(), p.theta())
-

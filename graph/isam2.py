@@ -26,8 +26,12 @@ class Isam2Smoother(Estimator):
 
     name = "isam2"
 
-    def __init__(self, robot: RobotConfig, initial: InitialPose | None = None,
-                 options: EstimatorOptions | None = None) -> None:
+    def __init__(
+        self,
+        robot: RobotConfig,
+        initial: InitialPose | None = None,
+        options: EstimatorOptions | None = None,
+    ) -> None:
         super().__init__(robot, initial, options)
         self.isam = gtsam.ISAM2(isam2_params())
         self._graph = gtsam.NonlinearFactorGraph()

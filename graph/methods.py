@@ -15,8 +15,12 @@ METHODS: dict[str, type[Estimator]] = {
 }
 
 
-def make_estimator(method: str, robot: RobotConfig, initial: InitialPose | None = None,
-                   options: EstimatorOptions | None = None) -> Estimator:
+def make_estimator(
+    method: str,
+    robot: RobotConfig,
+    initial: InitialPose | None = None,
+    options: EstimatorOptions | None = None,
+) -> Estimator:
     """An estimator of the named method; an unknown name is a UserError listing the known ones."""
     try:
         cls = METHODS[method]

@@ -1,4 +1,4 @@
-"""Accuracy against truth: absolute trajectory error without alignment (the markers fix the frame)."""
+"""Accuracy against truth: absolute trajectory error, no alignment (the markers fix the frame)."""
 
 from __future__ import annotations
 
@@ -43,4 +43,6 @@ def ate(estimate: Sequence[PoseEstimate], truth: Sequence[Truth]) -> AteResult:
     tx = np.array([m.x for m in truth])[inside]
     ty = np.array([m.y for m in truth])[inside]
     err = np.hypot(np.interp(tt, et, ex) - tx, np.interp(tt, et, ey) - ty)
-    return AteResult(float(np.sqrt(np.mean(err**2))), float(err.max()), float(err.mean()), len(err), err, tt)
+    return AteResult(
+        float(np.sqrt(np.mean(err**2))), float(err.max()), float(err.mean()), len(err), err, tt
+    )

@@ -26,9 +26,14 @@ class ReplayResult:
     metrics: dict[str, Any] = field(default_factory=dict)
 
 
-def run_estimator(method: str, measurements: Iterable[Measurement], robot: RobotConfig,
-                  initial: InitialPose | None, options: EstimatorOptions | None = None,
-                  progress: Callable[[float], None] | None = None) -> ReplayResult:
+def run_estimator(
+    method: str,
+    measurements: Iterable[Measurement],
+    robot: RobotConfig,
+    initial: InitialPose | None,
+    options: EstimatorOptions | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> ReplayResult:
     """Feed measurements in order to a fresh estimator; time each update; score against truth."""
     est = make_estimator(method, robot, initial, options)
     online: list[PoseEstimate] = []

@@ -115,7 +115,7 @@ class OdomImuSync:
         """Forget IMU samples older than the oldest time still needed."""
         if len(self._imu_t) < 64:
             return
-        keep_from = (self._pending[0].t0 if self._pending else self._last_odom_t or -math.inf)
+        keep_from = self._pending[0].t0 if self._pending else self._last_odom_t or -math.inf
         keep_from -= self.imu_history
         i = bisect.bisect_left(self._imu_t, keep_from) - 1
         if i > 32:

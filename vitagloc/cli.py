@@ -20,6 +20,8 @@ COMMANDS: tuple[str, ...] = (
     "serve",
     "replay",
     "demo",
+    "detect",
+    "calibrate",
 )
 
 

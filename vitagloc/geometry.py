@@ -19,7 +19,9 @@ def wrap(angle: float) -> float:
     return (angle + math.pi) % TWO_PI - math.pi
 
 
-def compose(a: tuple[float, float, float], b: tuple[float, float, float]) -> tuple[float, float, float]:
+def compose(
+    a: tuple[float, float, float], b: tuple[float, float, float]
+) -> tuple[float, float, float]:
     """a ⊕ b: pose b, expressed in a's frame, moved into a's parent frame."""
     ax, ay, ath = a
     c, s = math.cos(ath), math.sin(ath)
@@ -33,7 +35,9 @@ def inverse(a: tuple[float, float, float]) -> tuple[float, float, float]:
     return (-c * ax - s * ay, s * ax - c * ay, wrap(-ath))
 
 
-def between(a: tuple[float, float, float], b: tuple[float, float, float]) -> tuple[float, float, float]:
+def between(
+    a: tuple[float, float, float], b: tuple[float, float, float]
+) -> tuple[float, float, float]:
     """inverse(a) ⊕ b: pose b seen from pose a (the body-frame increment from a to b)."""
     return compose(inverse(a), b)
 

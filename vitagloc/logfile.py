@@ -73,9 +73,13 @@ def parse_header(line: str, source: str) -> LogHeader:
     try:
         d = json.loads(line)
     except json.JSONDecodeError as exc:
-        raise UserError(f"{source}: line 1 is not JSON ({exc.msg}); expected the log header") from None
+        raise UserError(
+            f"{source}: line 1 is not JSON ({exc.msg}); expected the log header"
+        ) from None
     if not isinstance(d, dict) or d.get("format") != FORMAT_NAME:
-        raise UserError(f"{source}: line 1 is not a vitagloc-log header (expected \"format\": \"{FORMAT_NAME}\")")
+        raise UserError(
+            f'{source}: line 1 is not a vitagloc-log header (expected "format": "{FORMAT_NAME}")'
+        )
     version = d.get("version")
     if not isinstance(version, int) or isinstance(version, bool) or version < 1:
         raise UserError(f"{source}: header 'version' must be an integer ≥ 1, got {version!r}")
@@ -139,7 +143,9 @@ class LogReader:
                         self._reject(lineno, "missing field 'kind'")
                         continue
                     if kind not in self.skipped_kinds:
-                        self._warn(f"{self.path}:{lineno}: skipping unknown kind '{kind}' (said once)")
+                        self._warn(
+                            f"{self.path}:{lineno}: skipping unknown kind '{kind}' (said once)"
+                        )
                     self.skipped_kinds[kind] = self.skipped_kinds.get(kind, 0) + 1
                     continue
                 try:
@@ -148,7 +154,9 @@ class LogReader:
                     self._reject(lineno, f"{kind}: {exc}")
 
 
-def read_log(path: str | Path, warn: Callable[[str], None] | None = None) -> tuple[LogHeader, list[Measurement], LogReader]:
+def read_log(
+    path: str | Path, warn: Callable[[str], None] | None = None
+) -> tuple[LogHeader, list[Measurement], LogReader]:
     """Read a whole log: header, measurements in file order, and the reader (for its problems)."""
     reader = LogReader(path, warn)
     items = list(reader)

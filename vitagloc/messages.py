@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Union
+from typing import Any
 
 import numpy as np
 
@@ -76,7 +76,7 @@ class Truth:
     kind = "truth"
 
 
-Measurement = Union[Odom, ImuYaw, Fix, Truth]
+Measurement = Odom | ImuYaw | Fix | Truth
 
 
 @dataclass(frozen=True)
@@ -208,7 +208,9 @@ def fix_from_fields(d: dict[str, Any]) -> Fix:
 
 def truth_from_fields(d: dict[str, Any]) -> Truth:
     """Validate a truth record."""
-    return Truth(_number(d, "t"), _number(d, "x"), _number(d, "y"), _number(d, "yaw", optional=True))
+    return Truth(
+        _number(d, "t"), _number(d, "x"), _number(d, "y"), _number(d, "yaw", optional=True)
+    )
 
 
 PARSERS = {

@@ -17,7 +17,9 @@ def write_tum(path: str | Path, poses: Iterable[PoseEstimate]) -> int:
         with Path(path).open("w", encoding="utf-8") as fh:
             for p in poses:
                 qx, qy, qz, qw = yaw_to_quaternion(p.yaw)
-                fh.write(f"{p.t:.6f} {p.x:.6f} {p.y:.6f} 0.000000 {qx:.9f} {qy:.9f} {qz:.9f} {qw:.9f}\n")
+                fh.write(
+                    f"{p.t:.6f} {p.x:.6f} {p.y:.6f} 0.000000 {qx:.9f} {qy:.9f} {qz:.9f} {qw:.9f}\n"
+                )
                 n += 1
     except OSError as exc:
         raise UserError(f"cannot write {path}: {exc.strerror}") from None

@@ -17,8 +17,13 @@ from vitagloc.geometry import compose, inverse, wrap
 from vitagloc.messages import Fix, ImuYaw, Odom
 
 
-def encoder_odometry(traj: Trajectory, times: np.ndarray, robot: RobotConfig, err: EncoderErrors,
-                     rng: np.random.Generator) -> list[Odom]:
+def encoder_odometry(
+    traj: Trajectory,
+    times: np.ndarray,
+    robot: RobotConfig,
+    err: EncoderErrors,
+    rng: np.random.Generator,
+) -> list[Odom]:
     """Odometry as the robot computes it: true wheel travel → noisy, quantised ticks → kinematics.
 
     The wheels' true radii and wheel base differ from the robot file's nominal values by the
@@ -48,15 +53,20 @@ def encoder_odometry(traj: Trajectory, times: np.ndarray, robot: RobotConfig, er
     return out
 
 
-def imu_heading(traj: Trajectory, times: np.ndarray, err: ImuErrors,
-                rng: np.random.Generator) -> list[ImuYaw]:
-    """Heading as a fusion chip reports it: truth + constant offset + drifting bias + white noise."""
+def imu_heading(
+    traj: Trajectory, times: np.ndarray, err: ImuErrors, rng: np.random.Generator
+) -> list[ImuYaw]:
+    """Heading as a fusion chip reports it: truth + offset + drifting bias + white noise."""
     _, _, yaw = traj.at(times)
     dt = np.diff(times, prepend=times[0])
     walk = np.cumsum(rng.normal(0.0, 1.0, len(times)) * err.bias_walk * np.sqrt(dt))
     bias = err.bias_rate * (times - times[0]) + walk
-    meas = yaw + err.offset + bias + rng.normal(0.0, err.white, len(times)) if err.white > 0 else yaw + err.offset + bias
-    return [ImuYaw(float(t), wrap(float(m))) for t, m in zip(times, meas)]
+    meas = (
+        yaw + err.offset + bias + rng.normal(0.0, err.white, len(times))
+        if err.white > 0
+        else yaw + err.offset + bias
+    )
+    return [ImuYaw(float(t), wrap(float(m))) for t, m in zip(times, meas, strict=True)]
 
 
 def _planar_camera(robot: RobotConfig) -> tuple[tuple[float, float, float], float]:
@@ -67,7 +77,7 @@ def _planar_camera(robot: RobotConfig) -> tuple[tuple[float, float, float], floa
 
 
 def _occluded(c: np.ndarray, m: np.ndarray, shelves: np.ndarray) -> bool:
-    """Whether the segment camera→marker crosses a shelf footprint (the marker's own face excepted)."""
+    """Whether the segment camera→marker crosses a shelf (the marker's own face excepted)."""
     if len(shelves) == 0:
         return False
     d = m - c
@@ -77,23 +87,35 @@ def _occluded(c: np.ndarray, m: np.ndarray, shelves: np.ndarray) -> bool:
     samples = np.linspace(0.0, max(0.0, 1.0 - 0.05 / length), 24)
     pts = c[None, :] + samples[:, None] * d[None, :]
     inside = (
-        (pts[:, None, 0] > shelves[None, :, 0]) & (pts[:, None, 0] < shelves[None, :, 2])
-        & (pts[:, None, 1] > shelves[None, :, 1]) & (pts[:, None, 1] < shelves[None, :, 3])
+        (pts[:, None, 0] > shelves[None, :, 0])
+        & (pts[:, None, 0] < shelves[None, :, 2])
+        & (pts[:, None, 1] > shelves[None, :, 1])
+        & (pts[:, None, 1] < shelves[None, :, 3])
     )
     return bool(inside.any())
 
 
-def fix_from_observation(marker: tuple[float, float, float], rel: tuple[float, float, float],
-                         cam_in_base: tuple[float, float, float]) -> tuple[float, float, float]:
-    """Robot pose in map from a marker's planar pose and its (range, bearing, orientation) in the camera."""
+def fix_from_observation(
+    marker: tuple[float, float, float],
+    rel: tuple[float, float, float],
+    cam_in_base: tuple[float, float, float],
+) -> tuple[float, float, float]:
+    """Robot pose in map from a marker's planar pose and its (range, bearing, orientation)
+    seen from the camera."""
     r, b, phi = rel
     cam_marker = (r * math.cos(b), r * math.sin(b), phi)
     map_cam = compose(marker, inverse(cam_marker))
     return compose(map_cam, inverse(cam_in_base))
 
 
-def camera_fixes(traj: Trajectory, times: np.ndarray, markers: MarkerMap, robot: RobotConfig,
-                 err: CameraErrors, rng: np.random.Generator) -> list[tuple[float, Fix]]:
+def camera_fixes(
+    traj: Trajectory,
+    times: np.ndarray,
+    markers: MarkerMap,
+    robot: RobotConfig,
+    err: CameraErrors,
+    rng: np.random.Generator,
+) -> list[tuple[float, Fix]]:
     """(publish time, fix) for every marker the camera sees at each frame time.
 
     A marker is seen when it is in the field of view, within range, faces the camera closer than
@@ -138,12 +160,19 @@ def camera_fixes(traj: Trajectory, times: np.ndarray, markers: MarkerMap, robot:
                 continue
             spec = specs[i]
             view = math.acos(min(1.0, float(cos_view[i])))
-            true_rel = (float(horiz[i]), math.atan2(float(left[i]), float(fwd[i])), wrap(spec.yaw - cyaw))
-            sig = np.array([
-                (err.range_sigma[0] + err.range_sigma[1] * true_rel[0] ** 2) / max(math.cos(view), 0.2),
-                err.bearing_sigma,
-                err.orient_sigma[0] + err.orient_sigma[1] * true_rel[0],
-            ])
+            true_rel = (
+                float(horiz[i]),
+                math.atan2(float(left[i]), float(fwd[i])),
+                wrap(spec.yaw - cyaw),
+            )
+            sig = np.array(
+                [
+                    (err.range_sigma[0] + err.range_sigma[1] * true_rel[0] ** 2)
+                    / max(math.cos(view), 0.2),
+                    err.bearing_sigma,
+                    err.orient_sigma[0] + err.orient_sigma[1] * true_rel[0],
+                ]
+            )
             meas = tuple(np.array(true_rel) + rng.normal(0.0, 1.0, 3) * sig)
             mpose = (spec.x, spec.y, spec.yaw)
             fx_, fy_, fyaw = fix_from_observation(mpose, meas, cam_in_base)
@@ -156,10 +185,20 @@ def camera_fixes(traj: Trajectory, times: np.ndarray, markers: MarkerMap, robot:
                 jac[:, j] = [(p[0] - fx_) / h, (p[1] - fy_) / h, wrap(p[2] - fyaw) / h]
             cov = jac @ np.diag(sig**2) @ jac.T
             if err.outlier_rate > 0 and rng.random() < err.outlier_rate:
-                jump = rng.uniform(0.5, 2.0) * np.array([math.cos(a := rng.uniform(0, 2 * math.pi)), math.sin(a)])
+                jump = rng.uniform(0.5, 2.0) * np.array(
+                    [math.cos(a := rng.uniform(0, 2 * math.pi)), math.sin(a)]
+                )
                 fx_, fy_ = fx_ + float(jump[0]), fy_ + float(jump[1])
             cov = 0.5 * (cov + cov.T) + np.eye(3) * 1e-12
-            fix = Fix(float(tc), float(fx_), float(fy_), float(fyaw), tuple(float(v) for v in cov.ravel()), spec.id,
-                      spec.family, round(float(rng3d[i]), 4))
+            fix = Fix(
+                float(tc),
+                float(fx_),
+                float(fy_),
+                float(fyaw),
+                tuple(float(v) for v in cov.ravel()),
+                spec.id,
+                spec.family,
+                round(float(rng3d[i]), 4),
+            )
             out.append((float(tc) + err.latency, fix))
     return out

@@ -36,8 +36,13 @@ def _sample_times(rate: float, duration: float) -> np.ndarray:
     return np.arange(n) / rate
 
 
-def simulate(scenario: Scenario, markers: MarkerMap, robot: RobotConfig,
-             duration: float | None = None, seed: int | None = None) -> SimRun:
+def simulate(
+    scenario: Scenario,
+    markers: MarkerMap,
+    robot: RobotConfig,
+    duration: float | None = None,
+    seed: int | None = None,
+) -> SimRun:
     """Run a scenario: ground truth by path following, then every sensor model over it."""
     duration = scenario.duration if duration is None else duration
     rng = np.random.default_rng(scenario.seed if seed is None else seed)
@@ -51,11 +56,16 @@ def simulate(scenario: Scenario, markers: MarkerMap, robot: RobotConfig,
         events += [(m.t, m) for m in imu_heading(traj, t_imu, scenario.imu, rng)]
     if rates["camera"] > 0:
         t_cam = _sample_times(rates["camera"], duration)
-        events += [e for e in camera_fixes(traj, t_cam, markers, robot, scenario.camera, rng)
-                   if e[0] <= duration]
+        events += [
+            e
+            for e in camera_fixes(traj, t_cam, markers, robot, scenario.camera, rng)
+            if e[0] <= duration
+        ]
     tx, ty, tyaw = traj.at(t_odom)
-    events += [(float(t), Truth(float(t), float(a), float(b), float(np.arctan2(np.sin(c), np.cos(c)))))
-               for t, a, b, c in zip(t_odom, tx, ty, tyaw)]
+    events += [
+        (float(t), Truth(float(t), float(a), float(b), float(np.arctan2(np.sin(c), np.cos(c)))))
+        for t, a, b, c in zip(t_odom, tx, ty, tyaw, strict=True)
+    ]
     events.sort(key=lambda e: (e[0], _ORDER[e[1].kind]))
     sx, sy, syaw = scenario.start
     initial = InitialPose(sx, sy, syaw, (0.02, 0.02, 0.01)) if scenario.initial_known else None

@@ -23,8 +23,11 @@ class Trajectory:
 
     def at(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x, y, unwrapped yaw) at arbitrary times, by linear interpolation."""
-        return (np.interp(times, self.t, self.x), np.interp(times, self.t, self.y),
-                np.interp(times, self.t, self.yaw))
+        return (
+            np.interp(times, self.t, self.x),
+            np.interp(times, self.t, self.y),
+            np.interp(times, self.t, self.yaw),
+        )
 
     @property
     def length(self) -> float:
@@ -79,12 +82,13 @@ class _Polyline:
         return best_s
 
 
-def follow_path(path: PathSpec, start: tuple[float, float, float], duration: float,
-                rate: float = 200.0) -> Trajectory:
-    """Drive a unicycle along `path` from `start` for `duration` s; pure pursuit, limited v̇ and ω."""
+def follow_path(
+    path: PathSpec, start: tuple[float, float, float], duration: float, rate: float = 200.0
+) -> Trajectory:
+    """Drive a unicycle along `path` from `start` for `duration` s: pure pursuit, limited v̇, ω."""
     line = _Polyline(path.waypoints, path.loop)
     dt = 1.0 / rate
-    n = int(math.floor(duration * rate)) + 1
+    n = math.floor(duration * rate) + 1
     t = np.arange(n) * dt
     xs, ys, yaws, vs, ws = (np.zeros(n) for _ in range(5))
     x, y, yaw = start
@@ -106,8 +110,13 @@ def follow_path(path: PathSpec, start: tuple[float, float, float], duration: flo
         if not path.loop and line.total - s < 1.0:
             v_des = min(v_des, max(line.total - s, 0.0))
         v += max(-path.max_accel * dt, min(path.max_accel * dt, v_des - v))
-        w = max(-path.max_yaw_rate, min(path.max_yaw_rate, v * kappa if abs(alpha) <= math.pi / 2
-                                        else math.copysign(path.max_yaw_rate, alpha)))
+        w = max(
+            -path.max_yaw_rate,
+            min(
+                path.max_yaw_rate,
+                v * kappa if abs(alpha) <= math.pi / 2 else math.copysign(path.max_yaw_rate, alpha),
+            ),
+        )
         vs[k], ws[k] = v, w
         mid = yaw + 0.5 * w * dt
         x += v * dt * math.cos(mid)

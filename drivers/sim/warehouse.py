@@ -19,8 +19,20 @@ MARKER_SIZE = 0.15
 # The default loop: three aisles in a serpentine, back along the north perimeter and the west
 # cross aisle. About 210 m a lap.
 LOOP_WAYPOINTS: list[tuple[float, float]] = [
-    (0.0, 0.0), (40.0, 0.0), (42.5, 0.0), (42.5, 4.0), (40.0, 4.0), (0.0, 4.0), (-2.5, 4.0),
-    (-2.5, 8.0), (0.0, 8.0), (40.0, 8.0), (43.5, 8.0), (43.5, 12.0), (-3.5, 12.0), (-3.5, 0.0),
+    (0.0, 0.0),
+    (40.0, 0.0),
+    (42.5, 0.0),
+    (42.5, 4.0),
+    (40.0, 4.0),
+    (0.0, 4.0),
+    (-2.5, 4.0),
+    (-2.5, 8.0),
+    (0.0, 8.0),
+    (40.0, 8.0),
+    (43.5, 8.0),
+    (43.5, 12.0),
+    (-3.5, 12.0),
+    (-3.5, 0.0),
 ]
 
 
@@ -28,7 +40,7 @@ def shelf_faces(spacing: float = MARKER_SPACING) -> list[tuple[float, float, flo
     """(x, y, yaw) of every marker position on the aisle-facing shelf faces and the row ends."""
     out: list[tuple[float, float, float]] = []
     x0, x1 = ROW_X
-    n = int(round((x1 - x0) / spacing))
+    n = round((x1 - x0) / spacing)
     for k, yc in enumerate(ROW_CENTRES):
         faces = []
         if k > 0:

@@ -1,0 +1,124 @@
+"""Config files: the shipped ones load, units and overrides apply, bad files say where and what."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from vitagloc.config.loader import (
+    CONFIG_DIR,
+    available,
+    load_marker_map,
+    load_robot,
+    load_zenoh,
+)
+from vitagloc.config.scenario import load_scenario
+from vitagloc.config.yamlio import ConfigError
+from vitagloc.drivers.sim.warehouse import warehouse_map
+
+
+def write(tmp_path: Path, text: str, name: str = "f.yaml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_every_shipped_file_loads() -> None:
+    for name in available("maps"):
+        assert len(load_marker_map(name)) > 0
+    for name in available("robots"):
+        load_robot(name)
+    for name in available("scenarios"):
+        load_scenario(name)
+    z = load_zenoh()
+    assert (z.mode, z.multicast_scouting) == ("peer", False)
+    assert "127.0.0.1" in z.endpoint
+
+
+def test_warehouse_yaml_matches_its_generator() -> None:
+    on_disk = yaml.safe_load((CONFIG_DIR / "maps" / "warehouse.yaml").read_text())
+    assert on_disk == warehouse_map()
+
+
+def test_reference_shape_units_defaults_and_overrides(tmp_path: Path) -> None:
+    p = write(
+        tmp_path,
+        """
+units: cm
+defaults: {size: 20, z: 50, family: vitag}
+markers:
+  7: {x: 80, y: 70, yaw: 0.785}
+  8: {x: 100, y: 0, yaw: 0, size: 10, family: "aruco:DICT_4X4_50"}
+""",
+    )
+    m = load_marker_map(p)
+    a = m.get(7)
+    assert (a.x, a.y, a.z, a.size, a.family) == pytest.approx((0.8, 0.7, 0.5, 0.2, "vitag"))
+    b = m.get(8, "aruco:DICT_4X4_50")
+    assert b is not None and b.size == pytest.approx(0.1)
+    assert m.get(8) is None
+
+
+def test_default_units_are_metres(tmp_path: Path) -> None:
+    m = load_marker_map(write(tmp_path, "markers: {7: {x: 0.80, y: 0.70, yaw: 0.785}}\n"))
+    assert m.get(7).x == 0.8 and m.get(7).size == pytest.approx(0.15)
+
+
+@pytest.mark.parametrize(
+    ("text", "fragment"),
+    [
+        (
+            "markers: {7: {x: 0.8, y: abc, yaw: 0}}\n",
+            "markers.7.y: expected a finite number, got 'abc'",
+        ),
+        ("markers: {7: {x: 0.8, yaw: 0}}\n", "markers.7.y: missing"),
+        ("units: inch\nmarkers: {7: {x: 0, y: 0, yaw: 0}}\n", "units: expected one of m, cm, mm"),
+        ("markers: {7: {x: 0, y: 0, yaw: 0, colour: red}}\n", "markers.7.colour: unknown key"),
+        ("markers: {seven: {x: 0, y: 0, yaw: 0}}\n", "markers.seven: expected an integer"),
+        ("markers:\n  7: {x: 0, y: 0, yaw: 0}\n  7: {x: 1, y: 0, yaw: 0}\n", "duplicate key 7"),
+        ("markers: {7: {x: 0, y: 0, yaw: 0}\n", "invalid YAML"),
+        ("markers: {7: {x: 0, y: 0, yaw: 0, family: qr}}\n", "markers.7.family"),
+        ("markers: []\n", "markers: expected a mapping"),
+    ],
+)
+def test_bad_map_is_one_line_naming_file_and_key(tmp_path: Path, text: str, fragment: str) -> None:
+    p = write(tmp_path, text)
+    with pytest.raises(ConfigError) as info:
+        load_marker_map(p)
+    msg = str(info.value)
+    assert str(p) in msg and fragment in msg and "\n" not in msg
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="file not found"):
+        load_marker_map(tmp_path / "nope.yaml")
+
+
+def test_robot_extrinsic_maps_camera_axes() -> None:
+    r = load_robot("default")
+    T = r.camera.T_base_camera
+    # Optical z (forward) points 45° left of the robot's x; optical y points down.
+    np.testing.assert_allclose(
+        T[:3, 2], [math.cos(math.pi / 4), math.sin(math.pi / 4), 0], atol=1e-6
+    )
+    np.testing.assert_allclose(T[:3, 1], [0, 0, -1], atol=1e-9)
+    np.testing.assert_allclose(T[:3, 3], [0.15, 0.10, 0.30])
+    assert r.camera.K[0, 0] == 600.0
+
+
+def test_robot_bad_value(tmp_path: Path) -> None:
+    p = write(tmp_path, "kinematics: {wheel_radius: -1}\n")
+    with pytest.raises(ConfigError, match=r"kinematics.wheel_radius: expected a positive number"):
+        load_robot(p)
+    p = write(tmp_path, "camera: {T_base_camera: {matrix: [[1, 0], [0, 1]]}}\n")
+    with pytest.raises(ConfigError, match="matrix: expected a 4×4"):
+        load_robot(p)
+
+
+def test_unknown_scenario_lists_shipped_ones() -> None:
+    with pytest.raises(ConfigError, match="warehouse_loop"):
+        load_scenario("no_such_scenario")

@@ -1,0 +1,121 @@
+"""End to end over real Zenoh on loopback: `vitagloc serve` and `vitagloc sim` as two processes,
+this test as a third session that receives the pose stream and the simulator's truth."""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from vitagloc.bus import open_session
+from vitagloc.config.loader import ZenohSettings
+from vitagloc.demo import free_port
+from vitagloc.messages import PoseEstimate
+from vitagloc.wire import decode_measurement, decode_pose, decode_status, key
+
+ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
+
+
+def start(args: list[str], log: Path) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "vitagloc", *args],
+        stdout=log.open("w"),
+        stderr=subprocess.STDOUT,
+        env=ENV,
+    )
+
+
+def wait_ready(log: Path, proc: subprocess.Popen, timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    while "ready" not in log.read_text():
+        assert proc.poll() is None, log.read_text()
+        assert time.monotonic() < deadline, "service not ready"
+        time.sleep(0.05)
+
+
+@pytest.fixture
+def service(tmp_path: Path):
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    log = tmp_path / "serve.log"
+    proc = start(["serve", "--robot", "r1", "--listen", endpoint], log)
+    try:
+        wait_ready(log, proc)
+        yield endpoint, log
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+    assert "stopped" in log.read_text()  # a clean shutdown on SIGTERM
+
+
+def test_sim_to_service_to_pose_stream(service, tmp_path: Path) -> None:
+    endpoint, _ = service
+    session = open_session(ZenohSettings(connect=(endpoint,)))
+    poses: list[PoseEstimate] = []
+    truth: dict[float, tuple[float, float]] = {}
+    lock = threading.Lock()
+
+    def on_pose(s) -> None:
+        with lock:
+            poses.append(decode_pose(s.payload.to_bytes()))
+
+    def on_truth(s) -> None:
+        m = decode_measurement("sim/truth", s.payload.to_bytes())
+        truth[round(m.t, 3)] = (m.x, m.y)
+
+    subs = [
+        session.declare_subscriber(key("r1", "pose"), on_pose),
+        session.declare_subscriber(key("r1", "sim/truth"), on_truth),
+    ]
+    sim_log = tmp_path / "sim.log"
+    sim = start(["sim", "--duration", "30", "--rate", "6", "--connect", endpoint], sim_log)
+    assert sim.wait(timeout=120) == 0, sim_log.read_text()
+    time.sleep(1.0)
+    for s in subs:
+        s.undeclare()
+    session.close()
+    assert len(poses) > 2500, f"only {len(poses)} poses received"
+    errors = [
+        math.hypot(p.x - truth[round(p.t, 3)][0], p.y - truth[round(p.t, 3)][1])
+        for p in poses
+        if round(p.t, 3) in truth
+    ]
+    assert len(errors) > 2500
+    assert max(errors) <= 0.15, f"max error {max(errors):.3f} m"
+    assert all(p.cov is not None and p.cov[0] > 0 and p.cov[4] > 0 for p in poses)
+    assert poses[-1].t == pytest.approx(30.0, abs=0.02)
+
+
+def test_malformed_messages_are_counted_not_fatal(service) -> None:
+    endpoint, _ = service
+    session = open_session(ZenohSettings(connect=(endpoint,)))
+    statuses: list[dict] = []
+    sub = session.declare_subscriber(
+        key("r1", "status"), lambda s: statuses.append(decode_status(s.payload.to_bytes()))
+    )
+    pub = session.declare_publisher(key("r1", "odom"))
+    deadline = time.monotonic() + 10
+    while not pub.matching_status.matching and time.monotonic() < deadline:
+        time.sleep(0.02)
+    for payload in (b"garbage", b'{"v": 1, "t": 0.0, "dx": NaN, "dy": 0, "dyaw": 0}', b'{"v": 9}'):
+        pub.put(payload)
+    for k in range(3):  # good messages after the bad ones still work
+        pub.put(f'{{"v": 1, "t": {k * 0.01}, "dx": 0.01, "dy": 0, "dyaw": 0}}'.encode())
+    deadline = time.monotonic() + 10
+    counts: dict = {}
+    while time.monotonic() < deadline:
+        serve = [s for s in statuses if s.get("node") == "serve"]
+        counts = serve[-1]["counts"] if serve else {}
+        if counts.get("rx_odom", 0) >= 6:
+            break
+        time.sleep(0.1)
+    sub.undeclare()
+    pub.undeclare()
+    session.close()
+    assert counts.get("rejected_odom") == 3
+    assert counts.get("rx_odom") == 6

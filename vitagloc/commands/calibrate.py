@@ -1,0 +1,88 @@
+"""`vitagloc calibrate camera`: intrinsics from chessboard photos, saved as ROS camera_info YAML."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import replace
+
+import cv2
+import numpy as np
+
+from vitagloc.errors import UserError
+from vitagloc.frontends.calibration import CalibrationResult, calibrate, parse_board
+from vitagloc.frontends.camera_model import save_intrinsics
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add `calibrate` and its `camera` subcommand."""
+    p = sub.add_parser("calibrate", help="calibrate sensors (camera intrinsics)")
+    targets = p.add_subparsers(dest="target", metavar="TARGET", required=True)
+    cam = targets.add_parser(
+        "camera",
+        help="camera intrinsics from chessboard images",
+        description=(
+            "Find a chessboard in each image, fit a pinhole camera with plumb_bob distortion "
+            "(fx fy cx cy, k1 k2 p1 p2 k3) and write it as a ROS camera_info YAML file. Images "
+            "without the board are listed and skipped; at least 3 views are needed."
+        ),
+    )
+    cam.add_argument("images", nargs="+", metavar="IMAGE", help="chessboard photos")
+    cam.add_argument(
+        "--board", default="9x6", metavar="COLSxROWS", help="inner corners (default: %(default)s)"
+    )
+    cam.add_argument(
+        "--square",
+        type=float,
+        default=0.025,
+        metavar="M",
+        help="square side in metres; scales only the board poses (default: %(default)s)",
+    )
+    cam.add_argument("--out", required=True, metavar="CAM.yaml", help="camera file to write")
+    cam.add_argument("--name", default="camera", help="camera_name in the file")
+    cam.add_argument("--json", action="store_true", help="print the result as JSON")
+    cam.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Calibrate from the images, write the camera file, report the fit."""
+    board = parse_board(args.board, args.square)
+    views = []
+    for path in args.images:
+        image = _read_gray(path)
+        if image is None:
+            raise UserError(f"cannot read image '{path}'")
+        views.append((path, image))
+    result = calibrate(views, board)
+    save_intrinsics(replace(result.intrinsics, name=args.name), args.out)
+    if args.json:
+        print(json.dumps({**result.to_json(), "out": args.out}, indent=2))
+    else:
+        print(_summary(result, args.out))
+    return 0
+
+
+def _summary(result: CalibrationResult, out: str) -> str:
+    i = result.intrinsics
+    lines = [
+        f"fx {i.fx:.2f}  fy {i.fy:.2f}  cx {i.cx:.2f}  cy {i.cy:.2f}  ({i.width}×{i.height} px)",
+        "distortion (k1 k2 p1 p2 k3): " + " ".join(f"{d:+.5f}" for d in i.dist),
+        f"RMS reprojection error: {result.rms_px:.3f} px",
+        f"views used: {len(result.used)} of {len(result.used) + len(result.rejected)}",
+    ]
+    lines += [
+        f"  {name}: {err:.3f} px" for name, err in zip(result.used, result.per_view_px, strict=True)
+    ]
+    if result.rejected:
+        lines.append("board not found in: " + ", ".join(result.rejected))
+    lines.append(f"wrote {out}")
+    return "\n".join(lines)
+
+
+def _read_gray(path: str) -> np.ndarray | None:
+    """The image as grey uint8, or None if unreadable (without OpenCV's warning on stderr)."""
+    try:
+        data = np.fromfile(path, dtype=np.uint8)
+    except OSError:
+        return None
+    return cv2.imdecode(data, cv2.IMREAD_GRAYSCALE) if data.size else None

@@ -1,0 +1,57 @@
+"""`vitagloc demo`: the whole system on one machine, with a table and a plot at the end."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from vitagloc.errors import UserError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "demo",
+        help="simulated robot + smoothing service over Zenoh, live status, ATE table and plot",
+        description=(
+            "Start the smoothing service and the simulated robot as two processes talking over "
+            "Zenoh on loopback, follow the pose stream from a third session with one status line "
+            "per simulated second, then replay the recorded streams with dead reckoning and "
+            "iSAM2 and print ATE for each, with a PNG plot of truth vs estimates over the map."
+        ),
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="simulated seconds (default: %(default)s)",
+    )
+    p.add_argument(
+        "--rate",
+        type=float,
+        default=5.0,
+        metavar="X",
+        help="times faster than real time (default: %(default)s)",
+    )
+    p.add_argument(
+        "--scenario",
+        default="warehouse_loop",
+        metavar="NAME|FILE",
+        help="scenario (default: %(default)s)",
+    )
+    p.add_argument(
+        "--out-dir",
+        default="out/demo",
+        metavar="DIR",
+        help="where logs and the plot go (default: %(default)s)",
+    )
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.duration <= 0 or args.rate <= 0:
+        raise UserError("--duration and --rate must be positive")
+    from vitagloc.demo import run_demo
+
+    run_demo(Path(args.out_dir), args.duration, args.rate, args.scenario)
+    return 0

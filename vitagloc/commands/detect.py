@@ -1,0 +1,126 @@
+"""`vitagloc detect`: find markers in images; with a camera file, also their pose."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+import cv2
+import numpy as np
+
+from vitagloc.errors import UserError
+from vitagloc.frontends.aruco import detect_markers, parse_family
+from vitagloc.frontends.camera_model import CameraIntrinsics, load_intrinsics
+from vitagloc.frontends.detection import Detection
+from vitagloc.frontends.pose import DEFAULT_PIXEL_SIGMA, estimate_marker_pose
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the `detect` command."""
+    p = sub.add_parser(
+        "detect",
+        help="find fiducial markers in images (and their pose, given a camera file)",
+        description=(
+            "Detect markers of one family in each image and print id, family and the four corners "
+            "(spec order: top-left next to the ring / ArUco origin, then clockwise). With --camera "
+            "and --size, also the camera→marker pose of both IPPE solutions (best first)."
+        ),
+    )
+    p.add_argument("images", nargs="+", metavar="IMAGE")
+    p.add_argument(
+        "--family",
+        default="vitag",
+        metavar="FAMILY",
+        help="vitag, aruco:DICT_6X6_250 (any OpenCV ArUco dictionary) or apriltag:36h11 "
+        "(default: %(default)s)",
+    )
+    p.add_argument("--camera", metavar="CAM.yaml", help="camera file (ROS camera_info YAML)")
+    p.add_argument("--size", type=float, metavar="M", help="marker side in metres (with --camera)")
+    p.add_argument(
+        "--pixel-sigma",
+        type=float,
+        default=DEFAULT_PIXEL_SIGMA,
+        metavar="PX",
+        help="corner noise for the pose covariance (default: %(default)s)",
+    )
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Detect in every image; unreadable ones are reported and make the exit code 1."""
+    family = "vitag" if args.family.strip().lower() == "vitag" else parse_family(args.family)[0]
+    if (args.camera is None) != (args.size is None):
+        raise UserError("--camera and --size go together: the pose needs both")
+    if args.size is not None and not args.size > 0:
+        raise UserError(f"--size must be a positive length in metres, got {args.size}")
+    if not args.pixel_sigma > 0:
+        raise UserError(f"--pixel-sigma must be positive, got {args.pixel_sigma}")
+    camera = load_intrinsics(args.camera) if args.camera else None
+    results, failed = [], 0
+    for path in args.images:
+        image = _read_gray(path)
+        if image is None:
+            print(f"vitagloc detect: error: cannot read image '{path}'", file=sys.stderr)
+            results.append({"image": path, "error": "cannot read image"})
+            failed += 1
+            continue
+        found = detect(image, family, camera)
+        results.append({"image": path, "detections": [_record(d, camera, args) for d in found]})
+    if args.json:
+        print(json.dumps(results, indent=2))
+    else:
+        print(_table(results))
+    return 1 if failed else 0
+
+
+def detect(
+    gray: np.ndarray, family: str, camera: CameraIntrinsics | None = None
+) -> list[Detection]:
+    """Markers of `family` (canonical string or "vitag") in a grey image."""
+    if family != "vitag":
+        return detect_markers(gray, family)
+    from vitagloc.frontends.vitag.detector import detect_vitags
+
+    if camera is None:
+        return detect_vitags(gray)
+    return detect_vitags(gray, camera_matrix=camera.K, dist_coeffs=camera.dist)
+
+
+def _record(det: Detection, camera: CameraIntrinsics | None, args: argparse.Namespace) -> dict:
+    out: dict[str, Any] = det.to_json()
+    if camera is not None:
+        pose = estimate_marker_pose(det.corners, args.size, camera, args.pixel_sigma)
+        out["pose"] = {**pose.to_json(), "range_m": pose.range_m}
+    return out
+
+
+def _table(results: list[dict]) -> str:
+    lines = []
+    for entry in results:
+        if "error" in entry:
+            lines.append(f"{entry['image']}: {entry['error']}")
+            continue
+        lines.append(f"{entry['image']}: {len(entry['detections'])} marker(s)")
+        for d in entry["detections"]:
+            corners = " ".join(f"({x:.1f},{y:.1f})" for x, y in d["corners"])
+            line = f"  {d['family']:<20} id {d['id']:>4}  {corners}"
+            if "pose" in d:
+                p = d["pose"]
+                t = " ".join(f"{v:+.3f}" for v in p["tvec"])
+                line += f"  t [{t}] m  range {p['range_m']:.3f} m  reproj {p['reproj_px']:.2f} px"
+                if p["alt"] is not None:
+                    line += f" (alt {p['alt']['reproj_px']:.2f} px)"
+            lines.append(line)
+    return "\n".join(lines)
+
+
+def _read_gray(path: str) -> np.ndarray | None:
+    """The image as grey uint8, or None if unreadable (without OpenCV's warning on stderr)."""
+    try:
+        data = np.fromfile(path, dtype=np.uint8)
+    except OSError:
+        return None
+    return cv2.imdecode(data, cv2.IMREAD_GRAYSCALE) if data.size else None

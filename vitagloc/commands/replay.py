@@ -1,0 +1,98 @@
+"""`vitagloc replay`: run a measurement log through one method and score it against truth."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from vitagloc.config.loader import load_robot
+from vitagloc.errors import UserError
+from vitagloc.graph.estimator import EstimatorOptions
+from vitagloc.graph.methods import METHODS
+from vitagloc.graph.replay import run_estimator
+from vitagloc.logfile import LogReader
+from vitagloc.tum import write_tum
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "replay",
+        help="replay a measurement log through an estimator; write TUM and metrics",
+        description=(
+            "Feed a measurement log (LOG_FORMAT v1) to one estimation method in file order, "
+            "write the online estimate (what a live consumer saw after each step) as TUM, and "
+            "score it against the log's truth lines: ATE (position error, estimate interpolated "
+            "at truth times, no alignment)."
+        ),
+    )
+    p.add_argument("log", metavar="LOG", help="measurement log (.jsonl)")
+    p.add_argument(
+        "--method",
+        default="isam2",
+        choices=sorted(METHODS),
+        help="estimator (default: %(default)s)",
+    )
+    p.add_argument("--out", required=True, metavar="EST.tum", help="online trajectory, TUM format")
+    p.add_argument(
+        "--smoothed-out", default=None, metavar="EST.tum", help="final smoothed trajectory, TUM"
+    )
+    p.add_argument("--json", default=None, metavar="METRICS.json", help="write metrics as JSON")
+    p.add_argument(
+        "--robot-config",
+        default="default",
+        metavar="NAME|FILE",
+        help="robot file: noise models (default: %(default)s)",
+    )
+    p.add_argument("--no-imu", action="store_true", help="ignore imu_yaw lines (encoder-only)")
+    p.add_argument("--no-fixes", action="store_true", help="ignore fix lines")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=run)
+
+
+def _fmt(v: object) -> str:
+    return f"{v:.4f}" if isinstance(v, float) and math.isfinite(v) else str(v)
+
+
+def run(args: argparse.Namespace) -> int:
+    robot = load_robot(args.robot_config)
+    reader = LogReader(args.log)
+    opts = EstimatorOptions(use_imu=not args.no_imu, use_fixes=not args.no_fixes, covariance=False)
+    progress = (
+        None
+        if args.quiet
+        else (lambda t: print(f"vitagloc replay: t={t:7.1f} s", file=sys.stderr, flush=True))
+    )
+    result = run_estimator(args.method, reader, robot, reader.header.initial, opts, progress)
+    m = result.metrics
+    m["log"] = str(args.log)
+    m["lines_rejected"] = len(reader.problems)
+    m["kinds_skipped"] = reader.skipped_kinds
+    if m["n_poses"] == 0:
+        raise UserError(
+            f"{args.log}: no pose could be estimated (no odometry, or no start pose: "
+            "the log has no 'initial' and no fix)"
+        )
+    write_tum(args.out, result.online)
+    if args.smoothed_out:
+        write_tum(args.smoothed_out, result.smoothed)
+    if args.json:
+        try:
+            Path(args.json).write_text(
+                json.dumps(m, indent=2, default=float) + "\n", encoding="utf-8"
+            )
+        except OSError as exc:
+            raise UserError(f"cannot write {args.json}: {exc.strerror}") from None
+    keys = (
+        "method",
+        "n_poses",
+        "ate_rmse_m",
+        "ate_max_m",
+        "smoothed_ate_rmse_m",
+        "fixes_used",
+        "wall_s",
+    )
+    print("vitagloc replay: " + "  ".join(f"{k}={_fmt(m[k])}" for k in keys))
+    return 0

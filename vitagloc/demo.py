@@ -1,0 +1,249 @@
+"""The demo: simulated robot and smoothing service as separate processes over Zenoh on loopback,
+a live view of the pose stream, then a table of ATE and a plot of truth vs estimates."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from vitagloc.bus import open_session
+from vitagloc.config.loader import ZenohSettings, load_marker_map, load_robot
+from vitagloc.config.scenario import load_scenario
+from vitagloc.errors import UserError
+from vitagloc.graph.estimator import EstimatorOptions
+from vitagloc.graph.metrics import ate
+from vitagloc.graph.replay import run_estimator
+from vitagloc.logfile import LogHeader, read_log
+from vitagloc.messages import MessageError, PoseEstimate, Truth
+from vitagloc.plot import plot_trajectories
+from vitagloc.record import Recorder
+from vitagloc.tum import write_tum
+from vitagloc.wire import decode_measurement, decode_pose, decode_status, key
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nobody listens on right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def vitagloc_process(args: list[str], log_path: Path) -> subprocess.Popen:
+    """Start `python -m vitagloc ARGS` with its output in a log file."""
+    fh = log_path.open("w", encoding="utf-8")
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    return subprocess.Popen(
+        [sys.executable, "-m", "vitagloc", *args], stdout=fh, stderr=subprocess.STDOUT, env=env
+    )
+
+
+def wait_for_line(path: Path, text: str, proc: subprocess.Popen, timeout: float) -> None:
+    """Wait until a process's log shows `text`; fail clearly if it dies or times out."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if path.exists() and text in path.read_text(encoding="utf-8", errors="replace"):
+            return
+        if proc.poll() is not None:
+            raise UserError(f"{proc.args[3]} exited early:\n{path.read_text(encoding='utf-8')}")
+        time.sleep(0.05)
+    raise UserError(f"{proc.args[3]} not ready after {timeout:.0f} s (see {path})")
+
+
+@dataclass
+class LiveView:
+    """What the demo's own Zenoh session sees of the pose and status streams."""
+
+    poses: list[PoseEstimate]
+    status: dict[str, Any]
+    truth: dict[float, Truth]
+    rejected: int = 0
+
+    def error_of(self, pose: PoseEstimate) -> float:
+        """Position error of a pose against the truth at its own time (nan if not seen)."""
+        tr = self.truth.get(round(pose.t, 3))
+        return math.hypot(pose.x - tr.x, pose.y - tr.y) if tr else math.nan
+
+
+def _subscribe_view(session: Any, robot: str) -> tuple[LiveView, list]:
+    view = LiveView([], {}, {})
+    lock = threading.Lock()
+
+    def on_pose(sample: Any) -> None:
+        try:
+            p = decode_pose(sample.payload.to_bytes())
+        except MessageError:
+            view.rejected += 1
+            return
+        with lock:
+            view.poses.append(p)
+
+    def on_status(sample: Any) -> None:
+        try:
+            st = decode_status(sample.payload.to_bytes())
+        except MessageError:
+            return
+        view.status[st.get("node", "?")] = st
+
+    def on_truth(sample: Any) -> None:
+        try:
+            m = decode_measurement("sim/truth", sample.payload.to_bytes())
+        except MessageError:
+            return
+        view.truth[round(m.t, 3)] = m
+
+    subs = [
+        session.declare_subscriber(key(robot, "pose"), on_pose),
+        session.declare_subscriber(key(robot, "sim/truth"), on_truth),
+        session.declare_subscriber(key(robot, "status"), on_status),
+    ]
+    return view, subs
+
+
+def _status_line(t: float, pose: PoseEstimate | None, view: LiveView, serve: dict) -> str:
+    if pose is None:
+        return f"t={t:6.1f} s  waiting for the first pose (the service starts at the first fix)"
+    err = view.error_of(pose)
+    sig = math.sqrt(max(pose.cov[0], 0) + max(pose.cov[4], 0)) if pose.cov else math.nan
+    counts = serve.get("counts", {})
+    return (
+        f"t={t:6.1f} s  x={pose.x:7.2f} y={pose.y:6.2f} yaw={math.degrees(pose.yaw):7.1f}°  "
+        f"σxy={100 * sig:5.1f} cm  err={100 * err:5.1f} cm  "
+        f"fixes used {counts.get('fixes_used', 0)}"
+    )
+
+
+def run_demo(
+    out_dir: Path,
+    duration: float = 60.0,
+    rate: float = 5.0,
+    scenario_name: str = "warehouse_loop",
+    robot: str = "r1",
+) -> dict[str, Any]:
+    """Run the whole demo; return the table rows. Prints one status line per simulated second."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    scenario = load_scenario(scenario_name)
+    markers = load_marker_map(scenario.map)
+    robot_cfg = load_robot(scenario.robot)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    print(
+        f"demo: service and simulator on Zenoh at {endpoint}; {duration:g} s of simulated time "
+        f"at {rate:g}× real time; output in {out_dir}/",
+        flush=True,
+    )
+    serve = vitagloc_process(
+        ["serve", "--robot", robot, "--listen", endpoint], out_dir / "serve.log"
+    )
+    procs = [serve]
+    try:
+        wait_for_line(out_dir / "serve.log", "ready", serve, 60.0)
+        session = open_session(ZenohSettings(connect=(endpoint,)))
+        log_path = out_dir / "recorded.jsonl"
+        recorder = Recorder(
+            session, robot, str(log_path), LogHeader(robot=robot, map=markers.source)
+        )
+        view, subs = _subscribe_view(session, robot)
+        sim = vitagloc_process(
+            [
+                "sim",
+                "--scenario",
+                scenario_name,
+                "--duration",
+                str(duration),
+                "--rate",
+                str(rate),
+                "--robot",
+                robot,
+                "--connect",
+                endpoint,
+            ],
+            out_dir / "sim.log",
+        )
+        procs.append(sim)
+        next_t = 1.0
+        deadline = time.monotonic() + duration / rate + 120.0
+        while time.monotonic() < deadline:
+            truth = recorder.latest.get("sim/truth")
+            t_now = truth.t if truth else 0.0
+            while next_t <= t_now:
+                pose = view.poses[-1] if view.poses else None
+                print(_status_line(next_t, pose, view, view.status.get("serve", {})), flush=True)
+                next_t += 1.0
+            if sim.poll() is not None:
+                break
+            time.sleep(0.02)
+        if sim.returncode not in (0, None):
+            raise UserError(
+                f"the simulator failed:\n{(out_dir / 'sim.log').read_text(encoding='utf-8')}"
+            )
+        time.sleep(1.0)  # the last poses
+        recorder.close()
+        for s in subs:
+            s.undeclare()
+        session.close()
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    return summarize(out_dir, log_path, view, markers, robot_cfg)
+
+
+def summarize(
+    out_dir: Path, log_path: Path, view: LiveView, markers: Any, robot_cfg: Any
+) -> dict[str, Any]:
+    """Replay the recorded log with the baselines, score everything, print the table, plot."""
+    header, items, _ = read_log(log_path, warn=lambda _msg: None)
+    truth = [m for m in items if isinstance(m, Truth)]
+    rows: dict[str, dict[str, Any]] = {}
+    trajectories: dict[str, list[PoseEstimate]] = {}
+    runs = [
+        ("dead reckoning, encoders only", "dr", EstimatorOptions(use_imu=False, covariance=False)),
+        ("dead reckoning, encoders + IMU yaw", "dr", EstimatorOptions(covariance=False)),
+        ("iSAM2 replay of the recorded log", "isam2", EstimatorOptions(covariance=False)),
+    ]
+    for label, method, opts in runs:
+        r = run_estimator(method, items, robot_cfg, header.initial, opts)
+        rows[label] = {
+            "ate_rmse_m": r.metrics["ate_rmse_m"],
+            "ate_max_m": r.metrics["ate_max_m"],
+            "n_poses": r.metrics["n_poses"],
+        }
+        trajectories[label] = r.online
+    live = ate(view.poses, truth)
+    rows["iSAM2 live pose stream over Zenoh"] = {
+        "ate_rmse_m": live.rmse,
+        "ate_max_m": live.max,
+        "n_poses": len(view.poses),
+    }
+    trajectories["iSAM2 live"] = view.poses
+    write_tum(out_dir / "live_isam2.tum", view.poses)
+    plot_path = out_dir / "demo.png"
+    plot_trajectories(
+        plot_path,
+        truth,
+        {k: v for k, v in trajectories.items() if "replay" not in k},
+        markers,
+        title="vitagloc demo: truth vs estimates",
+    )
+    print()
+    print(f"{'method':<40} {'ATE RMSE [m]':>13} {'ATE max [m]':>12} {'poses':>7}")
+    for label, row in rows.items():
+        print(
+            f"{label:<40} {row['ate_rmse_m']:>13.4f} {row['ate_max_m']:>12.4f} {row['n_poses']:>7}"
+        )
+    print(f"\nplot: {plot_path}\nlog:  {log_path}\nlive poses: {out_dir / 'live_isam2.tum'}")
+    (out_dir / "demo.json").write_text(json.dumps(rows, indent=2) + "\n", encoding="utf-8")
+    return rows

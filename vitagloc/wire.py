@@ -1,0 +1,98 @@
+"""The Zenoh wire format (docs/wire.md): one versioned UTF-8 JSON message per stream.
+
+Keys are `vitagloc/<robot>/<stream>`. Sensor messages carry the same fields as the log's lines
+(without `kind`, which the key gives) plus `"v": 1`. Decoding never raises anything but
+`MessageError`, so a receiver can count a bad message and go on.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+from vitagloc.messages import (
+    Measurement,
+    MessageError,
+    PoseEstimate,
+    check_covariance,
+    from_fields,
+    to_fields,
+)
+
+WIRE_VERSION = 1
+STREAM_OF_KIND = {"odom": "odom", "imu_yaw": "imu", "fix": "fix", "truth": "sim/truth"}
+KIND_OF_STREAM = {v: k for k, v in STREAM_OF_KIND.items()}
+INPUT_STREAMS = ("odom", "imu", "fix")
+
+
+def key(robot: str, stream: str) -> str:
+    """The key expression of one stream of one robot."""
+    return f"vitagloc/{robot}/{stream}"
+
+
+def _dumps(d: dict[str, Any]) -> bytes:
+    return json.dumps(d, separators=(",", ":"), allow_nan=False).encode("utf-8")
+
+
+def _loads(payload: bytes) -> dict[str, Any]:
+    try:
+        d = json.loads(payload.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise MessageError("payload is not UTF-8") from None
+    except json.JSONDecodeError as exc:
+        raise MessageError(f"payload is not JSON ({exc.msg})") from None
+    if not isinstance(d, dict):
+        raise MessageError("payload is not a JSON object")
+    v = d.get("v")
+    if v != WIRE_VERSION:
+        raise MessageError(
+            f"unsupported message version {v!r} (this reader speaks v{WIRE_VERSION})"
+        )
+    return d
+
+
+def encode_measurement(m: Measurement) -> bytes:
+    """A measurement as the payload of its stream."""
+    return _dumps({"v": WIRE_VERSION, **to_fields(m)})
+
+
+def decode_measurement(stream: str, payload: bytes) -> Measurement:
+    """The measurement in a payload received on `stream` (odom, imu, fix, sim/truth)."""
+    kind = KIND_OF_STREAM.get(stream)
+    if kind is None:
+        raise MessageError(f"no measurement is carried on stream '{stream}'")
+    return from_fields(kind, _loads(payload))
+
+
+def encode_pose(p: PoseEstimate) -> bytes:
+    """The public pose stream message: {v, t, x, y, yaw, cov: 9 numbers row-major x-y-yaw}."""
+    cov = list(p.cov) if p.cov is not None else None
+    return _dumps({"v": WIRE_VERSION, "t": p.t, "x": p.x, "y": p.y, "yaw": p.yaw, "cov": cov})
+
+
+def decode_pose(payload: bytes) -> PoseEstimate:
+    """Parse and validate a pose message."""
+    d = _loads(payload)
+    vals = []
+    for k in ("t", "x", "y", "yaw"):
+        v = d.get(k)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise MessageError(f"pose field '{k}' must be a finite number")
+        vals.append(float(v))
+    cov = d.get("cov")
+    if cov is not None:
+        if not isinstance(cov, list) or len(cov) != 9:
+            raise MessageError("pose field 'cov' must be 9 numbers")
+        cov = check_covariance(tuple(float(c) for c in cov))
+    return PoseEstimate(vals[0], vals[1], vals[2], vals[3], cov)
+
+
+def encode_status(fields: dict[str, Any]) -> bytes:
+    """A status message: free-form counters and rates of one node, plus `v` and `node`."""
+    return _dumps({"v": WIRE_VERSION, **fields})
+
+
+def decode_status(payload: bytes) -> dict[str, Any]:
+    """Parse a status message."""
+    return _loads(payload)

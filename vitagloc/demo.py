@@ -127,25 +127,28 @@ def run_demo(
     rate: float = 5.0,
     scenario_name: str = "warehouse_loop",
     robot: str = "r1",
+    endpoint: str | None = None,
+    zenoh_config: str | None = None,
 ) -> dict[str, Any]:
     """Run the whole demo; return the table rows. Prints one status line per simulated second."""
     out_dir.mkdir(parents=True, exist_ok=True)
     scenario = load_scenario(scenario_name)
     markers = load_marker_map(scenario.map)
     robot_cfg = load_robot(scenario.robot)
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    endpoint = endpoint or f"tcp/127.0.0.1:{free_port()}"
+    extra = ["--zenoh-config", zenoh_config] if zenoh_config else []
     print(
         f"demo: service and simulator on Zenoh at {endpoint}; {duration:g} s of simulated time "
         f"at {rate:g}× real time; output in {out_dir}/",
         flush=True,
     )
     serve = vitagloc_process(
-        ["serve", "--robot", robot, "--listen", endpoint], out_dir / "serve.log"
+        ["serve", "--robot", robot, "--listen", endpoint, *extra], out_dir / "serve.log"
     )
     procs = [serve]
     try:
         wait_for_line(out_dir / "serve.log", "ready", serve, 60.0)
-        session = open_session(ZenohSettings(connect=(endpoint,)))
+        session = open_session(ZenohSettings(connect=(endpoint,), config_file=zenoh_config))
         log_path = out_dir / "recorded.jsonl"
         recorder = Recorder(
             session, robot, str(log_path), LogHeader(robot=robot, map=markers.source)
@@ -164,6 +167,7 @@ def run_demo(
                 robot,
                 "--connect",
                 endpoint,
+                *extra,
             ],
             out_dir / "sim.log",
         )

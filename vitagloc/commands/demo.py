@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from vitagloc.bus import add_zenoh_arguments
 from vitagloc.errors import UserError
 
 
@@ -45,6 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="DIR",
         help="where logs and the plot go (default: %(default)s)",
     )
+    add_zenoh_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -53,5 +55,12 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--duration and --rate must be positive")
     from vitagloc.demo import run_demo
 
-    run_demo(Path(args.out_dir), args.duration, args.rate, args.scenario)
+    run_demo(
+        Path(args.out_dir),
+        args.duration,
+        args.rate,
+        args.scenario,
+        endpoint=(args.listen or [None])[0],
+        zenoh_config=args.zenoh_config,
+    )
     return 0

@@ -6,12 +6,10 @@ import argparse
 import json
 from dataclasses import replace
 
-import cv2
-import numpy as np
-
 from vitagloc.errors import UserError
 from vitagloc.frontends.calibration import CalibrationResult, calibrate, parse_board
 from vitagloc.frontends.camera_model import save_intrinsics
+from vitagloc.frontends.image_io import read_gray
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -49,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     board = parse_board(args.board, args.square)
     views = []
     for path in args.images:
-        image = _read_gray(path)
+        image = read_gray(path)
         if image is None:
             raise UserError(f"cannot read image '{path}'")
         views.append((path, image))
@@ -77,12 +75,3 @@ def _summary(result: CalibrationResult, out: str) -> str:
         lines.append("board not found in: " + ", ".join(result.rejected))
     lines.append(f"wrote {out}")
     return "\n".join(lines)
-
-
-def _read_gray(path: str) -> np.ndarray | None:
-    """The image as grey uint8, or None if unreadable (without OpenCV's warning on stderr)."""
-    try:
-        data = np.fromfile(path, dtype=np.uint8)
-    except OSError:
-        return None
-    return cv2.imdecode(data, cv2.IMREAD_GRAYSCALE) if data.size else None

@@ -7,13 +7,13 @@ import json
 import sys
 from typing import Any
 
-import cv2
 import numpy as np
 
 from vitagloc.errors import UserError
 from vitagloc.frontends.aruco import detect_markers, parse_family
 from vitagloc.frontends.camera_model import CameraIntrinsics, load_intrinsics
 from vitagloc.frontends.detection import Detection
+from vitagloc.frontends.image_io import read_gray
 from vitagloc.frontends.pose import DEFAULT_PIXEL_SIGMA, estimate_marker_pose
 
 
@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     camera = load_intrinsics(args.camera) if args.camera else None
     results, failed = [], 0
     for path in args.images:
-        image = _read_gray(path)
+        image = read_gray(path)
         if image is None:
             print(f"vitagloc detect: error: cannot read image '{path}'", file=sys.stderr)
             results.append({"image": path, "error": "cannot read image"})
@@ -115,12 +115,3 @@ def _table(results: list[dict]) -> str:
                     line += f" (alt {p['alt']['reproj_px']:.2f} px)"
             lines.append(line)
     return "\n".join(lines)
-
-
-def _read_gray(path: str) -> np.ndarray | None:
-    """The image as grey uint8, or None if unreadable (without OpenCV's warning on stderr)."""
-    try:
-        data = np.fromfile(path, dtype=np.uint8)
-    except OSError:
-        return None
-    return cv2.imdecode(data, cv2.IMREAD_GRAYSCALE) if data.size else None

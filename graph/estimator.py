@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vitagloc.config.loader import RobotConfig
-from vitagloc.geometry import compose, inverse
+from vitagloc.geometry import compose, inverse, wrap
 from vitagloc.graph.timeline import OdomImuSync, Step
 from vitagloc.messages import Fix, ImuYaw, InitialPose, Measurement, Odom, PoseEstimate
 
@@ -30,12 +30,20 @@ Pose = tuple[float, float, float]
 
 @dataclass(frozen=True)
 class EstimatorOptions:
-    """Knobs shared by every method."""
+    """Knobs shared by every method (each method uses the ones that mean something to it)."""
 
     use_imu: bool = True
     use_fixes: bool = True
     imu_wait: float = 0.2
     covariance: bool = True  # compute the marginal covariance of every online estimate
+    covariance_every: int = 1  # …of every n-th online estimate (replay samples it for NEES)
+    robust: str = "huber"  # kernel on fix priors: huber, cauchy or none
+    robust_k: float | None = None  # kernel width in sigmas; None: 1.345 (Huber), 2.385 (Cauchy)
+    gate_chi2: float = 16.27  # Mahalanobis gate on fixes (3 dof, 99.9 %); 0 turns it off
+    gate_reset: int = 30  # after this many fixes in a row fail the gate, trust the next one
+    lag: float = 3.0  # fixed-lag window, seconds of robot time
+    imu_mode: str = "increments"  # or "absolute": IMU heading + one estimated offset
+    known_markers: frozenset[tuple[str, int]] | None = None  # reject fixes of other markers
 
 
 @dataclass(frozen=True)
@@ -54,6 +62,7 @@ class Estimator(ABC):
     """Base of every method: timeline, start-up and fix placement; backends do the estimation."""
 
     name = "base"
+    offline = False  # an offline method has no online estimate: replay reports its smoothed one
 
     def __init__(
         self,
@@ -72,6 +81,7 @@ class Estimator(ABC):
         self._waiting: list[tuple[float, int, Fix]] = []  # fixes ahead of the last key
         self._seq = 0
         self.started = False
+        self._gate_misses = 0
         self.counts: Counter[str] = Counter()
         self.fix_sigma_default = np.diag(np.asarray(robot.fix_sigma) ** 2)
 
@@ -153,8 +163,9 @@ class Estimator(ABC):
             key = self.last_key
             if self.started:
                 self._add_step(key, step, self._guess(step))
-                self._place_waiting()
                 self._update()
+                if self._waiting and self._waiting[0][0] <= step.t1 and self._place_waiting():
+                    self._update()
                 out.append(self._online(key))
             else:
                 self._pre_steps.append(step)
@@ -173,7 +184,8 @@ class Estimator(ABC):
         return compose(prev, self._motion(step))
 
     def _online(self, key: int) -> PoseEstimate:
-        pose, cov = self._estimate(key, self.options.covariance)
+        every = max(self.options.covariance_every, 1)
+        pose, cov = self._estimate(key, self.options.covariance and key % every == 0)
         return PoseEstimate(
             self.key_times[key],
             pose[0],
@@ -183,6 +195,14 @@ class Estimator(ABC):
         )
 
     def _on_fix(self, fix: Fix) -> list[PoseEstimate]:
+        known = self.options.known_markers
+        if (
+            known is not None
+            and fix.marker is not None
+            and (fix.family or "vitag", fix.marker) not in known
+        ):
+            self.counts["fixes_rejected_unknown_marker"] += 1
+            return []
         if self.key_times and fix.t < self.key_times[0]:
             self.counts["fixes_before_start"] += 1
             return []
@@ -203,10 +223,71 @@ class Estimator(ABC):
         t_last = self.key_times[-1]
         while self._waiting and self._waiting[0][0] <= t_last:
             _, _, fix = self._waiting.pop(0)
-            if self._add_fix(self._place(fix)):
+            placed = self._place(fix)
+            reason = self._refuse(placed.key)
+            if reason is not None:
+                self.counts[f"fixes_rejected_{reason}"] += 1
+                continue
+            gated = self._gate(placed)
+            if gated is None:
+                self.counts["fixes_rejected_gate"] += 1
+                continue
+            if self._add_fix(gated):
                 self.counts["fixes_used"] += 1
                 added += 1
         return added
+
+    def _refuse(self, key: int) -> str | None:
+        """Why a fix cannot be attached to `key` at all (e.g. it left the window), or None."""
+        return None
+
+    def _prediction(self, key: int) -> tuple[Pose, np.ndarray] | None:
+        """Current estimate and map-axes covariance of a key, for the gate (None: no gate)."""
+        return None
+
+    def _gate(self, placed: PlacedFix) -> PlacedFix | None:
+        """Keep the fix (or its `alt` hypothesis) that agrees with the estimate, else None.
+
+        The test is the Mahalanobis distance of the fix from the key's current marginal, with
+        both covariances. After `gate_reset` rejections in a row the next fix is trusted, so a
+        robot whose own estimate went wrong can be re-localized.
+        """
+        chi2 = self.options.gate_chi2
+        pred = self._prediction(placed.key) if chi2 > 0 else None
+        if pred is None:
+            return placed
+        candidates = [placed]
+        if placed.fix.alt is not None:
+            ax, ay, ayaw = placed.fix.alt
+            alt_fix = Fix(
+                placed.fix.t,
+                ax,
+                ay,
+                ayaw,
+                placed.fix.cov,
+                placed.fix.marker,
+                placed.fix.family,
+                placed.fix.range,
+                None,
+            )
+            candidates.append(self._place(alt_fix))
+        (px, py, pyaw), pcov = pred
+        scored = []
+        for c in candidates:
+            e = np.array([c.x - px, c.y - py, wrap(c.yaw - pyaw)])
+            scored.append((float(e @ np.linalg.solve(pcov + c.cov, e)), c))
+        d2, best = min(scored, key=lambda s: s[0])
+        if best is not placed:
+            self.counts["fixes_alt_chosen"] += 1
+        if d2 <= chi2:
+            self._gate_misses = 0
+            return best
+        self._gate_misses += 1
+        if self._gate_misses > self.options.gate_reset:
+            self._gate_misses = 0
+            self.counts["gate_resets"] += 1
+            return best
+        return None
 
     def _place(self, fix: Fix) -> PlacedFix:
         """Move a fix from its time to the nearest key along the odometry of that step."""

@@ -57,3 +57,50 @@ def pose_prior_factor(
 def pose_tuple(p: gtsam.Pose2) -> tuple[float, float, float]:
     """(x, y, yaw) of a GTSAM Pose2."""
     return (p.x(), p.y(), p.theta())
+
+
+def robust(
+    noise: gtsam.noiseModel.Base, kernel: str, k: float | None = None
+) -> gtsam.noiseModel.Base:
+    """Wrap a noise model in a robust kernel ("huber", "cauchy") or return it ("none")."""
+    if kernel == "none":
+        return noise
+    if kernel == "huber":
+        est = gtsam.noiseModel.mEstimator.Huber.Create(1.345 if k is None else k)
+    elif kernel == "cauchy":
+        est = gtsam.noiseModel.mEstimator.Cauchy.Create(2.385 if k is None else k)
+    else:
+        raise ValueError(f"unknown robust kernel {kernel!r} (huber, cauchy, none)")
+    return gtsam.noiseModel.Robust.Create(est, noise)
+
+
+def robust_fix_prior_factor(
+    key: int,
+    x: float,
+    y: float,
+    yaw: float,
+    cov_map: np.ndarray,
+    kernel: str,
+    k: float | None = None,
+) -> gtsam.PriorFactorPose2:
+    """A marker fix prior whose Gaussian noise goes through a robust kernel."""
+    cov_body = map_cov_to_body(cov_map, yaw)
+    gauss = gtsam.noiseModel.Gaussian.Covariance(0.5 * (cov_body + cov_body.T))
+    return gtsam.PriorFactorPose2(key, gtsam.Pose2(x, y, yaw), robust(gauss, kernel, k))
+
+
+def imu_heading_factor(
+    offset_key: int, key: int, yaw: float, sigma: float
+) -> gtsam.BetweenFactorPose2:
+    """Absolute IMU heading: yaw of pose `key` minus the heading offset held in `offset_key`.
+
+    The offset is a Pose2 variable of which only the angle means anything (its translation is
+    pinned by `offset_anchor_factor`): between(offset, pose) has angle yaw_pose - offset.
+    """
+    return imu_yaw_factor(offset_key, key, yaw, sigma)
+
+
+def offset_anchor_factor(offset_key: int, yaw0: float) -> gtsam.PriorFactorPose2:
+    """Pins the translation of the heading-offset variable; its angle is left nearly free."""
+    noise = gtsam.noiseModel.Diagonal.Sigmas(np.array([1.0, 1.0, 10.0]))
+    return gtsam.PriorFactorPose2(offset_key, gtsam.Pose2(0.0, 0.0, yaw0), noise)

@@ -46,3 +46,21 @@ def ate(estimate: Sequence[PoseEstimate], truth: Sequence[Truth]) -> AteResult:
     return AteResult(
         float(np.sqrt(np.mean(err**2))), float(err.max()), float(err.mean()), len(err), err, tt
     )
+
+
+def nees(estimate: Sequence[PoseEstimate], truth: Sequence[Truth]) -> tuple[float, int]:
+    """Mean normalized estimation error squared of (x, y, yaw) over the estimates that carry a
+    covariance and have a truth sample (with yaw) at their own time; 3 when honest."""
+    by_t = {round(m.t, 6): m for m in truth if m.yaw is not None}
+    vals = []
+    for p in estimate:
+        tr = by_t.get(round(p.t, 6))
+        if p.cov is None or tr is None:
+            continue
+        e = np.array([p.x - tr.x, p.y - tr.y, math.remainder(p.yaw - tr.yaw, 2 * math.pi)])
+        cov = np.array(p.cov).reshape(3, 3)
+        try:
+            vals.append(float(e @ np.linalg.solve(cov, e)))
+        except np.linalg.LinAlgError:
+            continue
+    return (float(np.mean(vals)) if vals else math.nan), len(vals)

@@ -12,7 +12,7 @@ import numpy as np
 from vitagloc.config.loader import RobotConfig
 from vitagloc.graph.estimator import EstimatorOptions
 from vitagloc.graph.methods import make_estimator
-from vitagloc.graph.metrics import ate
+from vitagloc.graph.metrics import ate, nees
 from vitagloc.messages import InitialPose, Measurement, PoseEstimate, Truth
 
 
@@ -59,8 +59,11 @@ def run_estimator(
                 progress(out[-1].t)
     online.extend(est.finish())
     smoothed = est.trajectory() or online
+    if est.offline:
+        online = smoothed
     wall = time.perf_counter() - wall0
     a_on, a_sm = ate(online, truth), ate(smoothed, truth)
+    nees_mean, nees_n = nees(online, truth)
     stats = est.stats()
     ms = np.array(update_ms) if update_ms else np.zeros(1)
     metrics: dict[str, Any] = {
@@ -73,6 +76,8 @@ def run_estimator(
         "smoothed_ate_rmse_m": a_sm.rmse,
         "smoothed_ate_max_m": a_sm.max,
         "n_truth_matched": a_on.n,
+        "online_nees_mean": nees_mean,
+        "nees_samples": nees_n,
         "wall_s": wall,
         "update_ms_p50": float(np.percentile(ms, 50)),
         "update_ms_p99": float(np.percentile(ms, 99)),

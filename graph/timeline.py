@@ -30,6 +30,7 @@ class Step:
     sigma: tuple[float, float, float] | None
     imu_dyaw: float | None
     imu_sigma: float | None
+    imu_yaw1: float | None = None  # the IMU heading at t1 itself (absolute-heading mode)
 
 
 class OdomImuSync:
@@ -104,7 +105,9 @@ class OdomImuSync:
             self._pending.popleft()
             y0, y1 = self._imu_at(s.t0), self._imu_at(s.t1)
             if y0 is not None and y1 is not None:
-                s = Step(s.t0, s.t1, s.dx, s.dy, s.dyaw, s.sigma, y1 - y0, self._imu_sigma)
+                s = Step(
+                    s.t0, s.t1, s.dx, s.dy, s.dyaw, s.sigma, y1 - y0, self._imu_sigma, wrap(y1)
+                )
             else:
                 self.counts["steps_without_imu"] += 1
             out.append(s)

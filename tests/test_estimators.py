@@ -64,7 +64,7 @@ def test_known_initial_pose_used_without_any_fix(sim60: SimRun) -> None:
 
 
 def test_fix_exactly_on_a_key_and_late_fix_at_its_own_time() -> None:
-    est = make_estimator("isam2", ROBOT, None, FAST)
+    est = make_estimator("isam2", ROBOT, None, EstimatorOptions(covariance=False, robust="none"))
     out = []
     for k in range(101):  # 1 m straight east in 1 s
         out += est.feed(Odom(k * 0.01, 0.01 if k else 0.0, 0.0, 0.0))

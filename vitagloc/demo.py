@@ -216,7 +216,9 @@ def summarize(
     runs = [
         ("dead reckoning, encoders only", "dr", EstimatorOptions(use_imu=False, covariance=False)),
         ("dead reckoning, encoders + IMU yaw", "dr", EstimatorOptions(covariance=False)),
-        ("iSAM2 replay of the recorded log", "isam2", EstimatorOptions(covariance=False)),
+        ("reference Kalman filter (kf)", "kf", EstimatorOptions(covariance=False)),
+        ("iSAM2, whole history (replay)", "isam2", EstimatorOptions(covariance=False)),
+        ("batch LM, offline (replay)", "batch", EstimatorOptions(covariance=False)),
     ]
     for label, method, opts in runs:
         r = run_estimator(method, items, robot_cfg, header.initial, opts)
@@ -227,13 +229,13 @@ def summarize(
         }
         trajectories[label] = r.online
     live = ate(view.poses, truth)
-    rows["iSAM2 live pose stream over Zenoh"] = {
+    rows["fixed-lag iSAM2, live over Zenoh"] = {
         "ate_rmse_m": live.rmse,
         "ate_max_m": live.max,
         "n_poses": len(view.poses),
     }
-    trajectories["iSAM2 live"] = view.poses
-    write_tum(out_dir / "live_isam2.tum", view.poses)
+    trajectories["fixed-lag live"] = view.poses
+    write_tum(out_dir / "live_fixed_lag.tum", view.poses)
     plot_path = out_dir / "demo.png"
     plot_trajectories(
         plot_path,
@@ -248,6 +250,6 @@ def summarize(
         print(
             f"{label:<40} {row['ate_rmse_m']:>13.4f} {row['ate_max_m']:>12.4f} {row['n_poses']:>7}"
         )
-    print(f"\nplot: {plot_path}\nlog:  {log_path}\nlive poses: {out_dir / 'live_isam2.tum'}")
+    print(f"\nplot: {plot_path}\nlog:  {log_path}\nlive poses: {out_dir / 'live_fixed_lag.tum'}")
     (out_dir / "demo.json").write_text(json.dumps(rows, indent=2) + "\n", encoding="utf-8")
     return rows

@@ -10,8 +10,7 @@ from pathlib import Path
 
 from vitagloc.config.loader import load_robot
 from vitagloc.errors import UserError
-from vitagloc.graph.estimator import EstimatorOptions
-from vitagloc.graph.methods import METHODS
+from vitagloc.estimator_args import add_estimator_arguments, options_from_args
 from vitagloc.graph.replay import run_estimator
 from vitagloc.logfile import LogReader
 from vitagloc.tum import write_tum
@@ -29,26 +28,20 @@ def register(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("log", metavar="LOG", help="measurement log (.jsonl)")
-    p.add_argument(
-        "--method",
-        default="isam2",
-        choices=sorted(METHODS),
-        help="estimator (default: %(default)s)",
-    )
     p.add_argument("--out", required=True, metavar="EST.tum", help="online trajectory, TUM format")
     p.add_argument(
         "--smoothed-out", default=None, metavar="EST.tum", help="final smoothed trajectory, TUM"
     )
     p.add_argument("--json", default=None, metavar="METRICS.json", help="write metrics as JSON")
-    p.add_argument(
-        "--robot-config",
-        default="default",
-        metavar="NAME|FILE",
-        help="robot file: noise models (default: %(default)s)",
-    )
     p.add_argument("--no-imu", action="store_true", help="ignore imu_yaw lines (encoder-only)")
     p.add_argument("--no-fixes", action="store_true", help="ignore fix lines")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument(
+        "--no-nees",
+        action="store_true",
+        help="skip the covariance (NEES) sampling, every 10th step, to run faster",
+    )
+    add_estimator_arguments(p, "isam2")
     p.set_defaults(func=run)
 
 
@@ -59,7 +52,13 @@ def _fmt(v: object) -> str:
 def run(args: argparse.Namespace) -> int:
     robot = load_robot(args.robot_config)
     reader = LogReader(args.log)
-    opts = EstimatorOptions(use_imu=not args.no_imu, use_fixes=not args.no_fixes, covariance=False)
+    opts = options_from_args(
+        args,
+        use_imu=not args.no_imu,
+        use_fixes=not args.no_fixes,
+        covariance=not args.no_nees,
+        covariance_every=10,
+    )
     progress = (
         None
         if args.quiet

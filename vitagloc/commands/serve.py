@@ -8,8 +8,8 @@ import time
 
 from vitagloc.bus import add_zenoh_arguments, open_session, settings_from_args
 from vitagloc.config.loader import load_robot
-from vitagloc.graph.estimator import EstimatorOptions
-from vitagloc.graph.methods import METHODS, make_estimator
+from vitagloc.estimator_args import add_estimator_arguments, options_from_args
+from vitagloc.graph.methods import make_estimator
 from vitagloc.messages import InitialPose
 
 
@@ -28,18 +28,6 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--robot", default="r1", metavar="R", help="robot name on the keys (default: %(default)s)"
     )
     p.add_argument(
-        "--robot-config",
-        default="default",
-        metavar="NAME|FILE",
-        help="robot file: noise models and geometry (default: %(default)s)",
-    )
-    p.add_argument(
-        "--method",
-        default="isam2",
-        choices=sorted(METHODS),
-        help="estimator (default: %(default)s)",
-    )
-    p.add_argument(
         "--initial",
         default=None,
         metavar="X,Y,YAW",
@@ -52,6 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="S",
         help="exit after S seconds without any message (default: run until stopped)",
     )
+    add_estimator_arguments(p, "fixed-lag")
     add_zenoh_arguments(p)
     p.set_defaults(func=run)
 
@@ -73,7 +62,9 @@ def run(args: argparse.Namespace) -> int:
     from vitagloc.graph.service import SmoothingService
 
     robot = load_robot(args.robot_config)
-    estimator = make_estimator(args.method, robot, parse_initial(args.initial), EstimatorOptions())
+    estimator = make_estimator(
+        args.method, robot, parse_initial(args.initial), options_from_args(args)
+    )
     session = open_session(settings_from_args(args), rendezvous=True)
     service = SmoothingService(session, args.robot, estimator)
     signal.signal(signal.SIGTERM, lambda *_: service.stop())

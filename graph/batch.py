@@ -1,0 +1,70 @@
+"""Batch smoothing: Levenberg–Marquardt over the whole graph at the end — the offline reference."""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+
+from vitagloc.config.loader import RobotConfig
+from vitagloc.graph.estimator import EstimatorOptions, Pose
+from vitagloc.graph.factor_graph import FactorGraphEstimator
+from vitagloc.messages import InitialPose, PoseEstimate
+
+
+class BatchSmoother(FactorGraphEstimator):
+    """Collects every factor; solves once in `trajectory`. Online it reports dead reckoning
+    through the same factors' initial values (there is no online estimate offline)."""
+
+    name = "batch"
+    offline = True
+
+    def __init__(
+        self,
+        robot: RobotConfig,
+        initial: InitialPose | None = None,
+        options: EstimatorOptions | None = None,
+    ) -> None:
+        super().__init__(robot, initial, options)
+        self.all_graph = gtsam.NonlinearFactorGraph()
+        self.all_values = gtsam.Values()
+        self._guesses: dict[int, Pose] = {}
+        self._solution: gtsam.Values | None = None
+
+    def _update(self) -> None:
+        graph, values, _ = self._take_pending()
+        self.all_graph.push_back(graph)
+        for k in values.keys():
+            p = values.atPose2(k)
+            self.all_values.insert(k, p)
+            self._guesses[k] = (p.x(), p.y(), p.theta())
+        self._solution = None
+
+    def _solved_pose(self, key: int) -> gtsam.Pose2:
+        return gtsam.Pose2(*self._guesses[key])
+
+    def _solved_cov(self, key: int) -> np.ndarray:
+        return np.diag([1e2, 1e2, 1e1])  # offline method: no online covariance
+
+    def _prediction(self, key: int) -> None:
+        return None  # no online estimate to gate against; the robust kernel does the work
+
+    def solve(self) -> gtsam.Values:
+        """Levenberg–Marquardt from the dead-reckoned initial values."""
+        if self._solution is None:
+            params = gtsam.LevenbergMarquardtParams()
+            params.setRelativeErrorTol(1e-10)
+            params.setAbsoluteErrorTol(1e-10)
+            params.setMaxIterations(100)
+            self._solution = gtsam.LevenbergMarquardtOptimizer(
+                self.all_graph, self.all_values, params
+            ).optimize()
+        return self._solution
+
+    def trajectory(self) -> list[PoseEstimate]:
+        if not self.started:
+            return []
+        est = self.solve()
+        return [
+            PoseEstimate(t, est.atPose2(k).x(), est.atPose2(k).y(), est.atPose2(k).theta())
+            for k, t in enumerate(self.key_times)
+        ]

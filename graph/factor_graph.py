@@ -1,0 +1,122 @@
+"""What the GTSAM-based methods share: building the factors for steps and fixes, the gate's
+prediction, and reading estimates. Backends (iSAM2, fixed-lag, batch) only say how the pending
+factors are solved."""
+
+from __future__ import annotations
+
+import math
+from abc import abstractmethod
+
+import gtsam
+import numpy as np
+
+from vitagloc.config.loader import RobotConfig
+from vitagloc.geometry import rotate_cov
+from vitagloc.graph.estimator import Estimator, EstimatorOptions, PlacedFix, Pose
+from vitagloc.graph.factors import (
+    imu_heading_factor,
+    imu_yaw_factor,
+    odom_factor,
+    offset_anchor_factor,
+    pose_prior_factor,
+    robust_fix_prior_factor,
+)
+from vitagloc.graph.timeline import Step
+from vitagloc.messages import InitialPose
+
+# The heading-offset variable of the absolute IMU mode; pose keys count up from 0.
+OFFSET_KEY = gtsam.symbol("o", 0)
+
+
+class FactorGraphEstimator(Estimator):
+    """One Pose2 key per odometry step; odometry and IMU between-factors; fixes as robust priors."""
+
+    def __init__(
+        self,
+        robot: RobotConfig,
+        initial: InitialPose | None = None,
+        options: EstimatorOptions | None = None,
+    ) -> None:
+        super().__init__(robot, initial, options)
+        self.graph = gtsam.NonlinearFactorGraph()
+        self.values = gtsam.Values()
+        self.new_times: dict[int, float] = {}
+        self._pending: dict[int, Pose] = {}
+        self._offset_ready = False
+
+    # -------------------------------------------------------------- building
+    def _begin(self, pose0: Pose, sigma: tuple[float, float, float] | None) -> None:
+        self._insert(0, pose0)
+        if sigma is not None:
+            self.graph.add(pose_prior_factor(0, *pose0, sigma))
+
+    def _insert(self, key: int, pose: Pose) -> None:
+        self.values.insert(key, gtsam.Pose2(*pose))
+        self.new_times[key] = self.key_times[key]
+        self._pending[key] = pose
+
+    def _add_step(self, key: int, step: Step, guess: Pose) -> None:
+        sigma = step.sigma or self.robot.odom_noise.sigma(step.dx, step.dy, step.dyaw)
+        self.graph.add(odom_factor(key - 1, key, step.dx, step.dy, step.dyaw, sigma))
+        if step.imu_dyaw is not None and self.options.imu_mode == "increments":
+            imu_sigma = step.imu_sigma or self.robot.imu_noise.sigma(step.t1 - step.t0)
+            self.graph.add(imu_yaw_factor(key - 1, key, step.imu_dyaw, imu_sigma))
+        self._insert(key, guess)
+        if step.imu_yaw1 is not None and self.options.imu_mode == "absolute":
+            self._add_heading(key, step.imu_yaw1, guess[2])
+
+    def _add_heading(self, key: int, imu_yaw: float, yaw_guess: float) -> None:
+        """Absolute-heading mode: yaw_key - offset = IMU yaw, the offset estimated once."""
+        if not self._offset_ready:
+            offset = math.remainder(yaw_guess - imu_yaw, 2 * math.pi)
+            self.values.insert(OFFSET_KEY, gtsam.Pose2(0.0, 0.0, offset))
+            self.graph.add(offset_anchor_factor(OFFSET_KEY, offset))
+            self._offset_ready = True
+        self.new_times[OFFSET_KEY] = self.key_times[key]  # never leaves a fixed-lag window
+        sigma = self.robot.imu_noise.white * 10.0  # an absolute reading, not an increment
+        self.graph.add(imu_heading_factor(OFFSET_KEY, key, imu_yaw, sigma))
+
+    def _add_fix(self, placed: PlacedFix) -> bool:
+        o = self.options
+        self.graph.add(
+            robust_fix_prior_factor(
+                placed.key, placed.x, placed.y, placed.yaw, placed.cov, o.robust, o.robust_k
+            )
+        )
+        return True
+
+    def _take_pending(self) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values, dict[int, float]]:
+        """Hand the new factors, values and key times to the solver and start afresh."""
+        out = (self.graph, self.values, self.new_times)
+        self.graph = gtsam.NonlinearFactorGraph()
+        self.values = gtsam.Values()
+        self.new_times = {}
+        self._pending.clear()
+        return out
+
+    # -------------------------------------------------------------- reading
+    @abstractmethod
+    def _solved_pose(self, key: int) -> gtsam.Pose2:
+        """The solver's estimate of a key."""
+
+    @abstractmethod
+    def _solved_cov(self, key: int) -> np.ndarray:
+        """The solver's marginal covariance of a key (body axes)."""
+
+    def _estimate(self, key: int, covariance: bool) -> tuple[Pose, np.ndarray | None]:
+        if key in self._pending:
+            return self._pending[key], None
+        p = self._solved_pose(key)
+        pose = (p.x(), p.y(), p.theta())
+        if not covariance:
+            return pose, None
+        return pose, rotate_cov(self._solved_cov(key), pose[2])
+
+    def _prediction(self, key: int) -> tuple[Pose, np.ndarray] | None:
+        if key in self._pending or self._refuse(key) is not None:
+            return None
+        try:
+            pose, cov = self._estimate(key, covariance=True)
+        except RuntimeError:
+            return None
+        return (pose, cov) if cov is not None else None

@@ -1,0 +1,98 @@
+"""Fixed-lag smoothing: GTSAM's IncrementalFixedLagSmoother over the last `lag` seconds.
+
+Bounded cost per update however long the run. Two known failure modes of the GTSAM smoother
+are guarded here: a factor on a key that has already left the window (a fix older than the
+lag) is refused and counted, never handed to GTSAM; and a key is never left with only a prior
+(every key after the first is created with its odometry factor in the same update).
+"""
+
+from __future__ import annotations
+
+import logging
+
+import gtsam
+import numpy as np
+
+from vitagloc.config.loader import RobotConfig
+from vitagloc.graph.estimator import EstimatorOptions
+from vitagloc.graph.factor_graph import FactorGraphEstimator
+from vitagloc.graph.isam2 import isam2_params
+from vitagloc.messages import InitialPose, PoseEstimate
+
+log = logging.getLogger("vitagloc.graph")
+
+# A fix is refused if its key is this close to the window's edge (seconds): the key may be
+# marginalized in the very update that would carry the fix.
+EDGE_MARGIN = 0.05
+
+
+class FixedLagSmoother(FactorGraphEstimator):
+    """IncrementalFixedLagSmoother; the trajectory keeps each key's estimate as it left the window."""
+
+    name = "fixed-lag"
+
+    def __init__(
+        self,
+        robot: RobotConfig,
+        initial: InitialPose | None = None,
+        options: EstimatorOptions | None = None,
+    ) -> None:
+        super().__init__(robot, initial, options)
+        self.lag = self.options.lag
+        self.smoother = gtsam.IncrementalFixedLagSmoother(self.lag, isam2_params())
+        self._final: dict[int, tuple[float, float, float]] = {}
+        self._oldest_live = 0
+
+    def _refuse(self, key: int) -> str | None:
+        if (
+            self.key_times[key] < self.key_times[-1] - self.lag + EDGE_MARGIN
+            or key < self._oldest_live
+        ):
+            log.warning(
+                "fix at t=%.3f is older than the %.1f s lag: dropped", self.key_times[key], self.lag
+            )
+            return "older_than_lag"
+        return None
+
+    def _update(self) -> None:
+        graph, values, times = self._take_pending()
+        if not (graph.size() or values.size()):
+            return
+        self.smoother.update(graph, values, times)
+        self._record_leaving()
+
+    def _record_leaving(self) -> None:
+        """Remember the final estimate of keys about to leave the window (for the trajectory)."""
+        horizon = self.key_times[-1] - self.lag
+        k = self._oldest_live
+        while k < len(self.key_times) and self.key_times[k] < horizon + 0.02:
+            if k not in self._final:
+                try:
+                    p = self.smoother.calculateEstimatePose2(k)
+                except RuntimeError:
+                    self._oldest_live = k + 1
+                    k += 1
+                    continue
+                self._final[k] = (p.x(), p.y(), p.theta())
+            if self.key_times[k] < horizon:
+                self._oldest_live = k + 1
+            k += 1
+
+    def _solved_pose(self, key: int) -> gtsam.Pose2:
+        return self.smoother.calculateEstimatePose2(key)
+
+    def _solved_cov(self, key: int) -> np.ndarray:
+        return self.smoother.marginalCovariance(key)
+
+    def trajectory(self) -> list[PoseEstimate]:
+        if not self.started:
+            return []
+        est = self.smoother.calculateEstimate()
+        out = []
+        for k, t in enumerate(self.key_times):
+            if est.exists(k):
+                p = est.atPose2(k)
+                out.append(PoseEstimate(t, p.x(), p.y(), p.theta()))
+            elif k in self._final:
+                out.append(PoseEstimate(t, *self._final[k]))
+        return out

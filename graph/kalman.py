@@ -1,0 +1,114 @@
+"""The reference's Phase-3 Kalman filter, done faithfully and tuned: the baseline to beat.
+
+State: position (x, y) in map, covariance P (2×2). Time update x_k = x_{k-1} + D_k, where D_k
+is the encoder displacement rotated by the heading — the IMU's yaw plus an offset fixed at the
+start (from the start pose or the first fix), or integrated encoder yaw without an IMU.
+Measurement update from a marker fix's absolute position: K = P Hᵀ (H P Hᵀ + R)⁻¹ with H = I
+and R the fix's position covariance. Tuning, as a careful user of the reference would do: Q
+carries the encoder noise and the heading uncertainty's lever arm; a late fix is moved to the
+present along the filter's own track; a Mahalanobis gate (2 dof) rejects outliers.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from vitagloc.config.loader import RobotConfig
+from vitagloc.geometry import wrap
+from vitagloc.graph.estimator import Estimator, EstimatorOptions, PlacedFix, Pose
+from vitagloc.graph.timeline import Step
+from vitagloc.messages import InitialPose, PoseEstimate
+
+CHI2_2DOF_999 = 13.82
+
+
+class KalmanFilter(Estimator):
+    """Linear KF on position with heading from the IMU."""
+
+    name = "kf"
+
+    def __init__(
+        self,
+        robot: RobotConfig,
+        initial: InitialPose | None = None,
+        options: EstimatorOptions | None = None,
+    ) -> None:
+        super().__init__(robot, initial, options)
+        self._xy: list[np.ndarray] = []
+        self._yaw: list[float] = []
+        self._P: np.ndarray = np.eye(2)
+        self._P_hist: list[np.ndarray] = []
+        self._offset: float | None = None
+        self._heading_var = 0.0
+
+    def _begin(self, pose0: Pose, sigma: tuple[float, float, float] | None) -> None:
+        s = np.asarray(sigma if sigma is not None else self.robot.fix_sigma, dtype=float)
+        self._xy = [np.array(pose0[:2], dtype=float)]
+        self._yaw = [pose0[2]]
+        self._P = np.diag(s[:2] ** 2)
+        self._P_hist = [self._P.copy()]
+        self._heading_var = float(s[2] ** 2)
+
+    def _add_step(self, key: int, step: Step, guess: Pose) -> None:
+        prev_yaw = self._yaw[-1]
+        if step.imu_yaw1 is not None:
+            if self._offset is None:  # calibrate the IMU to the map once, at the start
+                self._offset = wrap(prev_yaw - (step.imu_yaw1 - (step.imu_dyaw or 0.0)))
+            yaw = wrap(step.imu_yaw1 + self._offset)
+            self._heading_var += self.robot.imu_noise.sigma(step.t1 - step.t0) ** 2
+        else:
+            yaw = wrap(prev_yaw + step.dyaw)
+            self._heading_var += self.robot.odom_noise.sigma(step.dx, step.dy, step.dyaw)[2] ** 2
+        mid = prev_yaw + 0.5 * wrap(yaw - prev_yaw)
+        c, s = math.cos(mid), math.sin(mid)
+        R = np.array([[c, -s], [s, c]])
+        D = R @ np.array([step.dx, step.dy])
+        sx, sy, _ = step.sigma or self.robot.odom_noise.sigma(step.dx, step.dy, step.dyaw)
+        d = math.hypot(step.dx, step.dy)
+        perp = R @ np.array([0.0, 1.0])
+        Q = R @ np.diag([sx**2, sy**2]) @ R.T + self._heading_var * d * d * np.outer(perp, perp)
+        self._xy.append(self._xy[-1] + D)
+        self._yaw.append(yaw)
+        self._P = self._P + Q
+        self._P_hist.append(self._P.copy())
+
+    def _add_fix(self, placed: PlacedFix) -> bool:
+        # Move the fix from its key to the present along the filter's own track.
+        z = np.array([placed.x, placed.y]) + (self._xy[-1] - self._xy[placed.key])
+        Rm = placed.cov[:2, :2]
+        S = self._P + Rm
+        innov = z - self._xy[-1]
+        if self.options.gate_chi2 > 0 and float(innov @ np.linalg.solve(S, innov)) > CHI2_2DOF_999:
+            self._gate_misses += 1
+            if self._gate_misses <= self.options.gate_reset:
+                self.counts["fixes_rejected_gate"] += 1
+                return False
+            self.counts["gate_resets"] += 1
+        self._gate_misses = 0
+        K = self._P @ np.linalg.inv(S)
+        self._xy[-1] = self._xy[-1] + K @ innov
+        self._P = (np.eye(2) - K) @ self._P
+        self._P = 0.5 * (self._P + self._P.T)
+        self._P_hist[-1] = self._P.copy()
+        return True
+
+    def _update(self) -> None:
+        return None
+
+    def _estimate(self, key: int, covariance: bool) -> tuple[Pose, np.ndarray | None]:
+        x, y = self._xy[key]
+        pose = (float(x), float(y), self._yaw[key])
+        if not covariance:
+            return pose, None
+        cov = np.zeros((3, 3))
+        cov[:2, :2] = self._P_hist[key]
+        cov[2, 2] = self._heading_var
+        return pose, cov
+
+    def trajectory(self) -> list[PoseEstimate]:
+        return [
+            PoseEstimate(t, float(p[0]), float(p[1]), yaw)
+            for t, p, yaw in zip(self.key_times, self._xy, self._yaw, strict=True)
+        ]

@@ -33,7 +33,7 @@ class BatchSmoother(FactorGraphEstimator):
     def _update(self) -> None:
         graph, values, _ = self._take_pending()
         self.all_graph.push_back(graph)
-        for k in values.keys():
+        for k in values.keys():  # noqa: SIM118 - gtsam.Values is not a dict
             p = values.atPose2(k)
             self.all_values.insert(k, p)
             self._guesses[k] = (p.x(), p.y(), p.theta())

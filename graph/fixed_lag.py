@@ -27,7 +27,7 @@ EDGE_MARGIN = 0.05
 
 
 class FixedLagSmoother(FactorGraphEstimator):
-    """IncrementalFixedLagSmoother; the trajectory keeps each key's estimate as it left the window."""
+    """IncrementalFixedLagSmoother; the trajectory keeps each key as it left the window."""
 
     name = "fixed-lag"
 

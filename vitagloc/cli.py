@@ -22,6 +22,8 @@ COMMANDS: tuple[str, ...] = (
     "demo",
     "detect",
     "calibrate",
+    "tag",
+    "bench",
 )
 
 

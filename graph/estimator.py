@@ -14,6 +14,7 @@ smoothed trajectory covers the whole run. Nothing is published before that.
 from __future__ import annotations
 
 import bisect
+import math
 from abc import ABC, abstractmethod
 from collections import Counter
 from dataclasses import dataclass
@@ -58,6 +59,16 @@ class PlacedFix:
     fix: Fix
 
 
+def _finite(m: Measurement) -> bool:
+    """Whether every number in a measurement is finite (decoders check; direct callers may not)."""
+    for v in vars(m).values():
+        if isinstance(v, float) and not math.isfinite(v):
+            return False
+        if isinstance(v, tuple) and not all(math.isfinite(x) for x in v):
+            return False
+    return True
+
+
 class Estimator(ABC):
     """Base of every method: timeline, start-up and fix placement; backends do the estimation."""
 
@@ -82,6 +93,7 @@ class Estimator(ABC):
         self._seq = 0
         self.started = False
         self._gate_misses = 0
+        self._latest: tuple[int, Pose] = (-1, (0.0, 0.0, 0.0))  # the newest key's last estimate
         self.counts: Counter[str] = Counter()
         self.fix_sigma_default = np.diag(np.asarray(robot.fix_sigma) ** 2)
 
@@ -113,6 +125,9 @@ class Estimator(ABC):
     # ------------------------------------------------------------------ stream
     def feed(self, m: Measurement) -> list[PoseEstimate]:
         """Take one measurement; return the online estimates it produced (often none)."""
+        if not _finite(m):
+            self.counts[f"rejected_nonfinite_{m.kind}"] += 1
+            return []
         if isinstance(m, Odom):
             return self._on_steps(self.sync.add_odom(m))
         if isinstance(m, ImuYaw):
@@ -180,12 +195,15 @@ class Estimator(ABC):
 
     def _guess(self, step: Step) -> Pose:
         """Dead-reckoned initial value for the new key from the previous key's estimate."""
-        prev, _ = self._estimate(self.last_key - 1, covariance=False)
+        key, prev = self._latest
+        if key != self.last_key - 1:
+            prev, _ = self._estimate(self.last_key - 1, covariance=False)
         return compose(prev, self._motion(step))
 
     def _online(self, key: int) -> PoseEstimate:
         every = max(self.options.covariance_every, 1)
         pose, cov = self._estimate(key, self.options.covariance and key % every == 0)
+        self._latest = (key, pose)
         return PoseEstimate(
             self.key_times[key],
             pose[0],

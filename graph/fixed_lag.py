@@ -58,24 +58,24 @@ class FixedLagSmoother(FactorGraphEstimator):
         graph, values, times = self._take_pending()
         if not (graph.size() or values.size()):
             return
-        self.smoother.update(graph, values, times)
-        self._record_leaving()
-
-    def _record_leaving(self) -> None:
-        """Remember the final estimate of keys about to leave the window (for the trajectory)."""
         horizon = self.key_times[-1] - self.lag
+        self._record_leaving(horizon)
+        self.smoother.update(graph, values, times)
+        while (
+            self._oldest_live < len(self.key_times) and self.key_times[self._oldest_live] < horizon
+        ):
+            self._oldest_live += 1
+
+    def _record_leaving(self, horizon: float) -> None:
+        """Remember the estimate of keys this update will marginalize (for the trajectory)."""
         k = self._oldest_live
-        while k < len(self.key_times) and self.key_times[k] < horizon + 0.02:
+        while k < len(self.key_times) and self.key_times[k] < horizon:
             if k not in self._final:
                 try:
                     p = self.smoother.calculateEstimatePose2(k)
-                except RuntimeError:
-                    self._oldest_live = k + 1
-                    k += 1
-                    continue
-                self._final[k] = (p.x(), p.y(), p.theta())
-            if self.key_times[k] < horizon:
-                self._oldest_live = k + 1
+                    self._final[k] = (p.x(), p.y(), p.theta())
+                except (IndexError, RuntimeError):
+                    pass  # new in this very update: it leaves before it was ever solved
             k += 1
 
     def _solved_pose(self, key: int) -> gtsam.Pose2:

@@ -47,9 +47,11 @@ class Isam2Smoother(FactorGraphEstimator):
     def trajectory(self) -> list[PoseEstimate]:
         if not self.started:
             return []
-        for _ in range(3):  # let relinearization settle before reading the final solution
-            self.isam.update()
-        est = self.isam.calculateEstimate()
+        for _ in range(3):  # relinearize everything until the solution settles (a few steps)
+            self.isam.update(
+                gtsam.NonlinearFactorGraph(), gtsam.Values(), [], None, None, None, True
+            )
+        est = self.isam.calculateBestEstimate()  # full back-substitution, not the partial one
         return [
             PoseEstimate(t, est.atPose2(k).x(), est.atPose2(k).y(), est.atPose2(k).theta())
             for k, t in enumerate(self.key_times)

@@ -24,6 +24,7 @@ COMMANDS: tuple[str, ...] = (
     "calibrate",
     "tag",
     "bench",
+    "camera",
 )
 
 

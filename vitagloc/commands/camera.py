@@ -1,0 +1,94 @@
+"""`vitagloc camera`: the camera node — frames to marker fixes on Zenoh."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+
+from vitagloc.bus import add_zenoh_arguments, open_session, settings_from_args
+from vitagloc.config.loader import load_marker_map, load_robot
+from vitagloc.errors import UserError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "camera",
+        help="camera node: frames → marker detections → fixes on vitagloc/<robot>/fix",
+        description=(
+            "Detect the map's markers (VITag, ArUco, AprilTag) in camera frames, solve their "
+            "pose, and publish the robot's pose fix in `map` on vitagloc/<robot>/fix, with the "
+            "frame rate and counters on vitagloc/<robot>/status. Frames come from "
+            "vitagloc/<robot>/camera/jpeg (default), a camera device or video (--device), or "
+            "image files (--images)."
+        ),
+    )
+    p.add_argument(
+        "--robot", default="r1", metavar="R", help="robot name on the keys (default: %(default)s)"
+    )
+    p.add_argument(
+        "--map", default="warehouse", metavar="NAME|FILE", help="marker map (default: %(default)s)"
+    )
+    p.add_argument(
+        "--robot-config",
+        default="default",
+        metavar="NAME|FILE",
+        help="robot file: intrinsics and T_base_camera (default: %(default)s)",
+    )
+    src = p.add_mutually_exclusive_group()
+    src.add_argument(
+        "--device", metavar="N|VIDEO", help="read a camera index or a video file in-process"
+    )
+    src.add_argument("--images", metavar="GLOB", help="read image files in name order in-process")
+    p.add_argument(
+        "--fps", type=float, default=10.0, help="frame rate for --images (default: %(default)s)"
+    )
+    p.add_argument(
+        "--pixel-sigma",
+        type=float,
+        default=None,
+        metavar="PX",
+        help="corner noise for the fix covariance (default: the pose code's 0.3 px)",
+    )
+    p.add_argument(
+        "--idle-exit",
+        type=float,
+        default=None,
+        metavar="S",
+        help="exit after S seconds without a frame (Zenoh source)",
+    )
+    add_zenoh_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from vitagloc.drivers.camera import device_frames, image_frames
+    from vitagloc.frontends.camera_node import CameraNode
+    from vitagloc.frontends.fix_frontend import CameraFrontend
+    from vitagloc.frontends.pose import DEFAULT_PIXEL_SIGMA
+
+    if args.fps <= 0:
+        raise UserError("--fps must be positive")
+    markers = load_marker_map(args.map)
+    robot = load_robot(args.robot_config)
+    frontend = CameraFrontend(markers, robot.camera, args.pixel_sigma or DEFAULT_PIXEL_SIGMA)
+    session = open_session(settings_from_args(args))
+    node = CameraNode(session, args.robot, frontend)
+    signal.signal(signal.SIGTERM, lambda *_: node.stop())
+    signal.signal(signal.SIGINT, lambda *_: node.stop())
+    print(
+        f"vitagloc camera: ready: robot '{args.robot}', {len(markers)} markers of "
+        f"{', '.join(frontend.families)}",
+        flush=True,
+    )
+    try:
+        if args.device is not None:
+            node.run_source(device_frames(args.device))
+        elif args.images is not None:
+            node.run_source(image_frames(args.images, args.fps))
+        else:
+            node.run_zenoh(args.idle_exit)
+    finally:
+        node.close()
+        session.close()
+    print(f"vitagloc camera: stopped: {dict(frontend.counts)}", flush=True)
+    return 0

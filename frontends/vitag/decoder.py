@@ -1,0 +1,238 @@
+"""Read a VITag from its rectified view: orientation from the ring, trits from disc sizes.
+
+Every check that can reject a candidate does: a misread id is far worse than a missed one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from vitagloc.frontends.vitag import spec
+
+RING_AREA = np.pi * (spec.RING_OUTER**2 - spec.RING_INNER**2)
+LOG_RADII = np.log(np.asarray(spec.DISC_RADII))
+CORNER_CELLS = ((0, 0), (0, 2), (2, 2), (2, 0))
+VIEW = (-1.0, 13.0)
+
+
+@dataclass(frozen=True)
+class DecodeLimits:
+    """Acceptance limits of the rectified-view checks (lengths in tag units u).
+
+    Ink is (white - grey) / contrast: 0 on white paper, 1 on full black. Sizes are compared as
+    log radii, so `size_tolerance` 0.12 accepts radii within 12 % of the nominal one (the classes
+    are 49 % and 32 % apart). Ratios and darkness levels are unitless.
+    """
+
+    min_contrast: float = 12.0
+    max_white_residual: float = 0.12
+    max_contrast_mismatch: float = 0.25
+    max_band_darkness: float = 0.25
+    max_blob_offset: float = 0.25 * spec.PITCH
+    blob_levels: tuple[float, ...] = (0.5, 0.35, 0.65)
+    max_hole_ratio: float = 0.85
+    min_solid_ratio: float = 0.95
+    size_tolerance: float = 0.12
+    ring_area_tolerance: float = 0.35
+    max_centroid_offset: float = 0.12 * spec.PITCH
+    max_stray_darkness: float = 0.1
+    integration_radius: float = 0.46 * spec.PITCH
+    stray_radius: float = 0.55 * spec.PITCH
+
+
+@dataclass(frozen=True)
+class Reading:
+    """A fully validated reading: id, trits, ring position and how close it came to the limits."""
+
+    id: int
+    trits: tuple[int, ...]
+    rotation: int
+    size_margin: float
+    contrast: float
+
+
+class TagReader:
+    """Decodes rectified views of one fixed resolution; every sampling weight is precomputed.
+
+    The view covers tag coordinates [-1, 13]² u (border plus 1 u of quiet zone); pixel (i, j)
+    is centred at tag coordinates (-1 + (j + 0.5) / s, -1 + (i + 0.5) / s).
+
+    Levels are measured so that blur does not bias them: white at the 16 lattice points between
+    the cells (far from any ink), contrast from the ink integral across each border side (1 u of
+    full black whatever the blur), and disc sizes from each cell's ink integral, which blur does
+    not change either. Ink is (white - grey) / contrast, so a lighting gradient cancels out.
+
+    Checks, in order: contrast; the four border sides agree; the white lattice fits a plane; the
+    margin and quiet-zone bands are white; nine blobs, one per cell; exactly one ring (a hole),
+    in a corner cell, every other cell solid; blob centroids at the cell centres; no ink between
+    cells; ring size; every disc near one nominal radius; check trit. After a rejection
+    `last_reject` names the failed check; `last_sizes` holds the last measured ink areas (u²,
+    3x3, as printed) for diagnostics.
+    """
+
+    def __init__(self, px_per_unit: int = 8, limits: DecodeLimits | None = None) -> None:
+        self.s = s = int(px_per_unit)
+        self.limits = lim = limits or DecodeLimits()
+        lo, hi = VIEW
+        self.n = round((hi - lo) * s)
+        self.rect_to_tag = np.array([[1 / s, 0, lo + 0.5 / s], [0, 1 / s, lo + 0.5 / s], [0, 0, 1]])
+        axis = lo + (np.arange(self.n) + 0.5) / s
+        x, y = np.meshgrid(axis, axis)
+        design = np.stack([np.ones_like(x), x - 6.0, y - 6.0], axis=-1).reshape(-1, 3)
+
+        lattice = [
+            (spec.DATA_AREA[0] + spec.PITCH * i, spec.DATA_AREA[0] + spec.PITCH * j)
+            for j in range(4)
+            for i in range(4)
+        ]
+        whites = [np.hypot(x - px, y - py) <= 0.22 for px, py in lattice]
+        self._white_design = np.array([[1.0, px - 6.0, py - 6.0] for px, py in lattice])
+        self._white_pinv = np.linalg.pinv(self._white_design)
+        mid, vert = (x >= 2.0) & (x <= 10.0), (y >= 2.0) & (y <= 10.0)
+        strips = [
+            mid & (y >= -0.6) & (y <= 1.6),
+            vert & (x >= 10.4) & (x <= 12.6),
+            mid & (y >= 10.4) & (y <= 12.6),
+            vert & (x >= -0.6) & (x <= 1.6),
+        ]
+        inset = np.minimum(np.minimum(x, 12.0 - x), np.minimum(y, 12.0 - y))
+        bands = [(inset >= 1.35) & (inset <= 1.65), (inset >= -0.85) & (inset <= -0.4)]
+        regions = whites + strips + bands
+        self._view_idx = np.concatenate([np.flatnonzero(m) for m in regions])
+        sizes = np.array([m.sum() for m in regions])
+        self._view_starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        self._view_scale = np.where(np.arange(len(regions)) < len(whites), 1.0 / sizes, 1.0)
+        self._strip_design = np.array([design[m.ravel()].sum(axis=0) for m in strips])
+        self._strip_norm = 8.0 * s * s
+        self._band_design = np.array([design[m.ravel()].sum(axis=0) for m in bands])
+
+        d0 = round((spec.DATA_AREA[0] - lo) * s)
+        d1 = round((spec.DATA_AREA[1] - lo) * s)
+        self._data = slice(d0, d1)
+        self._data_origin = axis[d0] - 0.5 / s
+        dx, dy = x[d0:d1, d0:d1].ravel(), y[d0:d1, d0:d1].ravel()
+        self._data_x = (dx - 6.0).astype(np.float32)
+        self._data_y = (dy - 6.0).astype(np.float32)
+        sums, mom_x, mom_y, centres, bodies, cell_design = [], [], [], [], [], []
+        near = np.zeros(dx.shape, bool)
+        for r in range(3):
+            for c in range(3):
+                cx, cy = spec.cell_centre(r, c)
+                rho = np.hypot(dx - cx, dy - cy)
+                near |= rho <= lim.stray_radius
+                cell = (rho <= lim.integration_radius).astype(np.float64)
+                sums.append(cell / (s * s))
+                mom_x.append(cell * (dx - cx))
+                mom_y.append(cell * (dy - cy))
+                centre = rho <= 0.08 * spec.PITCH
+                body = (rho >= 0.22 * spec.PITCH) & (rho <= 0.32 * spec.PITCH)
+                centres.append(centre / centre.sum())
+                bodies.append(body / body.sum())
+                cell_design.append([1.0, cx - 6.0, cy - 6.0])
+        stray = [~near / (~near).sum()]
+        weights = np.array(sums + mom_x + mom_y + centres + bodies + stray)
+        self._cell_weights = weights.astype(np.float32)
+        self._cell_white = weights @ np.stack([np.ones_like(dx), dx - 6.0, dy - 6.0], axis=1)
+        self._cell_design = np.array(cell_design * 5 + [[1.0, 0.0, 0.0]])
+        self._binary = np.empty((d1 - d0, d1 - d0), np.uint8)
+        self.last_reject = ""
+        self.last_sizes = np.zeros((3, 3))
+
+    def read(self, rect: np.ndarray) -> Reading | None:
+        """The validated reading of a rectified view (n x n grey), or None if any check fails.
+
+        After a rejection `last_reject` names the check that failed.
+        """
+        lim = self.limits
+        samples = rect.reshape(-1)[self._view_idx].astype(np.float64)
+        view = np.add.reduceat(samples, self._view_starts) * self._view_scale
+        white = view[:16]
+        cw = self._white_pinv @ white
+        side = (self._strip_design @ cw - view[16:20]) / self._strip_norm
+        c0 = float(side.sum()) / 4.0
+        if side.min() < lim.min_contrast:
+            return self._reject("contrast")
+        if abs(side[0] + side[2] - side[1] - side[3]) > lim.max_contrast_mismatch * c0:
+            return self._reject("contrast mismatch")
+        if np.abs(white - self._white_design @ cw).max() > lim.max_white_residual * c0:
+            return self._reject("white levels")
+        cc = np.array([c0, (side[1] - side[3]) / 11.0, (side[2] - side[0]) / 11.0])
+        band_ink = (self._band_design @ cw - view[20:22]) / (self._band_design @ cc)
+        if band_ink.max() > lim.max_band_darkness:
+            return self._reject("margin or quiet zone not white")
+        if cc[0] - 4.0 * (abs(cc[1]) + abs(cc[2])) < lim.min_contrast:
+            return self._reject("contrast")
+        data = rect[self._data, self._data].reshape(-1).astype(np.float32)
+        if not self._blobs_ok(data, cw, cc):
+            return self._reject("blobs")
+        ink = self._cell_white @ cw - (self._cell_weights @ data)
+        m = ink / (self._cell_design @ cc)
+        sizes, mx, my = m[0:9], m[9:18], m[18:27]
+        ring = self._ring_cell(m[27:36] / np.maximum(m[36:45], 1e-6))
+        if ring is None:
+            return self._reject("ring")
+        if sizes.min() <= 0:
+            return self._reject("empty cell")
+        if (np.hypot(mx, my) / (sizes * self.s * self.s)).max() > lim.max_centroid_offset:
+            return self._reject("centroid")
+        if m[45] > lim.max_stray_darkness:
+            return self._reject("stray ink")
+        grid = np.rot90(sizes.reshape(3, 3), ring)
+        self.last_sizes = grid
+        if abs(grid[0, 0] / RING_AREA - 1.0) > lim.ring_area_tolerance:
+            return self._reject("ring size")
+        areas = np.array([grid[r, c] for r, c in spec.DATA_CELLS])
+        err = np.abs(0.5 * np.log(areas / np.pi)[:, None] - LOG_RADII[None, :])
+        trits = err.argmin(axis=1)
+        worst = err[np.arange(8), trits].max()
+        if worst > lim.size_tolerance:
+            return self._reject("disc size")
+        tag_id = spec.trits_to_id([int(t) for t in trits])
+        if tag_id is None:
+            return self._reject("check trit")
+        return Reading(
+            tag_id, tuple(int(t) for t in trits), ring, float(lim.size_tolerance - worst), float(c0)
+        )
+
+    def _reject(self, reason: str) -> None:
+        self.last_reject = reason
+
+    def _blobs_ok(self, data: np.ndarray, cw: np.ndarray, cc: np.ndarray) -> bool:
+        """Exactly nine dark blobs in the data area, one on each cell, at some ink level.
+
+        The data area (flat grey) is cut where its ink (white - grey) / contrast exceeds each of
+        a few levels in turn (blur lowers small discs' peaks and fills the gaps between large
+        ones); it passes if one cut shows nine blobs, each near a distinct cell centre.
+        """
+        binary = self._binary.view(bool).reshape(-1)
+        for level in self.limits.blob_levels:
+            t = (cw - level * cc).astype(np.float32)
+            np.less(data, t[0] + t[1] * self._data_x + t[2] * self._data_y, out=binary)
+            n, _, _, centroids = cv2.connectedComponentsWithStats(self._binary, connectivity=8)
+            if n != 10:
+                continue
+            pos = (centroids[1:] + 0.5) / self.s + self._data_origin
+            cell = np.round((pos - spec.DATA_AREA[0]) / spec.PITCH - 0.5).astype(int)
+            if cell.min() < 0 or cell.max() > 2 or len(set((cell @ [1, 3]).tolist())) != 9:
+                continue
+            nominal = spec.CELL_CENTRES[cell[:, 1], cell[:, 0]]
+            if np.hypot(*(pos - nominal).T).max() <= self.limits.max_blob_offset:
+                return True
+        return False
+
+    def _ring_cell(self, hole_ratio: np.ndarray) -> int | None:
+        """Index (0..3, clockwise from top-left) of the one corner cell whose blob has a hole.
+
+        `hole_ratio` is each cell's ink at its centre over its ink at the ring body's radius: a
+        blurred ring stays lighter at the centre (ratio well below 1), a blurred solid disc is
+        darkest there (ratio 1 or more). Every other cell must be clearly solid.
+        """
+        lim = self.limits
+        hole = hole_ratio < lim.max_hole_ratio
+        if hole.sum() != 1 or (hole_ratio[~hole] < lim.min_solid_ratio).any():
+            return None
+        rc = divmod(int(hole.argmax()), 3)
+        return CORNER_CELLS.index(rc) if rc in CORNER_CELLS else None

@@ -1,0 +1,360 @@
+"""Find VITags in a grey image: threshold, contour hierarchy, sub-pixel corners, rectified decode.
+
+Candidates are black quads whose hole (the margin) holds several blobs, found on an image pyramid
+so that thick borders of near tags never vanish under the adaptive threshold. Their corners are
+refined on the full-resolution image by fitting straight lines to the outer border edges, the
+tag is resampled into a rectified view and read by `TagReader`, which rejects anything doubtful.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from vitagloc.frontends.detection import Detection
+from vitagloc.frontends.vitag import spec
+from vitagloc.frontends.vitag.decoder import TagReader
+
+FAMILY = "vitag"
+_NEXT = np.array([1, 2, 3, 0])
+_PREV = np.array([3, 0, 1, 2])
+
+
+def _distort(points: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """Distorted pixel coordinates of undistorted pixel coordinates (N, 2)."""
+    rays = np.column_stack([points.reshape(-1, 2), np.ones(len(points))]) @ np.linalg.inv(K).T
+    img, _ = cv2.projectPoints(rays, np.zeros(3), np.zeros(3), K, dist)
+    return img.reshape(-1, 2)
+
+
+def _undistort(points: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """Undistorted pixel coordinates (same K) of distorted pixel coordinates (N, 2)."""
+    criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-6)
+    src = points.reshape(-1, 1, 2)
+    if hasattr(cv2, "undistortPointsIter"):
+        und = cv2.undistortPointsIter(src, K, dist, None, K, criteria)
+    else:
+        und = cv2.undistortPoints(src, K, dist, None, None, K, criteria)
+    return und.reshape(-1, 2)
+
+
+def _fit_lines(px: np.ndarray, py: np.ndarray, valid: np.ndarray) -> np.ndarray | None:
+    """Robust total-least-squares lines (4, 3) `a x + b y + c = 0`, (a, b) unit, one per side.
+
+    Points (4, n) with a validity mask (4, n); if some lie far from the first fit, the lines are
+    fitted again without them. None when a side keeps fewer than half its points (or than four).
+    """
+    keep = valid
+    for _ in range(2):
+        w = keep.astype(np.float64)
+        cnt = w.sum(axis=1)
+        if cnt.min() < max(4, valid.shape[1] // 2):
+            return None
+        cx = (w * px).sum(axis=1) / cnt
+        cy = (w * py).sum(axis=1) / cnt
+        dx = (px - cx[:, None]) * w
+        dy = (py - cy[:, None]) * w
+        theta = 0.5 * np.arctan2(2.0 * (dx * dy).sum(axis=1), (dx * dx - dy * dy).sum(axis=1))
+        a, b = -np.sin(theta), np.cos(theta)
+        c = -(a * cx + b * cy)
+        res = np.abs(px * a[:, None] + py * b[:, None] + c[:, None])
+        spread = np.sqrt((res * res * w).sum(axis=1) / cnt)
+        far = res > np.maximum(2.5 * spread, 0.2)[:, None]
+        if not (far & keep).any():
+            break
+        keep = valid & ~far
+    return np.stack([a, b, c], axis=1)
+
+
+def _intersections(lines: np.ndarray) -> np.ndarray | None:
+    """Corner i = intersection of line i-1 and line i; None if two neighbours are parallel."""
+    a1, b1, c1 = lines[_PREV].T
+    a2, b2, c2 = lines.T
+    det = a1 * b2 - a2 * b1
+    if np.abs(det).min() < 1e-6:
+        return None
+    return np.stack([(b1 * c2 - b2 * c1) / det, (a2 * c1 - a1 * c2) / det], axis=1)
+
+
+class VitagDetector:
+    """VITag detector with reusable buffers; call `detect` once per frame.
+
+    block_size and threshold_offset set the adaptive threshold (mean over a block, minus the
+    offset, in grey levels); candidates are searched on pyramid levels 0, search_step,
+    2 * search_step ... (up to max_levels); quads with a side under min_side_px are ignored;
+    px_per_unit is the rectified view's resolution.
+    """
+
+    def __init__(
+        self,
+        block_size: int = 15,
+        threshold_offset: float = 9.0,
+        max_levels: int = 5,
+        search_step: int = 2,
+        min_side_px: float = 14.0,
+        px_per_unit: int = 8,
+    ) -> None:
+        self.block_size = block_size
+        self.threshold_offset = threshold_offset
+        self.max_levels = max_levels
+        self.search_step = search_step
+        self.min_side_px = min_side_px
+        self.reader = TagReader(px_per_unit)
+        self._pyramid: list[np.ndarray] = []
+        self._binary: dict[int, np.ndarray] = {}
+        self._shapes: list[tuple[int, ...]] = []
+        rect = self.reader.n
+        self._to_tag = self.reader.rect_to_tag
+        ij = np.stack(np.meshgrid(np.arange(rect), np.arange(rect)), axis=-1).reshape(-1, 1, 2)
+        self._rect_tag = cv2.perspectiveTransform(ij.astype(np.float64), self._to_tag)
+        self._rect_buf = np.empty((rect, rect), np.uint8)
+        self._fractions = {n: np.linspace(0.12, 0.88, n) for n in range(8, 25)}
+        self._rows = np.arange(4 * 24)
+        self._cols = np.arange(512)[None, :]
+
+    def _build_pyramid(self, gray: np.ndarray) -> None:
+        """Fill the level buffers: level k is level k-1 box-averaged 2x2 (exact factor two).
+
+        Candidates are searched on every `search_step`-th level: one level finds tags whose
+        border is about 3 to 15 px thick, so levels 0, 2, 4 cover every size at a third of
+        the cost of searching each level.
+        """
+        shapes = [gray.shape]
+        while len(shapes) < self.max_levels:
+            h, w = shapes[-1]
+            if min(h, w) // 2 < 48:
+                break
+            shapes.append((h // 2, w // 2))
+        if shapes != self._shapes:
+            self._shapes = shapes
+            self._pyramid = [np.empty(s, np.uint8) for s in shapes[1:]]
+            self._binary = {
+                k: np.empty(s, np.uint8) for k, s in enumerate(shapes) if k % self.search_step == 0
+            }
+        prev = gray
+        for buf in self._pyramid:
+            h, w = buf.shape
+            cv2.resize(prev[: 2 * h, : 2 * w], (w, h), dst=buf, interpolation=cv2.INTER_AREA)
+            prev = buf
+
+    def _level(self, k: int, gray: np.ndarray) -> np.ndarray:
+        return gray if k == 0 else self._pyramid[k - 1]
+
+    def _candidates(self, image: np.ndarray, binary: np.ndarray) -> list[np.ndarray]:
+        """Quads (4, 2) in this level's pixels: outer border contours whose hole holds blobs."""
+        cv2.adaptiveThreshold(
+            image,
+            255,
+            cv2.ADAPTIVE_THRESH_MEAN_C,
+            cv2.THRESH_BINARY_INV,
+            self.block_size,
+            self.threshold_offset,
+            dst=binary,
+        )
+        contours, hierarchy = cv2.findContours(binary, cv2.RETR_TREE, cv2.CHAIN_APPROX_SIMPLE)
+        if hierarchy is None:
+            return []
+        parent = hierarchy[0, :, 3]
+        has_parent = parent >= 0
+        children = np.bincount(parent[has_parent], minlength=len(parent))
+        holes = np.flatnonzero((children >= 6) & (children <= 40) & has_parent)
+        quads = []
+        for j in holes:
+            p = parent[j]
+            outer = contours[p]
+            if len(outer) < 4:
+                continue
+            area = cv2.contourArea(outer)
+            if area < self.min_side_px**2:
+                continue
+            hole_area = cv2.contourArea(contours[j])
+            if not 0.4 * area <= hole_area <= 0.9 * area:
+                continue
+            quad = cv2.approxPolyDP(outer, 0.04 * cv2.arcLength(outer, True), True)
+            if len(quad) != 4 or not cv2.isContourConvex(quad):
+                continue
+            quad = quad.reshape(4, 2).astype(np.float64)
+            x, y = quad[:, 0], quad[:, 1]
+            if x @ y[_NEXT] - x[_NEXT] @ y < 0:
+                quad = quad[::-1]
+            quads.append(quad)
+        return quads
+
+    def _refine(
+        self, gray: np.ndarray, quad: np.ndarray, K: np.ndarray | None, dist: np.ndarray | None
+    ) -> np.ndarray | None:
+        """Sub-pixel corners (4, 2): intersections of lines fitted to the outer border edges.
+
+        `quad` (clockwise on screen) is usually within a pixel or two and one fit suffices; when
+        a corner moved far (rounded corners of a steep, small quad), the fit is repeated from
+        the new corners and kept only if it then stays put.
+        """
+        for in_units, in_px in ((0.6, 2.0), (0.1, 0.5)):
+            corners = self._fit_corners(gray, quad, K, dist)
+            if corners is None:
+                return None
+            delta = quad[_NEXT] - quad
+            unit = float(np.sqrt((delta * delta).sum(axis=1)).sum()) / (4.0 * spec.UNITS_PER_SIDE)
+            if np.abs(corners - quad).max() <= in_units * unit + in_px:
+                return corners
+            quad = corners
+        return None
+
+    def _fit_corners(
+        self, gray: np.ndarray, quad: np.ndarray, K: np.ndarray | None, dist: np.ndarray | None
+    ) -> np.ndarray | None:
+        """One pass of the edge fit around `quad`.
+
+        Each edge point is where a grey profile across the edge crosses halfway between the
+        border's black and the quiet zone's white (unbiased under symmetric blur); with a
+        calibration the points are undistorted before the lines are fitted.
+        """
+        h, w = gray.shape
+        delta = quad[_NEXT] - quad
+        sides = np.sqrt((delta * delta).sum(axis=1))
+        if sides.min() < 0.5 * self.min_side_px:
+            return None
+        unit = float(sides.sum()) / (4.0 * spec.UNITS_PER_SIDE)
+        step = max(min(max(unit / 8.0, 0.25), 1.0), unit / 250.0)
+        offsets = np.arange(-0.7 * unit, 1.1 * unit + step, step, dtype=np.float32)
+        n = int(min(max(sides.min() / 3.0, 8), 24))
+        along = delta / sides[:, None]
+        nx, ny = along[:, 1:2], -along[:, 0:1]
+        frac = self._fractions[n][None, :]
+        bx = quad[:, 0:1] + frac * delta[:, 0:1]
+        by = quad[:, 1:2] + frac * delta[:, 1:2]
+        lo_x, hi_x = bx + offsets[0] * nx, bx + offsets[-1] * nx
+        lo_y, hi_y = by + offsets[0] * ny, by + offsets[-1] * ny
+        inside = (np.minimum(lo_x, hi_x) >= 0) & (np.maximum(lo_x, hi_x) <= w - 1)
+        inside &= (np.minimum(lo_y, hi_y) >= 0) & (np.maximum(lo_y, hi_y) <= h - 1)
+        m = len(offsets)
+        mx = (bx[:, :, None] + nx[:, :, None] * offsets).astype(np.float32).reshape(4 * n, m)
+        my = (by[:, :, None] + ny[:, :, None] * offsets).astype(np.float32).reshape(4 * n, m)
+        prof = cv2.remap(gray, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        prof = prof.astype(np.float32)
+        rows = self._rows[: 4 * n]
+        lo_i = prof.argmin(axis=1)
+        lo = prof[rows, lo_i]
+        hi = prof.max(axis=1)
+        mid = 0.5 * (lo + hi)
+        above = prof >= mid[:, None]
+        above &= self._cols[:, :m] > lo_i[:, None]
+        j = np.maximum(above.argmax(axis=1), 1)
+        valid = inside.reshape(-1) & above[rows, j] & (hi - lo >= 10.0)
+        p0, p1 = prof[rows, j - 1], prof[rows, j]
+        t = np.clip((mid - p0) / np.maximum(p1 - p0, 1e-6), 0.0, 1.0)
+        dpos = (offsets[j - 1] + t * step).reshape(4, n)
+        ex, ey = bx + dpos * nx, by + dpos * ny
+        if dist is not None:
+            und = _undistort(np.stack([ex, ey], axis=-1).reshape(-1, 2), K, dist)
+            ex, ey = und[:, 0].reshape(4, n), und[:, 1].reshape(4, n)
+        lines = _fit_lines(ex, ey, valid.reshape(4, n))
+        if lines is None:
+            return None
+        corners = _intersections(lines)
+        if corners is None:
+            return None
+        if dist is not None:
+            corners = _distort(corners, K, dist)
+        return corners
+
+    def _rectify(
+        self, gray: np.ndarray, corners: np.ndarray, K: np.ndarray | None, dist: np.ndarray | None
+    ) -> np.ndarray:
+        """Rectified view of the tag sampled from the pyramid level closest to the view's scale."""
+        und = corners if K is None or dist is None else _undistort(corners, K, dist)
+        H = cv2.getPerspectiveTransform(spec.CORNERS_TAG.astype(np.float32), und.astype(np.float32))
+        delta = corners[_NEXT] - corners
+        unit = float(np.sqrt((delta * delta).sum(axis=1)).sum()) / (4.0 * spec.UNITS_PER_SIDE)
+        level = 0
+        while level < len(self._pyramid) and unit / 2 ** (level + 1) >= 0.75 * self.reader.s:
+            level += 1
+        scale = 0.5**level
+        to_level = np.array(
+            [[scale, 0, 0.5 * scale - 0.5], [0, scale, 0.5 * scale - 0.5], [0, 0, 1]]
+        )
+        image = self._level(level, gray)
+        n = self.reader.n
+        if K is None or dist is None:
+            M = to_level @ H @ self._to_tag
+            cv2.warpPerspective(
+                image, M, (n, n), dst=self._rect_buf, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+            )
+            return self._rect_buf.astype(np.float32)
+        pix = cv2.perspectiveTransform(self._rect_tag, H).reshape(-1, 2)
+        pix = _distort(pix, K, dist) * scale + (0.5 * scale - 0.5)
+        maps = pix.reshape(n, n, 2).astype(np.float32)
+        return cv2.remap(image, maps[..., 0], maps[..., 1], cv2.INTER_LINEAR).astype(np.float32)
+
+    def detect(
+        self,
+        gray: np.ndarray,
+        camera_matrix: np.ndarray | None = None,
+        dist_coeffs: np.ndarray | None = None,
+    ) -> list[Detection]:
+        """All valid VITags in a grey (or BGR) uint8 image; see `detect_vitags`."""
+        if gray.dtype != np.uint8:
+            raise TypeError(f"VITag detection needs a uint8 image, got {gray.dtype}")
+        if gray.ndim == 3:
+            gray = cv2.cvtColor(gray, cv2.COLOR_BGR2GRAY)
+        gray = np.ascontiguousarray(gray)
+        K = None if camera_matrix is None else np.asarray(camera_matrix, dtype=np.float64)
+        dist = None
+        if K is not None and dist_coeffs is not None and np.any(np.asarray(dist_coeffs) != 0):
+            dist = np.asarray(dist_coeffs, dtype=np.float64).ravel()
+        self._build_pyramid(gray)
+        found: list[Detection] = []
+        for k, binary in self._binary.items():
+            scale = 2.0**k
+            for quad in self._candidates(self._level(k, gray), binary):
+                quad = scale * (quad + 0.5) - 0.5
+                centre = quad.mean(axis=0)
+                if any(
+                    cv2.pointPolygonTest(d.corners.astype(np.float32), centre, False) >= 0
+                    for d in found
+                ):
+                    continue
+                corners = self._refine(gray, quad, K, dist)
+                if corners is None:
+                    continue
+                reading = self.reader.read(self._rectify(gray, corners, K, dist))
+                if reading is None:
+                    continue
+                ordered = corners[(np.arange(4) + reading.rotation) % 4]
+                found.append(
+                    Detection(
+                        reading.id,
+                        FAMILY,
+                        ordered,
+                        {
+                            "trits": reading.trits,
+                            "size_margin": reading.size_margin,
+                            "contrast": reading.contrast,
+                            "level": k,
+                        },
+                    )
+                )
+        return found
+
+
+_DEFAULT: VitagDetector | None = None
+
+
+def detect_vitags(
+    gray: np.ndarray, camera_matrix: np.ndarray | None = None, dist_coeffs: np.ndarray | None = None
+) -> list[Detection]:
+    """Detect and decode VITags in a grey (or BGR) uint8 image of any size; family "vitag".
+
+    Corners follow the spec order (corner 0 next to the ring, then clockwise as printed), OpenCV
+    pixel convention, sub-pixel refined, and are always in the ORIGINAL (distorted) image
+    coordinates. With camera_matrix and dist_coeffs the border edge points are undistorted before
+    the lines are fitted (a border is straight only without distortion), and the corners are
+    distorted back; undistort them yourself for pose estimation with a zero-distortion model, or
+    pass them with the same coefficients to cv2.solvePnP. `extras` holds the trits, the pyramid
+    level of the candidate, the tag's contrast and `size_margin` (how far the worst disc stayed
+    inside its size tolerance, in log radius). Not thread-safe: it shares one VitagDetector.
+    """
+    global _DEFAULT
+    if _DEFAULT is None:
+        _DEFAULT = VitagDetector()
+    return _DEFAULT.detect(gray, camera_matrix, dist_coeffs)

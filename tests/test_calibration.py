@@ -1,0 +1,213 @@
+"""Chessboard calibration on views rendered with a known, distorted camera."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+from vitagloc.cli import main
+from vitagloc.drivers.sim.render import Camera, add_noise, render_plane
+from vitagloc.errors import UserError
+from vitagloc.frontends.calibration import Board, calibrate, parse_board
+from vitagloc.frontends.camera_model import (
+    CameraIntrinsics,
+    intrinsics_from_dict,
+    load_intrinsics,
+    save_intrinsics,
+)
+
+TRUE_K = np.array([[610.0, 0.0, 322.0], [0.0, 605.0, 236.0], [0.0, 0.0, 1.0]])
+TRUE_DIST = np.array([-0.12, 0.05, 0.0005, -0.0003, 0.0])
+MARGIN = 80
+"""Extra pixels on each side of the pinhole render that lens distortion pulls into view."""
+PINHOLE = Camera(TRUE_K + np.array([[0, 0, MARGIN], [0, 0, MARGIN], [0, 0, 0]]), 800, 640)
+BOARD = Board(9, 6, 0.025)
+PX_PER_SQUARE = 40
+
+
+def board_texture() -> tuple[np.ndarray, tuple[float, float]]:
+    """A 10×7-square chessboard (9×6 inner corners) with a one-square white margin."""
+    cols, rows = BOARD.cols + 1, BOARD.rows + 1
+    squares = (np.add.outer(np.arange(rows), np.arange(cols)) % 2 == 0).astype(np.uint8)
+    board = np.kron(1 - squares, np.ones((PX_PER_SQUARE, PX_PER_SQUARE), np.uint8)) * 255
+    texture = np.pad(board, PX_PER_SQUARE, constant_values=255)
+    height, width = np.array(texture.shape) / PX_PER_SQUARE * BOARD.square
+    return texture, (width, height)
+
+
+def distort(pinhole: np.ndarray) -> np.ndarray:
+    """The 640×480 view of the distorted camera, resampled from a wider pinhole render."""
+    grid = np.stack(np.meshgrid(np.arange(640.0), np.arange(480.0)), axis=-1).reshape(-1, 1, 2)
+    ideal = cv2.undistortPoints(grid, TRUE_K, TRUE_DIST, None, TRUE_K).reshape(480, 640, 2)
+    maps = (ideal + MARGIN).astype(np.float32)
+    return cv2.remap(pinhole, maps[..., 0], maps[..., 1], cv2.INTER_LINEAR)
+
+
+def view_pose(distance: float, tilt_x: float, tilt_y: float, roll: float, offset=(0.0, 0.0)):
+    """(R, t) of the board facing the camera, tilted about its X and Y axes (degrees)."""
+    tilt = cv2.Rodrigues(np.radians([tilt_x, tilt_y, 0.0]))[0]
+    turn = cv2.Rodrigues(np.radians([0.0, 0.0, roll]))[0]
+    return np.diag([1.0, -1.0, -1.0]) @ tilt @ turn, np.array([offset[0], offset[1], distance])
+
+
+VIEWS = [
+    (0.45, 0, 0, 0, (0.0, 0.0)),
+    (0.50, 30, 0, 5, (0.02, 0.0)),
+    (0.50, -30, 0, -5, (-0.02, 0.01)),
+    (0.50, 0, 30, 10, (0.0, 0.02)),
+    (0.50, 0, -30, -10, (0.01, -0.02)),
+    (0.55, 20, 20, 30, (0.05, 0.03)),
+    (0.55, -20, 25, -25, (-0.05, -0.03)),
+    (0.40, 15, -20, 90, (0.0, 0.0)),
+    (0.60, -25, -15, 0, (0.08, 0.05)),
+    (0.60, 10, 30, 180, (-0.08, -0.05)),
+]
+
+
+@pytest.fixture(scope="module")
+def views() -> list[tuple[str, np.ndarray]]:
+    rng = np.random.default_rng(5)
+    texture, size = board_texture()
+    out = []
+    for k, (d, tx, ty, roll, offset) in enumerate(VIEWS):
+        R, t = view_pose(d, tx, ty, roll, offset)
+        image = distort(render_plane(texture, size, R, t, PINHOLE, 90.0))
+        out.append((f"view{k}.png", add_noise(image, 2.0, rng)))
+    return out
+
+
+def test_recovers_the_rendering_camera(views):
+    result = calibrate(views, BOARD)
+    i = result.intrinsics
+    assert (i.width, i.height) == (640, 480)
+    assert i.fx == pytest.approx(610.0, rel=0.005)
+    assert i.fy == pytest.approx(605.0, rel=0.005)
+    assert (i.cx, i.cy) == pytest.approx((322.0, 236.0), abs=2.0)
+    assert i.dist[0] == pytest.approx(-0.12, abs=0.02)
+    assert result.rms_px < 0.2
+    assert len(result.used) == len(VIEWS) and result.rejected == ()
+
+
+def test_views_without_a_board_are_listed(views):
+    blank = np.full((480, 640), 128, np.uint8)
+    result = calibrate([*views[:4], ("blank.png", blank)], BOARD)
+    assert result.rejected == ("blank.png",)
+    assert len(result.used) == 4 == len(result.per_view_px)
+
+
+def test_too_few_views_or_mixed_sizes_is_a_user_error(views):
+    blank = np.full((480, 640), 128, np.uint8)
+    with pytest.raises(UserError, match=r"2 of 3 images, need at least 3; not found in: blank"):
+        calibrate([*views[:2], ("blank", blank)], BOARD)
+    with pytest.raises(UserError, match="same size"):
+        calibrate([views[0], ("small", blank[:240, :320])], BOARD)
+
+
+@pytest.mark.parametrize("text", ["9", "9x", "axb", "1x6", "9-6"])
+def test_bad_board_spec(text):
+    with pytest.raises(UserError, match="board"):
+        parse_board(text, 0.025)
+
+
+def test_board_object_points_row_by_row():
+    pts = parse_board("4x3", 0.03).object_points()
+    assert pts.shape == (12, 3)
+    np.testing.assert_allclose(pts[1], [0.03, 0.0, 0.0])
+    np.testing.assert_allclose(pts[4], [0.0, 0.03, 0.0])
+
+
+def test_cli_writes_a_loadable_camera_file(views, tmp_path, capsys):
+    paths = []
+    for name, image in views[:6]:
+        cv2.imwrite(str(tmp_path / name), image)
+        paths.append(str(tmp_path / name))
+    cv2.imwrite(str(tmp_path / "blank.png"), np.full((480, 640), 200, np.uint8))
+    out = tmp_path / "cam.yaml"
+    argv = ["calibrate", "camera", *paths, str(tmp_path / "blank.png"), "--board", "9x6"]
+    assert main([*argv, "--square", "0.025", "--out", str(out), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["views_rejected"] == [str(tmp_path / "blank.png")]
+    assert len(report["views_used"]) == 6
+    cam = load_intrinsics(out)
+    assert cam.fx == pytest.approx(report["fx"]) and cam.fx == pytest.approx(610.0, rel=0.01)
+    assert main([*argv, "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "RMS reprojection error" in text and "board not found in:" in text
+    assert math.isfinite(cam.dist[0])
+
+
+def test_cli_unreadable_image_is_one_line_error(tmp_path, capsys):
+    argv = ["calibrate", "camera", str(tmp_path / "missing.png"), "--out", str(tmp_path / "c.yaml")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "cannot read image" in err
+
+
+def test_camera_file_round_trips_in_ros_camera_info_form(tmp_path):
+    cam = CameraIntrinsics(610.5, 605.25, 322.0, 236.5, TRUE_DIST, 640, 480, "front")
+    save_intrinsics(cam, tmp_path / "cam.yaml")
+    raw = yaml.safe_load((tmp_path / "cam.yaml").read_text())
+    assert raw["camera_matrix"] == {
+        "rows": 3,
+        "cols": 3,
+        "data": [610.5, 0.0, 322.0, 0.0, 605.25, 236.5, 0.0, 0.0, 1.0],
+    }
+    assert raw["distortion_model"] == "plumb_bob"
+    assert raw["projection_matrix"]["data"][:4] == [610.5, 0.0, 322.0, 0.0]
+    assert (raw["image_width"], raw["image_height"], raw["camera_name"]) == (640, 480, "front")
+    back = load_intrinsics(tmp_path / "cam.yaml")
+    np.testing.assert_allclose(back.K, cam.K)
+    np.testing.assert_allclose(back.dist, TRUE_DIST)
+    assert (back.width, back.height, back.name) == (640, 480, "front")
+
+
+def test_plain_dict_form_as_robot_configs_embed_it():
+    cam = intrinsics_from_dict(
+        {
+            "fx": 600,
+            "fy": 601,
+            "cx": 320,
+            "cy": 240,
+            "dist": [0.1, 0, 0, 0],
+            "width": 640,
+            "height": 480,
+        }
+    )
+    assert cam.K[1, 1] == 601.0 and cam.dist.tolist() == [0.1, 0, 0, 0, 0]
+    assert intrinsics_from_dict(cam.to_dict()).to_dict() == cam.to_dict()
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (
+            "camera_matrix: [1, 2]\nimage_width: 640\nimage_height: 480",
+            "key 'camera_matrix' must be",
+        ),
+        (
+            "camera_matrix: {rows: 3, cols: 3, data: [600, 0, 320, 0, 600, 240, 0, 0, 1]}\n"
+            "image_height: 480",
+            "missing key 'image_width'",
+        ),
+        (
+            "camera_matrix: {rows: 3, cols: 3, data: [600, 0, 320, 0, 600, 240, 0, 0, 1]}\n"
+            "image_width: 640\nimage_height: 480\ndistortion_model: equidistant",
+            "key 'distortion_model'",
+        ),
+        ("fx: 600\nfy: 600\ncx: 320\ncy: x\nwidth: 640\nheight: 480", "key 'cy' must be a number"),
+        ("fx: 600\nfy: 600\ncx: 320\ncy: 240\nwidth: 640\nheight: 480\ndist: [1, 2]", "key 'dist'"),
+        ("just text", "expected a mapping"),
+        ("a: [", "not valid YAML"),
+    ],
+)
+def test_bad_camera_file_names_file_and_key(tmp_path, content, message):
+    path = tmp_path / "bad.yaml"
+    path.write_text(content)
+    with pytest.raises(UserError, match=r"camera file .*bad\.yaml") as err:
+        load_intrinsics(path)
+    assert message in str(err.value)

@@ -155,9 +155,40 @@ def bench_detect(args: argparse.Namespace) -> dict:
     return result
 
 
+def _smoother_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=120.0,
+        metavar="S",
+        help="simulated seconds of the default scenario (default: %(default)s)",
+    )
+    p.add_argument(
+        "--lag",
+        type=float,
+        default=3.0,
+        metavar="SECONDS",
+        help="fixed-lag window (default: %(default)s)",
+    )
+
+
+def bench_smoother_target(args: argparse.Namespace) -> dict:
+    """Fixed-lag through vitagloc vs bare GTSAM on the same factors (graph/bench_smoother.py)."""
+    from vitagloc.graph.bench_smoother import bench_smoother
+
+    if args.duration <= 0 or args.lag <= 0:
+        raise UserError("--duration and --lag must be positive")
+    return bench_smoother(args.duration, args.lag)
+
+
 TARGETS: dict[str, Target] = {
     "detect": Target(
         "VITag detector vs cv2.aruco on rendered 640x480 frames", _detect_arguments, bench_detect
+    ),
+    "smoother": Target(
+        "fixed-lag smoother through vitagloc vs bare GTSAM calls: per-update p50/p99 and ratio",
+        _smoother_arguments,
+        bench_smoother_target,
     ),
 }
 

@@ -146,14 +146,25 @@ def load_marker_map(name_or_path: str | Path) -> MarkerMap:
 # ---------------------------------------------------------------- robot
 
 
+KINEMATIC_MODELS = ("diff_drive", "dead_wheels")
+
+
 @dataclass(frozen=True)
 class Kinematics:
-    """Wheel geometry: differential drive (two driven wheels) is the model of this release."""
+    """Wheel geometry of the odometry.
+
+    `diff_drive`: two driven wheels with encoders, `wheel_base` apart. `dead_wheels`: two
+    unpowered measuring wheels under the platform, one rolling along base_link x at
+    `x_wheel` = (x, y) and one along y at `y_wheel`, with the heading from the IMU's yaw.
+    `wheel_radius` and `ticks_per_rev` are those of the wheels that carry the encoders.
+    """
 
     model: str = "diff_drive"
     wheel_radius: float = 0.05
     wheel_base: float = 0.40
     ticks_per_rev: int = 4096
+    x_wheel: tuple[float, float] = (0.0, 0.0)
+    y_wheel: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -267,12 +278,18 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
     root = Node(data, source)
     root.check_unknown({"name", "kinematics", "noise", "camera", "description"})
     k = root.child("kinematics")
-    k.check_unknown({"model", "wheel_radius", "wheel_base", "ticks_per_rev"})
+    k.check_unknown({"model", "wheel_radius", "wheel_base", "ticks_per_rev", "x_wheel", "y_wheel"})
+    model = k.string("model", "diff_drive", choices=KINEMATIC_MODELS)
+    if model == "diff_drive" and (k.has("x_wheel") or k.has("y_wheel")):
+        k.fail("model", "dead_wheels when x_wheel/y_wheel are given", model)
+    xw, yw = k.numbers("x_wheel", 2, [0.0, 0.0]), k.numbers("y_wheel", 2, [0.0, 0.0])
     kin = Kinematics(
-        model=k.string("model", "diff_drive", choices=("diff_drive",)),
+        model=model,
         wheel_radius=k.number("wheel_radius", 0.05, positive=True),
         wheel_base=k.number("wheel_base", 0.40, positive=True),
         ticks_per_rev=k.integer("ticks_per_rev", 4096, minimum=1),
+        x_wheel=(xw[0], xw[1]),
+        y_wheel=(yw[0], yw[1]),
     )
     noise = root.child("noise")
     noise.check_unknown({"odom", "imu_yaw", "fix"})

@@ -1,8 +1,11 @@
 """Simulator scenarios: the world, the path, and how each simulated sensor errs.
 
 The robot file says what the estimator *believes* (nominal geometry, noise); the scenario says
-what the simulated hardware *does* (wheel radius errors, gyro drift, camera noise). Keeping the
-two apart is what makes the simulator able to fool the estimator honestly.
+what the simulated hardware *does* (wheel radius errors, slip, gyro drift, magnetic disturbance,
+clock offsets, camera noise). Keeping the two apart is what makes the simulator able to fool the
+estimator honestly. Every parameter is documented in config/scenarios/warehouse_loop.yaml and
+docs/simulator.md. A scenario may start from another one with `base: NAME` and override keys
+(mappings merge key by key, everything else replaces).
 """
 
 from __future__ import annotations
@@ -15,36 +18,73 @@ from typing import Any
 from vitagloc.config.loader import resolve
 from vitagloc.config.yamlio import ConfigError, Node, load_yaml
 
+PATH_MODES = ("follow", "rotate", "still")
+SENSORS = ("odom", "imu", "camera")
+
 
 @dataclass(frozen=True)
 class PathSpec:
-    """A waypoint polyline followed by a pure-pursuit unicycle with speed and turn limits."""
+    """How the robot moves: `follow` a waypoint polyline by pure pursuit, `rotate` in place, or
+    stand `still`; speed, turn and acceleration limits apply to all three."""
 
-    waypoints: tuple[tuple[float, float], ...]
+    waypoints: tuple[tuple[float, float], ...] = ()
     loop: bool = True
     speed: float = 1.0
     max_yaw_rate: float = 0.8
     max_accel: float = 0.5
     lookahead: float = 0.8
+    mode: str = "follow"
+    max_yaw_accel: float = 3.0  # rad/s²
+    control_rate: float = 50.0  # Hz of the path controller (commands held in between)
+    reverse_every: float = 0.0  # rotate: s between changes of direction (0: never)
 
 
 @dataclass(frozen=True)
 class EncoderErrors:
-    """Truth of the wheels: radius errors (fraction, left/right), wheel-base error, travel noise."""
+    """Truth of the wheels: radius errors (fraction; left/right, or x/y for dead wheels),
+    wheel-base error, travel noise, slip of driven wheels, dead-wheel misalignment."""
 
     radius_error: tuple[float, float] = (0.002, -0.001)
     wheel_base_error: float = 0.01
     noise: float = 0.001  # m of wheel travel per √m
+    slip_accel: float = 0.0  # extra wheel travel, fraction per m/s² of forward acceleration
+    slip_turn: float = 0.0  # wheels overstate the turn by this fraction per rad/s of yaw rate
+    misalignment: tuple[float, float] = (0.0, 0.0)  # rad, dead wheels' axes off x and y
 
 
 @dataclass(frozen=True)
 class ImuErrors:
-    """Truth of the IMU heading: constant offset, white noise, bias drift and bias random walk."""
+    """Truth of an IMU chip that fuses gyro, accelerometer and magnetometer into a heading.
 
-    offset: float = 0.5
-    white: float = 0.0005
-    bias_rate: float = 0.0005  # rad/s
-    bias_walk: float = 0.001  # rad/√s
+    The gyro integrates yaw rate with scale error, bias (initial + random walk) and white noise;
+    the chip pulls the result toward the magnetometer heading with time constant `mag_tau` (0:
+    no magnetometer, a game rotation vector). The magnetometer is deflected near steel racks,
+    and its tilt compensation is wrong while acceleration leaks into the gravity estimate.
+    """
+
+    offset: float = 0.5  # rad, heading of the chip's reference to the map
+    white: float = 0.0005  # rad, noise of each reported yaw
+    resolution: float = 0.0  # rad, quantisation of the reported yaw (0: none)
+    gyro_noise: float = 0.0005  # rad/√s, angle random walk
+    gyro_bias: float = 0.0005  # rad/s at power-up
+    bias_walk: float = 0.0  # rad/s/√s, random walk of the bias
+    scale_error: float = 0.0  # fraction
+    mag_tau: float = 0.0  # s, 0: magnetometer off
+    mag_noise: float = 0.01  # rad, white noise of the magnetometer heading
+    mag_disturbance: float = 0.0  # rad, peak deflection at a rack face
+    mag_range: float = 1.0  # m, decay length of the deflection away from a rack
+    mag_period: float = 2.7  # m, spatial period of the deflection along a rack (uprights)
+    dip_deg: float = 65.0  # magnetic inclination: tilt error × tan(dip) = heading error
+    accel_tau: float = 0.0  # s, low-pass of acceleration leaking into tilt (0: no leak)
+
+
+@dataclass(frozen=True)
+class Blind:
+    """Where the camera sees nothing: a time window and/or a region (all given must hold)."""
+
+    t: tuple[float, float] | None = None
+    x: tuple[float, float] | None = None
+    y: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -52,7 +92,9 @@ class CameraErrors:
     """Truth-plus-noise marker fixes: visibility limits and a noise model in the camera frame.
 
     Range sigma = (range_sigma[0] + range_sigma[1]·r²)/cos(view), bearing sigma constant,
-    relative-orientation sigma = orient_sigma[0] + orient_sigma[1]·r.
+    relative-orientation sigma = orient_sigma[0] + orient_sigma[1]·r. Views within
+    `ambiguity_deg` of frontal carry the mirrored second hypothesis as `alt`; `flip_rate` of
+    those report the wrong one as the fix.
     """
 
     max_range: float = 5.0
@@ -63,6 +105,30 @@ class CameraErrors:
     bearing_sigma: float = 0.001
     orient_sigma: tuple[float, float] = (0.004, 0.006)
     outlier_rate: float = 0.0
+    ambiguity_deg: float = 0.0
+    flip_rate: float = 0.0
+    blind: tuple[Blind, ...] = ()
+
+
+@dataclass(frozen=True)
+class Clock:
+    """One sensor's timing: samples at k/rate + N(0, jitter), stamped on a clock that is
+    `offset` s ahead of the robot's and runs `drift_ppm` fast."""
+
+    offset: float = 0.0
+    jitter: float = 0.0
+    drift_ppm: float = 0.0
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """One simulated robot: its name on the keys and in the log, robot file, start and path."""
+
+    name: str | None
+    robot: str
+    start: tuple[float, float, float]
+    path: PathSpec
+    initial_known: bool = True
 
 
 @dataclass(frozen=True)
@@ -85,6 +151,16 @@ class Scenario:
     imu: ImuErrors = ImuErrors()
     camera: CameraErrors = CameraErrors()
     source: str = ""
+    clocks: dict[str, Clock] = field(default_factory=lambda: {s: Clock() for s in SENSORS})
+    moved_markers: dict[tuple[str, int], tuple[float, float, float]] = field(default_factory=dict)
+    robots: tuple[RobotSpec, ...] = ()
+    robot_radius: float = 0.35
+
+    def fleet(self) -> tuple[RobotSpec, ...]:
+        """The simulated robots: the `robots` list, or the one robot of the top-level keys."""
+        if self.robots:
+            return self.robots
+        return (RobotSpec(None, self.robot, self.start, self.path, self.initial_known),)
 
 
 def _pair(n: Node, name: str, default: tuple[float, float]) -> tuple[float, float]:
@@ -92,8 +168,222 @@ def _pair(n: Node, name: str, default: tuple[float, float]) -> tuple[float, floa
     return (v[0], v[1])
 
 
+def _range(n: Node, name: str) -> tuple[float, float] | None:
+    if not n.has(name):
+        return None
+    a, b = n.numbers(name, 2)
+    if b < a:
+        n.fail(name, "[from, to] with from ≤ to", [a, b])
+    return (a, b)
+
+
+def _parse_path(p: Node, default: PathSpec | None = None) -> PathSpec:
+    d = default or PathSpec()
+    p.check_unknown(
+        {
+            "mode",
+            "waypoints",
+            "loop",
+            "speed",
+            "max_yaw_rate",
+            "max_accel",
+            "max_yaw_accel",
+            "lookahead",
+            "control_rate",
+            "reverse_every",
+        }
+    )
+    mode = p.string("mode", d.mode, choices=PATH_MODES)
+    wps = p.data.get("waypoints")
+    if wps is None:
+        waypoints = d.waypoints
+    elif (
+        isinstance(wps, list)
+        and len(wps) >= 2
+        and all(
+            isinstance(w, list)
+            and len(w) == 2
+            and all(
+                isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
+                for c in w
+            )
+            for w in wps
+        )
+    ):
+        waypoints = tuple((float(w[0]), float(w[1])) for w in wps)
+    else:
+        p.fail("waypoints", "a list of at least two [x, y] points", wps)
+    if mode == "follow" and len(waypoints) < 2:
+        p.fail("waypoints", "a list of at least two [x, y] points (mode follow)", wps)
+    return PathSpec(
+        waypoints=waypoints,
+        loop=p.boolean("loop", d.loop),
+        speed=p.number("speed", d.speed, positive=True),
+        max_yaw_rate=p.number("max_yaw_rate", d.max_yaw_rate, positive=True),
+        max_accel=p.number("max_accel", d.max_accel, positive=True),
+        lookahead=p.number("lookahead", d.lookahead, positive=True),
+        mode=mode,
+        max_yaw_accel=p.number("max_yaw_accel", d.max_yaw_accel, positive=True),
+        control_rate=p.number("control_rate", d.control_rate, positive=True),
+        reverse_every=p.number("reverse_every", d.reverse_every, minimum=0.0),
+    )
+
+
+def _parse_encoders(e: Node) -> EncoderErrors:
+    d = EncoderErrors()
+    e.check_unknown(
+        {"radius_error", "wheel_base_error", "noise", "slip_accel", "slip_turn", "misalignment"}
+    )
+    return EncoderErrors(
+        radius_error=_pair(e, "radius_error", d.radius_error),
+        wheel_base_error=e.number("wheel_base_error", d.wheel_base_error),
+        noise=e.number("noise", d.noise, minimum=0.0),
+        slip_accel=e.number("slip_accel", d.slip_accel),
+        slip_turn=e.number("slip_turn", d.slip_turn),
+        misalignment=_pair(e, "misalignment", d.misalignment),
+    )
+
+
+def _parse_imu(i: Node) -> ImuErrors:
+    d = ImuErrors()
+    nonneg = (
+        "white",
+        "resolution",
+        "gyro_noise",
+        "bias_walk",
+        "mag_tau",
+        "mag_noise",
+        "mag_disturbance",
+        "accel_tau",
+    )
+    signed = ("offset", "gyro_bias", "scale_error")
+    positive = ("mag_range", "mag_period")
+    i.check_unknown({*nonneg, *signed, *positive, "dip_deg"})
+    vals: dict[str, float] = {k: i.number(k, getattr(d, k), minimum=0.0) for k in nonneg}
+    vals.update({k: i.number(k, getattr(d, k)) for k in signed})
+    vals.update({k: i.number(k, getattr(d, k), positive=True) for k in positive})
+    dip = i.number("dip_deg", d.dip_deg, minimum=-85.0)
+    if dip > 85.0:
+        i.fail("dip_deg", "an inclination within ±85°", dip)
+    return ImuErrors(dip_deg=dip, **vals)
+
+
+def _parse_camera(c: Node) -> CameraErrors:
+    d = CameraErrors()
+    c.check_unknown(
+        {
+            "max_range",
+            "max_view_deg",
+            "min_px",
+            "latency",
+            "range_sigma",
+            "bearing_sigma",
+            "orient_sigma",
+            "outlier_rate",
+            "ambiguity_deg",
+            "flip_rate",
+            "blind",
+        }
+    )
+    raw = c.data.get("blind") or []
+    if not isinstance(raw, list):
+        c.fail("blind", "a list of {t: [from, to], x: [x0, x1], y: [y0, y1]}", raw)
+    blind = []
+    for k, entry in enumerate(raw):
+        b = Node(entry, c.source, c.key(f"blind[{k}]"))
+        b.check_unknown({"t", "x", "y"})
+        spec = Blind(_range(b, "t"), _range(b, "x"), _range(b, "y"))
+        if spec == Blind():
+            b.fail("", "at least one of t, x, y", entry)
+        blind.append(spec)
+    rate_ok = {"outlier_rate", "flip_rate"}
+    for k in rate_ok:
+        if c.number(k, 0.0, minimum=0.0) > 1.0:
+            c.fail(k, "a probability in [0, 1]", c.data[k])
+    return CameraErrors(
+        max_range=c.number("max_range", d.max_range, positive=True),
+        max_view_deg=c.number("max_view_deg", d.max_view_deg, positive=True),
+        min_px=c.number("min_px", d.min_px, minimum=0.0),
+        latency=c.number("latency", d.latency, minimum=0.0),
+        range_sigma=_pair(c, "range_sigma", d.range_sigma),
+        bearing_sigma=c.number("bearing_sigma", d.bearing_sigma, minimum=0.0),
+        orient_sigma=_pair(c, "orient_sigma", d.orient_sigma),
+        outlier_rate=c.number("outlier_rate", 0.0),
+        ambiguity_deg=c.number("ambiguity_deg", d.ambiguity_deg, minimum=0.0),
+        flip_rate=c.number("flip_rate", 0.0),
+        blind=tuple(blind),
+    )
+
+
+def _parse_clocks(root: Node, rates: dict[str, float]) -> dict[str, Clock]:
+    n = root.child("clocks")
+    n.check_unknown(set(SENSORS))
+    out = {}
+    for s in SENSORS:
+        c = n.child(s)
+        c.check_unknown({"offset", "jitter", "drift_ppm"})
+        clock = Clock(
+            c.number("offset", 0.0),
+            c.number("jitter", 0.0, minimum=0.0),
+            c.number("drift_ppm", 0.0),
+        )
+        if rates[s] > 0 and clock.jitter > 0.25 / rates[s]:
+            c.fail(
+                "jitter",
+                f"at most a quarter of the sample period ({0.25 / rates[s]:g} s)",
+                clock.jitter,
+            )
+        out[s] = clock
+    return out
+
+
+def _parse_moved(root: Node) -> dict[tuple[str, int], tuple[float, float, float]]:
+    raw = root.data.get("moved_markers") or {}
+    if not isinstance(raw, dict):
+        root.fail("moved_markers", "a mapping of marker id → {x, y, yaw}", raw)
+    out = {}
+    for mid, entry in raw.items():
+        if isinstance(mid, bool) or not isinstance(mid, int) or mid < 0:
+            root.fail("moved_markers", "non-negative integer marker ids", mid)
+        n = Node(entry, root.source, f"moved_markers.{mid}")
+        n.check_unknown({"x", "y", "yaw", "family"})
+        out[(n.string("family", "vitag"), mid)] = (n.number("x"), n.number("y"), n.number("yaw"))
+    return out
+
+
+def _parse_robots(
+    root: Node, robot: str, start: tuple[float, float, float], path: PathSpec | None, known: bool
+) -> tuple[RobotSpec, ...]:
+    raw = root.data.get("robots")
+    if raw is None:
+        return ()
+    if not isinstance(raw, list) or not raw:
+        root.fail("robots", "a list of {name, robot, start, path}", raw)
+    out: list[RobotSpec] = []
+    for k, entry in enumerate(raw):
+        n = Node(entry, root.source, f"robots[{k}]")
+        n.check_unknown({"name", "robot", "start", "path", "initial_known"})
+        if path is None and not n.has("path"):
+            raise ConfigError(f"{root.source}: robots[{k}].path: missing (no top-level path)")
+        rpath = _parse_path(n.child("path"), path) if n.has("path") else path
+        s = n.numbers("start", 3, list(start))
+        name = n.string("name")
+        if any(r.name == name for r in out):
+            n.fail("name", "a name not used by another robot", name)
+        out.append(
+            RobotSpec(
+                name,
+                n.string("robot", robot),
+                (s[0], s[1], s[2]),
+                rpath,  # type: ignore[arg-type]
+                n.boolean("initial_known", known),
+            )
+        )
+    return tuple(out)
+
+
 def parse_scenario(data: Any, source: str) -> Scenario:
-    """Validate a scenario (the dict form of a scenario YAML)."""
+    """Validate a scenario (the dict form of a scenario YAML, after any `base` is merged)."""
     root = Node(data, source)
     root.check_unknown(
         {
@@ -106,100 +396,84 @@ def parse_scenario(data: Any, source: str) -> Scenario:
             "start",
             "initial_known",
             "rates",
+            "clocks",
             "path",
             "encoders",
             "imu",
             "camera",
+            "moved_markers",
+            "robots",
+            "robot_radius",
         }
     )
-    p = root.child("path", required=True)
-    p.check_unknown({"waypoints", "loop", "speed", "max_yaw_rate", "max_accel", "lookahead"})
-    wps = p.data.get("waypoints")
-    if (
-        not isinstance(wps, list)
-        or len(wps) < 2
-        or not all(
-            isinstance(w, list)
-            and len(w) == 2
-            and all(
-                isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
-                for c in w
-            )
-            for w in wps
-        )
-    ):
-        p.fail("waypoints", "a list of at least two [x, y] points", wps)
-    path = PathSpec(
-        waypoints=tuple((float(w[0]), float(w[1])) for w in wps),
-        loop=p.boolean("loop", True),
-        speed=p.number("speed", 1.0, positive=True),
-        max_yaw_rate=p.number("max_yaw_rate", 0.8, positive=True),
-        max_accel=p.number("max_accel", 0.5, positive=True),
-        lookahead=p.number("lookahead", 0.8, positive=True),
-    )
+    path = _parse_path(root.child("path")) if root.has("path") else None
+    if path is None and not root.has("robots"):
+        raise ConfigError(f"{source}: path: missing (required)")
     r = root.child("rates")
-    r.check_unknown({"odom", "imu", "camera"})
+    r.check_unknown(set(SENSORS))
     rates = {
         k: r.number(k, 100.0 if k != "camera" else 10.0, minimum=0.0)
         for k in ("odom", "imu", "camera")
     }
     if rates["odom"] <= 0:
         r.fail("odom", "a positive rate in Hz", rates["odom"])
-    e = root.child("encoders")
-    e.check_unknown({"radius_error", "wheel_base_error", "noise"})
-    enc = EncoderErrors(
-        _pair(e, "radius_error", EncoderErrors.radius_error),
-        e.number("wheel_base_error", EncoderErrors.wheel_base_error),
-        e.number("noise", EncoderErrors.noise, minimum=0.0),
-    )
-    i = root.child("imu")
-    i.check_unknown({"offset", "white", "bias_rate", "bias_walk"})
-    imu = ImuErrors(
-        i.number("offset", ImuErrors.offset),
-        i.number("white", ImuErrors.white, minimum=0.0),
-        i.number("bias_rate", ImuErrors.bias_rate),
-        i.number("bias_walk", ImuErrors.bias_walk, minimum=0.0),
-    )
-    c = root.child("camera")
-    c.check_unknown(
-        {
-            "max_range",
-            "max_view_deg",
-            "min_px",
-            "latency",
-            "range_sigma",
-            "bearing_sigma",
-            "orient_sigma",
-            "outlier_rate",
-        }
-    )
-    cam = CameraErrors(
-        max_range=c.number("max_range", CameraErrors.max_range, positive=True),
-        max_view_deg=c.number("max_view_deg", CameraErrors.max_view_deg, positive=True),
-        min_px=c.number("min_px", CameraErrors.min_px, minimum=0.0),
-        latency=c.number("latency", CameraErrors.latency, minimum=0.0),
-        range_sigma=_pair(c, "range_sigma", CameraErrors.range_sigma),
-        bearing_sigma=c.number("bearing_sigma", CameraErrors.bearing_sigma, minimum=0.0),
-        orient_sigma=_pair(c, "orient_sigma", CameraErrors.orient_sigma),
-        outlier_rate=c.number("outlier_rate", 0.0, minimum=0.0),
-    )
-    start = root.numbers("start", 3, [0.0, 0.0, 0.0])
+    start_l = root.numbers("start", 3, [0.0, 0.0, 0.0])
+    start = (start_l[0], start_l[1], start_l[2])
+    robot = root.string("robot", "default")
+    known = root.boolean("initial_known", True)
+    robots = _parse_robots(root, robot, start, path, known)
+    if path is None:
+        path = robots[0].path
     return Scenario(
         name=root.string("name", Path(source).stem),
         map=root.string("map"),
-        robot=root.string("robot", "default"),
+        robot=robot,
         description=root.string("description", ""),
         duration=root.number("duration", 300.0, positive=True),
         seed=root.integer("seed", 1, minimum=0),
-        start=(start[0], start[1], start[2]),
-        initial_known=root.boolean("initial_known", True),
+        start=start,
+        initial_known=known,
         rates=rates,
         path=path,
-        encoders=enc,
-        imu=imu,
-        camera=cam,
+        encoders=_parse_encoders(root.child("encoders")),
+        imu=_parse_imu(root.child("imu")),
+        camera=_parse_camera(root.child("camera")),
         source=source,
+        clocks=_parse_clocks(root, rates),
+        moved_markers=_parse_moved(root),
+        robots=robots,
+        robot_radius=root.number("robot_radius", 0.35, minimum=0.0),
     )
+
+
+def _merge(base: Any, over: Any) -> Any:
+    """`over` on top of `base`: mappings merge key by key, anything else replaces."""
+    if isinstance(base, dict) and isinstance(over, dict):
+        out = dict(base)
+        for k, v in over.items():
+            out[k] = _merge(base[k], v) if k in base else v
+        return out
+    return over
+
+
+def _load_data(p: Path, seen: tuple[Path, ...] = ()) -> Any:
+    """The YAML of a scenario with its `base` chain merged in."""
+    if p.resolve() in seen:
+        raise ConfigError(f"{p}: base: scenarios include each other")
+    data = load_yaml(p)
+    if not isinstance(data, dict) or "base" not in data:
+        return data
+    base_name = data.pop("base")
+    if not isinstance(base_name, str):
+        raise ConfigError(f"{p}: base: expected a scenario name, got {base_name!r}")
+    bp = resolve(base_name, "scenarios")
+    if not bp.exists():
+        bp = p.parent / f"{base_name}.yaml"
+    if not bp.exists():
+        raise ConfigError(f"{p}: base: no such scenario '{base_name}'")
+    base = _load_data(bp, (*seen, p.resolve()))
+    base = {k: v for k, v in base.items() if k not in ("name", "description")}
+    return _merge(base, data)
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
@@ -209,4 +483,4 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         from vitagloc.config.loader import available
 
         raise ConfigError(f"{p}: no such scenario (shipped: {', '.join(available('scenarios'))})")
-    return parse_scenario(load_yaml(p), str(p))
+    return parse_scenario(_load_data(p), str(p))

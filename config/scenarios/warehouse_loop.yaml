@@ -1,31 +1,56 @@
 # The default scenario: a ~210 m loop through three aisles of the simulated warehouse,
 # markers every 2.5 m on the shelf faces, camera looking 45° left of forward.
+# Every key the simulator knows is here, with its unit; other scenarios start from this file
+# (`base: warehouse_loop`) and change only what makes them different. See docs/simulator.md.
 name: warehouse_loop
 description: Serpentine loop through three aisles and back along the perimeter, markers every 2.5 m.
-map: warehouse
-robot: default
+map: warehouse         # the marker map the estimator is given (config/maps/NAME.yaml)
+robot: default         # the robot file: nominal geometry and camera (config/robots/NAME.yaml)
 duration: 300          # s of simulated time
 seed: 1
 start: [0.0, 0.0, 0.0] # x, y, yaw of the robot at t = 0
 initial_known: true    # write the start pose into the log header (a docked robot knows it)
-rates: {odom: 100, imu: 100, camera: 10}
+robot_radius: 0.35     # m, footprint of a robot that hides markers from another robot's camera
+rates: {odom: 100, imu: 100, camera: 10}   # Hz; imu 0 or camera 0 switches that sensor off
+clocks:                # each sensor samples at k/rate + N(0, jitter) s of true time and stamps the
+                       # sample on its own clock: stamp = true·(1 + drift_ppm·1e-6) + offset
+  odom: {offset: 0.0, jitter: 0.0005, drift_ppm: 0}     # the robot's own clock: the reference
+  imu: {offset: 0.002, jitter: 0.0005, drift_ppm: 20}   # chip timestamps, 2 ms late, 20 ppm fast
+  camera: {offset: 0.003, jitter: 0.001, drift_ppm: 0}  # exposure time estimate 3 ms late
 path:
+  mode: follow         # follow (pure pursuit along waypoints) | rotate (in place) | still
   waypoints: [[0, 0], [40, 0], [42.5, 0], [42.5, 4], [40, 4], [0, 4], [-2.5, 4], [-2.5, 8], [0, 8],
               [40, 8], [43.5, 8], [43.5, 12], [-3.5, 12], [-3.5, 0]]
   loop: true
   speed: 1.0           # m/s cruising
-  max_yaw_rate: 0.8    # rad/s
+  max_yaw_rate: 0.8    # rad/s (rotate: the spin rate)
   max_accel: 0.5       # m/s²
+  max_yaw_accel: 3.0   # rad/s²
   lookahead: 0.8       # m, pure pursuit
+  control_rate: 50     # Hz, the controller's tick; (v, ω) are held in between
+  reverse_every: 0     # s, rotate only: change direction this often (0: never)
 encoders:              # how the simulated wheels differ from the robot file's nominal geometry
-  radius_error: [0.002, -0.001]   # fraction, left and right
-  wheel_base_error: 0.01          # fraction
-  noise: 0.001                    # m of wheel travel per √m
-imu:
-  offset: 0.5          # rad, constant heading offset of the IMU to the map
-  white: 0.0005        # rad
-  bias_rate: 0.0005    # rad/s heading drift
-  bias_walk: 0.001     # rad/√s random walk of the bias
+  radius_error: [0.002, -0.001]   # fraction; left and right wheel (dead wheels: x and y wheel)
+  wheel_base_error: 0.01          # fraction (diff drive)
+  noise: 0.001                    # m of wheel travel per √m travelled, white
+  slip_accel: 0.01                # driven wheels spin (brake: skid) by this fraction per m/s²
+  slip_turn: 0.005                # wheel differential overstates a turn, fraction per rad/s
+  misalignment: [0.0, 0.0]        # rad, dead wheels only: x and y wheel axes off base_link axes
+imu:                   # a chip that fuses gyro, accelerometer and magnetometer into a yaw
+  offset: 0.5          # rad, heading of the chip's reference to the map (any constant is fine)
+  white: 0.0005        # rad, white noise on each reported yaw
+  resolution: 0.0011   # rad, quantisation of the reported yaw (1/16°, as a BNO055 reports)
+  gyro_noise: 0.0003   # rad/√s, angle random walk of the integrated gyro
+  gyro_bias: 0.0005    # rad/s, gyro bias at power-up
+  bias_walk: 0.00002   # rad/s/√s, random walk of the bias
+  scale_error: 0.002   # fraction, gyro scale factor error
+  mag_tau: 20          # s, time constant pulling the yaw toward the magnetometer (0: no mag)
+  mag_noise: 0.01      # rad, white noise of the magnetometer heading
+  mag_disturbance: 0.3 # rad, peak deflection of the magnetometer at a steel rack's face (17°)
+  mag_range: 0.8       # m, the deflection decays as exp(-distance/mag_range) from each rack
+  mag_period: 2.7      # m, and alternates along the rack with the upright spacing
+  dip_deg: 65          # magnetic inclination; a tilt error ε gives a heading error ε·tan(dip)
+  accel_tau: 0.5       # s, acceleration leaks into the tilt estimate through this low-pass (0: off)
 camera:
   max_range: 5.0       # m
   max_view_deg: 60     # beyond this angle between the marker's normal and the line of sight, no fix
@@ -34,4 +59,7 @@ camera:
   range_sigma: [0.002, 0.003]     # (a + b·r²)/cos(view), m
   bearing_sigma: 0.001            # rad
   orient_sigma: [0.004, 0.006]    # a + b·r, rad
-  outlier_rate: 0.0
+  outlier_rate: 0.0    # probability a fix jumps 0.5–2 m (a misread or a reflection)
+  ambiguity_deg: 25    # views within this of frontal also carry the mirrored hypothesis as `alt`
+  flip_rate: 0.0       # probability such a fix reports the wrong hypothesis, the right one as alt
+  blind: []            # [{t: [from, to]}, {x: [x0, x1], y: [y0, y1]}]: no fixes there (dark)

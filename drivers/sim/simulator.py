@@ -1,20 +1,33 @@
-"""A simulated run: truth, encoder odometry, IMU heading and marker fixes in publish order."""
+"""A simulated run: truth, encoder odometry, IMU heading and marker fixes in publish order.
+
+One run per robot (the log is per robot). Every robot of a scenario drives at once, so the
+others can hide markers from its camera; each sensor of each robot draws from its own random
+stream, derived from the seed, so a run is deterministic for a seed.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from vitagloc.config.loader import MarkerMap, RobotConfig
 from vitagloc.config.scenario import Scenario
-from vitagloc.drivers.sim.sensors import camera_fixes, encoder_odometry, imu_heading
+from vitagloc.config.yamlio import ConfigError
+from vitagloc.drivers.sim.imu import chip_yaw
+from vitagloc.drivers.sim.sensors import camera_fixes, encoder_odometry
+from vitagloc.drivers.sim.timing import Samples, sample_times, stamp_times
 from vitagloc.drivers.sim.trajectory import Trajectory, follow_path
-from vitagloc.messages import InitialPose, Measurement, Truth
+from vitagloc.drivers.sim.world import world_markers
+from vitagloc.geometry import wrap
+from vitagloc.messages import ImuYaw, InitialPose, Measurement, Truth
 
 # Ties at the same publish time go in this order: odometry first, so a consumer has the motion
 # up to t before the other readings of t.
 _ORDER = {"odom": 0, "imu_yaw": 1, "fix": 2, "truth": 3}
+# Random stream of each sensor: default_rng([seed, robot index, stream]).
+_STREAM = {"odom_clock": 0, "imu_clock": 1, "camera_clock": 2, "odom": 3, "imu": 4, "camera": 5}
 
 
 @dataclass
@@ -25,15 +38,113 @@ class SimRun:
     trajectory: Trajectory
     events: list[tuple[float, Measurement]]
     initial: InitialPose | None
+    name: str = ""
 
     def count(self, kind: str) -> int:
         """How many measurements of one kind the run produced."""
         return sum(1 for _, m in self.events if m.kind == kind)
 
 
-def _sample_times(rate: float, duration: float) -> np.ndarray:
-    n = int(np.floor(duration * rate + 1e-9)) + 1
-    return np.arange(n) / rate
+def trajectories(scenario: Scenario, duration: float) -> list[Trajectory]:
+    """Ground truth of every robot of the scenario, one second beyond `duration`."""
+    return [follow_path(r.path, r.start, duration + 1.0) for r in scenario.fleet()]
+
+
+def _robot_run(
+    scenario: Scenario,
+    index: int,
+    trajs: list[Trajectory],
+    markers: MarkerMap,
+    world: MarkerMap,
+    robot: RobotConfig,
+    duration: float,
+    seed: int,
+) -> SimRun:
+    """Every sensor of robot `index` over its trajectory, merged in publish order."""
+    spec = scenario.fleet()[index]
+    traj = trajs[index]
+
+    def rng(stream: str) -> np.random.Generator:
+        return np.random.default_rng([seed, index, _STREAM[stream]])
+
+    rates, clocks = scenario.rates, scenario.clocks
+    pub: list[np.ndarray] = []
+    ms: list[Measurement] = []
+    imu = None
+    if rates["imu"] > 0:
+        ti = sample_times(rates["imu"], duration, clocks["imu"], rng("imu_clock"))
+        yaw = chip_yaw(traj, ti.true, scenario.imu, rng("imu"), world.shelves)
+        imu = (ti.true, yaw)
+        pub.append(ti.true)
+        ms += [ImuYaw(t, wrap(v)) for t, v in zip(ti.stamp.tolist(), yaw.tolist(), strict=True)]
+    elif robot.kinematics.model == "dead_wheels":
+        raise ConfigError(f"{scenario.source}: rates.imu: dead-wheel odometry needs the IMU's yaw")
+    if robot.kinematics.model == "dead_wheels" and imu is not None:
+        # The dead wheels are latched on the IMU's data-ready, so each read has its own yaw.
+        if rates["odom"] != rates["imu"]:
+            raise ConfigError(
+                f"{scenario.source}: rates.odom: dead wheels are read with the IMU, so "
+                f"rates.odom must equal rates.imu ({rates['imu']:g})"
+            )
+        to = Samples(imu[0], stamp_times(imu[0], clocks["odom"]))
+    else:
+        to = sample_times(rates["odom"], duration, clocks["odom"], rng("odom_clock"))
+    odom = encoder_odometry(traj, to.true, robot, scenario.encoders, rng("odom"), to.stamp, imu)
+    pub.append(to.true)
+    ms += odom
+    if rates["camera"] > 0:
+        tc = sample_times(rates["camera"], duration, clocks["camera"], rng("camera_clock"))
+        others = [t for k, t in enumerate(trajs) if k != index]
+        fixes = camera_fixes(
+            traj,
+            tc.true,
+            markers,
+            robot,
+            scenario.camera,
+            rng("camera"),
+            tc.stamp,
+            world,
+            others,
+            scenario.robot_radius,
+        )
+        fixes = [f for f in fixes if f[0] <= duration]
+        pub.append(np.array([f[0] for f in fixes]))
+        ms += [f[1] for f in fixes]
+    tx, ty, tyaw = traj.at(to.stamp)
+    pub.append(to.true)
+    ms += [
+        Truth(t, a, b, wrap(c))
+        for t, a, b, c in zip(
+            to.stamp.tolist(), tx.tolist(), ty.tolist(), tyaw.tolist(), strict=True
+        )
+    ]
+    times = np.concatenate(pub)
+    order = np.array([_ORDER[m.kind] for m in ms])
+    events = [(float(times[i]), ms[i]) for i in np.lexsort((order, times)).tolist()]
+    sx, sy, syaw = spec.start
+    initial = InitialPose(sx, sy, syaw, (0.02, 0.02, 0.01)) if spec.initial_known else None
+    return SimRun(scenario, traj, events, initial, spec.name or robot.name)
+
+
+def simulate_fleet(
+    scenario: Scenario,
+    markers: MarkerMap,
+    robots: Sequence[RobotConfig],
+    duration: float | None = None,
+    seed: int | None = None,
+) -> list[SimRun]:
+    """Run a scenario for every robot of it (`robots`: their configs, in the scenario's order)."""
+    fleet = scenario.fleet()
+    if len(robots) != len(fleet):
+        raise ValueError(f"{scenario.name} has {len(fleet)} robots, got {len(robots)} configs")
+    duration = scenario.duration if duration is None else duration
+    seed = scenario.seed if seed is None else seed
+    trajs = trajectories(scenario, duration)
+    world = world_markers(markers, scenario.moved_markers, scenario.source)
+    return [
+        _robot_run(scenario, k, trajs, markers, world, robot, duration, seed)
+        for k, robot in enumerate(robots)
+    ]
 
 
 def simulate(
@@ -43,30 +154,13 @@ def simulate(
     duration: float | None = None,
     seed: int | None = None,
 ) -> SimRun:
-    """Run a scenario: ground truth by path following, then every sensor model over it."""
+    """Run a scenario: ground truth by path following, then every sensor model over it.
+
+    With several robots in the scenario this is the first one's run (the others still drive,
+    and hide markers from it); `simulate_fleet` gives every robot's.
+    """
     duration = scenario.duration if duration is None else duration
-    rng = np.random.default_rng(scenario.seed if seed is None else seed)
-    traj = follow_path(scenario.path, scenario.start, duration + 1.0)
-    rates = scenario.rates
-    t_odom = _sample_times(rates["odom"], duration)
-    events: list[tuple[float, Measurement]] = []
-    events += [(m.t, m) for m in encoder_odometry(traj, t_odom, robot, scenario.encoders, rng)]
-    if rates["imu"] > 0:
-        t_imu = _sample_times(rates["imu"], duration)
-        events += [(m.t, m) for m in imu_heading(traj, t_imu, scenario.imu, rng)]
-    if rates["camera"] > 0:
-        t_cam = _sample_times(rates["camera"], duration)
-        events += [
-            e
-            for e in camera_fixes(traj, t_cam, markers, robot, scenario.camera, rng)
-            if e[0] <= duration
-        ]
-    tx, ty, tyaw = traj.at(t_odom)
-    events += [
-        (float(t), Truth(float(t), float(a), float(b), float(np.arctan2(np.sin(c), np.cos(c)))))
-        for t, a, b, c in zip(t_odom, tx, ty, tyaw, strict=True)
-    ]
-    events.sort(key=lambda e: (e[0], _ORDER[e[1].kind]))
-    sx, sy, syaw = scenario.start
-    initial = InitialPose(sx, sy, syaw, (0.02, 0.02, 0.01)) if scenario.initial_known else None
-    return SimRun(scenario, traj, events, initial)
+    seed = scenario.seed if seed is None else seed
+    trajs = trajectories(scenario, duration)
+    world = world_markers(markers, scenario.moved_markers, scenario.source)
+    return _robot_run(scenario, 0, trajs, markers, world, robot, duration, seed)

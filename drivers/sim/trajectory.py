@@ -1,9 +1,18 @@
-"""Ground truth for the simulator: a unicycle robot following a waypoint path by pure pursuit."""
+"""Ground truth for the simulator: a unicycle robot driven by a path controller.
+
+The controller runs at `control_rate` (pure pursuit along waypoints, rotation in place, or
+standing still) and holds its (v, ω) command until the next tick, as a real drive does. Between
+ticks the robot moves on an exact circular arc, so the truth at any time is closed-form and is
+evaluated vectorised: the controller loop is the only per-step Python, at 50 Hz by default.
+"""
 
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
+from collections.abc import Callable
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 
@@ -12,7 +21,8 @@ from vitagloc.config.scenario import PathSpec
 
 @dataclass(frozen=True)
 class Trajectory:
-    """Truth sampled at a fixed rate: times, positions, unwrapped yaw, speed and yaw rate."""
+    """Controller ticks: times, poses (yaw unwrapped), the (v, ω) held until the next tick, and
+    the distance travelled at each tick. Any time in between is an exact arc from its tick."""
 
     t: np.ndarray
     x: np.ndarray
@@ -20,106 +30,166 @@ class Trajectory:
     yaw: np.ndarray  # unwrapped, so that it can be interpolated
     v: np.ndarray
     w: np.ndarray
+    s: np.ndarray
+
+    def _tick(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        k = np.clip(np.searchsorted(self.t, times, side="right") - 1, 0, len(self.t) - 1)
+        return k, np.asarray(times, dtype=float) - self.t[k]
 
     def at(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(x, y, unwrapped yaw) at arbitrary times, by linear interpolation."""
-        return (
-            np.interp(times, self.t, self.x),
-            np.interp(times, self.t, self.y),
-            np.interp(times, self.t, self.yaw),
-        )
+        """(x, y, unwrapped yaw) at arbitrary times, on the exact arcs between ticks."""
+        k, tau = self._tick(times)
+        dyaw = self.w[k] * tau
+        chord = self.v[k] * tau * np.sinc(dyaw / (2.0 * math.pi))
+        mid = self.yaw[k] + 0.5 * dyaw
+        return self.x[k] + chord * np.cos(mid), self.y[k] + chord * np.sin(mid), self.yaw[k] + dyaw
+
+    def travel(self, times: np.ndarray) -> np.ndarray:
+        """Signed distance travelled along the heading since t = 0, at arbitrary times."""
+        k, tau = self._tick(times)
+        return self.s[k] + self.v[k] * tau
+
+    def rates(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(speed, yaw rate, forward acceleration) commanded at arbitrary times."""
+        k, _ = self._tick(times)
+        dt = np.diff(self.t, append=self.t[-1] + 1.0)
+        accel = np.diff(self.v, prepend=self.v[0]) / np.where(dt > 0, dt, 1.0)
+        return self.v[k], self.w[k], accel[k]
 
     @property
     def length(self) -> float:
         """Distance travelled, metres."""
-        return float(np.sum(np.hypot(np.diff(self.x), np.diff(self.y))))
+        return float(np.sum(np.abs(np.diff(self.s))))
 
 
 class _Polyline:
-    """Arc-length parametrised polyline (closed when `loop`)."""
+    """Arc-length parametrised polyline (closed when `loop`), in plain floats: the controller
+    queries it every tick, so it avoids numpy's per-call overhead."""
 
     def __init__(self, pts: tuple[tuple[float, float], ...], loop: bool) -> None:
-        p = np.array(pts, dtype=float)
+        p = [(float(a), float(b)) for a, b in pts]
         if loop:
-            p = np.vstack([p, p[:1]])
-        self.p = p
-        seg = np.diff(p, axis=0)
-        self.seg_len = np.hypot(seg[:, 0], seg[:, 1])
-        self.cum = np.concatenate([[0.0], np.cumsum(self.seg_len)])
-        self.total = float(self.cum[-1])
+            p.append(p[0])
+        self.cum = [0.0]
+        # Per segment: start point, direction vector, squared length, start arc length, length.
+        self.seg: list[tuple[float, float, float, float, float, float, float]] = []
+        for (ax, ay), (bx, by) in pairwise(p):
+            length = math.hypot(bx - ax, by - ay)
+            self.seg.append((ax, ay, bx - ax, by - ay, max(length**2, 1e-12), self.cum[-1], length))
+            self.cum.append(self.cum[-1] + length)
+        self.total = self.cum[-1]
         self.loop = loop
 
-    def point(self, s: float) -> np.ndarray:
-        """The point at arc length s (wrapped on a loop, clamped otherwise)."""
-        s = s % self.total if self.loop else min(max(s, 0.0), self.total)
-        i = int(np.searchsorted(self.cum, s, side="right") - 1)
-        i = min(max(i, 0), len(self.seg_len) - 1)
-        f = (s - self.cum[i]) / self.seg_len[i] if self.seg_len[i] > 0 else 0.0
-        return self.p[i] + f * (self.p[i + 1] - self.p[i])
+    def _segment(self, s: float) -> int:
+        i = bisect_right(self.cum, s) - 1
+        n = len(self.seg) - 1
+        return 0 if i < 0 else n if i > n else i
 
-    def project(self, xy: np.ndarray, s_hint: float) -> float:
-        """Arc length of the closest point to xy on the segment of s_hint or the next two."""
-        base = math.floor(s_hint / self.total) * self.total if self.loop else 0.0
-        i0 = int(np.searchsorted(self.cum, s_hint - base, side="right") - 1)
+    def point(self, s: float) -> tuple[float, float]:
+        """The point at arc length s (wrapped on a loop, clamped otherwise)."""
+        if self.loop:
+            s %= self.total
+        else:
+            s = 0.0 if s < 0.0 else self.total if s > self.total else s
+        ax, ay, dx, dy, _, s0, length = self.seg[self._segment(s)]
+        f = (s - s0) / length if length > 0 else 0.0
+        return ax + f * dx, ay + f * dy
+
+    def project(self, x: float, y: float, s_hint: float) -> float:
+        """Arc length of the closest point to (x, y) on the segment of s_hint or the next two."""
+        base = (s_hint // self.total) * self.total if self.loop else 0.0
+        i0 = self._segment(s_hint - base)
         best_s, best_d = s_hint, math.inf
-        nseg = len(self.seg_len)
-        for j in range(3):
-            i = i0 + j
-            wrap = 0.0
+        nseg = len(self.seg)
+        for i in (i0, i0 + 1, i0 + 2):
+            wrap = base
             if i >= nseg:
                 if not self.loop:
                     break
                 i -= nseg
-                wrap = self.total
-            a, b = self.p[i], self.p[i + 1]
-            ab = b - a
-            f = float(np.dot(xy - a, ab) / max(self.seg_len[i] ** 2, 1e-12))
-            f = min(max(f, 0.0), 1.0)
-            d = float(np.sum((a + f * ab - xy) ** 2))
-            s = base + wrap + self.cum[i] + f * self.seg_len[i]
+                wrap += self.total
+            ax, ay, dx, dy, l2, s0, length = self.seg[i]
+            f = ((x - ax) * dx + (y - ay) * dy) / l2
+            f = 0.0 if f < 0.0 else 1.0 if f > 1.0 else f
+            ex, ey = ax + f * dx - x, ay + f * dy - y
+            d = ex * ex + ey * ey
+            s = wrap + s0 + f * length
             if d < best_d and s >= s_hint - 1e-9:
                 best_s, best_d = s, d
         return best_s
 
 
-def follow_path(
-    path: PathSpec, start: tuple[float, float, float], duration: float, rate: float = 200.0
-) -> Trajectory:
-    """Drive a unicycle along `path` from `start` for `duration` s: pure pursuit, limited v̇, ω."""
+Command = Callable[[float, float, float, float], tuple[float, float, float | None]]
+
+
+def _pursuit(path: PathSpec) -> Command:
+    """Pure pursuit: (x, y, yaw, t) → (speed, curvature, None) toward a point `lookahead` ahead
+    on the polyline, slowing for curvature; (crawl, 0, ω) to turn nearly on the spot when that
+    point is behind."""
     line = _Polyline(path.waypoints, path.loop)
-    dt = 1.0 / rate
-    n = math.floor(duration * rate) + 1
-    t = np.arange(n) * dt
-    xs, ys, yaws, vs, ws = (np.zeros(n) for _ in range(5))
-    x, y, yaw = start
-    v, s = 0.0, 0.0
     L = path.lookahead
-    for k in range(n):
-        xs[k], ys[k], yaws[k] = x, y, yaw
-        s = line.project(np.array([x, y]), s)
-        target = line.point(s + L)
-        dx, dy = target[0] - x, target[1] - y
-        alpha = math.atan2(dy, dx) - yaw
-        alpha = (alpha + math.pi) % (2 * math.pi) - math.pi
+    state = {"s": 0.0}
+
+    def command(x: float, y: float, yaw: float, t: float) -> tuple[float, float, float | None]:
+        s = state["s"] = line.project(x, y, state["s"])
+        tx, ty = line.point(s + L)
+        alpha = (math.atan2(ty - y, tx - x) - yaw + math.pi) % (2 * math.pi) - math.pi
         kappa = 2.0 * math.sin(alpha) / L
         v_des = path.speed
         if abs(kappa) > 1e-6:
             v_des = min(v_des, path.max_yaw_rate / abs(kappa))
         if abs(alpha) > math.pi / 2:
-            v_des = 0.05  # turn on the spot, nearly
+            return 0.05, 0.0, math.copysign(path.max_yaw_rate, alpha)
         if not path.loop and line.total - s < 1.0:
             v_des = min(v_des, max(line.total - s, 0.0))
-        v += max(-path.max_accel * dt, min(path.max_accel * dt, v_des - v))
-        w = max(
-            -path.max_yaw_rate,
-            min(
-                path.max_yaw_rate,
-                v * kappa if abs(alpha) <= math.pi / 2 else math.copysign(path.max_yaw_rate, alpha),
-            ),
-        )
+        return v_des, kappa, None
+
+    return command
+
+
+def _rotation(path: PathSpec) -> Command:
+    """Turn in place at max_yaw_rate, changing direction every `reverse_every` seconds."""
+
+    def command(x: float, y: float, yaw: float, t: float) -> tuple[float, float, float | None]:
+        turns = int(t // path.reverse_every) if path.reverse_every > 0 else 0
+        return 0.0, 0.0, path.max_yaw_rate * (-1.0 if turns % 2 else 1.0)
+
+    return command
+
+
+def _still(x: float, y: float, yaw: float, t: float) -> tuple[float, float, float | None]:
+    """Stand still."""
+    return 0.0, 0.0, 0.0
+
+
+def follow_path(
+    path: PathSpec, start: tuple[float, float, float], duration: float, rate: float | None = None
+) -> Trajectory:
+    """Drive a unicycle by `path`'s controller from `start` for `duration` s, with limited
+    acceleration and yaw acceleration; `rate` overrides the path's control rate."""
+    rate = rate or path.control_rate
+    dt = 1.0 / rate
+    n = math.floor(duration * rate) + 2
+    command = {"follow": _pursuit, "rotate": _rotation}.get(path.mode, lambda _: _still)(path)
+    xs, ys, yaws, vs, ws, ss = ([0.0] * n for _ in range(6))
+    x, y, yaw = start
+    v = w = s = 0.0
+    dv_max, dw_max = path.max_accel * dt, path.max_yaw_accel * dt
+    w_max = path.max_yaw_rate
+    for k in range(n):
+        t = k * dt
+        xs[k], ys[k], yaws[k], ss[k] = x, y, yaw, s
+        v_des, kappa, w_des = command(x, y, yaw, t)
+        v += max(-dv_max, min(dv_max, v_des - v))
+        if w_des is None:
+            w_des = v * kappa
+        w += max(-dw_max, min(dw_max, max(-w_max, min(w_max, w_des)) - w))
         vs[k], ws[k] = v, w
-        mid = yaw + 0.5 * w * dt
-        x += v * dt * math.cos(mid)
-        y += v * dt * math.sin(mid)
+        half = 0.5 * w * dt
+        chord = v * dt * (math.sin(half) / half if abs(half) > 1e-12 else 1.0)
+        x += chord * math.cos(yaw + half)
+        y += chord * math.sin(yaw + half)
         yaw += w * dt
-    return Trajectory(t, xs, ys, yaws, vs, ws)
+        s += v * dt
+    arr = [np.array(a) for a in (xs, ys, yaws, vs, ws, ss)]
+    return Trajectory(np.arange(n) * dt, *arr[:5], arr[5])

@@ -1,7 +1,7 @@
 """The default simulated warehouse: shelf rows, aisles, markers on the shelf faces, a loop path.
 
-The map YAML in config/maps/warehouse.yaml is generated from `warehouse_map()` here (a test
-checks they agree), so the geometry has one source.
+The map YAMLs config/maps/warehouse*.yaml are generated from `warehouse_map()` here by
+`python -m vitagloc.drivers.sim.maps` (tests check they agree), so the geometry has one source.
 """
 
 from __future__ import annotations
@@ -53,8 +53,8 @@ def shelf_faces(spacing: float = MARKER_SPACING) -> list[tuple[float, float, flo
     return out
 
 
-def warehouse_map(spacing: float = MARKER_SPACING) -> dict[str, Any]:
-    """The marker map of the default warehouse as a YAML-ready dict."""
+def warehouse_map(spacing: float = MARKER_SPACING, name: str = "warehouse") -> dict[str, Any]:
+    """The marker map of the simulated warehouse with markers every `spacing` m, YAML-ready."""
     markers = {}
     for i, (x, y, yaw) in enumerate(shelf_faces(spacing)):
         markers[10 + i] = {"x": round(x, 4), "y": round(y, 4), "yaw": round(yaw, 6)}
@@ -62,7 +62,7 @@ def warehouse_map(spacing: float = MARKER_SPACING) -> dict[str, Any]:
         {"x": list(ROW_X), "y": [yc - ROW_DEPTH / 2, yc + ROW_DEPTH / 2]} for yc in ROW_CENTRES
     ]
     return {
-        "name": "warehouse",
+        "name": name,
         "description": (
             f"Simulated warehouse: {len(ROW_CENTRES)} shelf rows 40 m long, 3 aisles 2.5 m wide, "
             f"markers every {spacing} m on the aisle faces and on the row ends."

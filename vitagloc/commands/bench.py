@@ -16,6 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from vitagloc.drivers.sim import bench as sim_bench
 from vitagloc.errors import UserError
 
 
@@ -189,6 +190,11 @@ TARGETS: dict[str, Target] = {
         "fixed-lag smoother through vitagloc vs bare GTSAM calls: per-update p50/p99 and ratio",
         _smoother_arguments,
         bench_smoother_target,
+    ),
+    "sim": Target(
+        "simulator speed, × real time, default scenario with the camera model",
+        sim_bench.add_arguments,
+        sim_bench.run,
     ),
 }
 

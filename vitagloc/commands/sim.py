@@ -1,10 +1,11 @@
-"""`vitagloc sim`: the simulated robot, published on Zenoh or written as a measurement log."""
+"""`vitagloc sim`: the simulated robots, published on Zenoh or written as measurement logs."""
 
 from __future__ import annotations
 
 import argparse
 import sys
 import time
+from pathlib import Path
 
 from vitagloc.bus import add_zenoh_arguments, open_session, settings_from_args
 from vitagloc.config.loader import available, load_marker_map, load_robot
@@ -18,10 +19,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "sim",
         help="run the simulated warehouse robot (Zenoh, or a log with --out)",
         description=(
-            "Simulate a robot driving through a warehouse: encoder odometry, IMU heading and "
-            "marker fixes made from the ground truth through the sensor models of a scenario. "
-            "Without --out it publishes on Zenoh in real time (scaled by --rate), on the same "
-            "keys as the real drivers; with --out it writes a measurement log with truth lines."
+            "Simulate robots driving through a warehouse: encoder odometry, IMU heading and "
+            "marker fixes made from the ground truth through the sensor models of a scenario "
+            "(docs/simulator.md). Without --out it publishes on Zenoh in real time (scaled by "
+            "--rate), on the same keys as the real drivers, each robot on vitagloc/<name>/…; "
+            "with --out it writes a measurement log with truth lines, one per robot."
         ),
         epilog=f"shipped scenarios: {', '.join(available('scenarios'))}",
     )
@@ -45,7 +47,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--out",
         default=None,
         metavar="LOG",
-        help="write a measurement log here instead of publishing",
+        help=(
+            "write a measurement log here instead of publishing; a scenario with several robots "
+            "writes one log per robot, the name before the suffix (run.jsonl → run.r1.jsonl, "
+            "run.r2.jsonl)"
+        ),
     )
     p.add_argument(
         "--rate",
@@ -58,7 +64,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--robot",
         default=None,
         metavar="R",
-        help="robot name on the Zenoh keys (default: the robot file's)",
+        help="robot name on the Zenoh keys and in the log (default: the scenario's, else the "
+        "robot file's; only for single-robot scenarios)",
     )
     p.add_argument(
         "--no-truth",
@@ -69,53 +76,74 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def log_path(out: str, name: str, several: bool) -> Path:
+    """Where robot `name`'s log goes: `out` itself, or with the name before the suffix."""
+    p = Path(out)
+    return p.with_name(f"{p.stem}.{name}{p.suffix}") if several else p
+
+
 def run(args: argparse.Namespace) -> int:
     if args.duration is not None and args.duration <= 0:
         raise UserError("--duration must be positive")
     if args.rate <= 0:
         raise UserError("--rate must be positive")
-    from vitagloc.drivers.sim.simulator import simulate
+    from vitagloc.drivers.sim.simulator import simulate_fleet
 
     scenario = load_scenario(args.scenario)
-    markers = load_marker_map(scenario.map)
-    robot = load_robot(scenario.robot)
-    name = args.robot or robot.name
-    t0 = time.perf_counter()
-    sim = simulate(scenario, markers, robot, args.duration, args.seed)
-    took = time.perf_counter() - t0
-    summary = (
-        f"{sim.trajectory.t[-1] - 1.0:.0f} s, {sim.trajectory.length:.0f} m path, "
-        f"{sim.count('odom')} odom, {sim.count('imu_yaw')} imu, {sim.count('fix')} fixes "
-        f"(simulated in {took:.1f} s)"
-    )
-    if args.out:
-        header = LogHeader(
-            robot=name,
-            map=str(markers.source),
-            initial=sim.initial,
-            extra={
-                "scenario": scenario.name,
-                "seed": args.seed if args.seed is not None else scenario.seed,
-            },
+    fleet = scenario.fleet()
+    several = len(fleet) > 1
+    if args.robot and several:
+        raise UserError(
+            f"--robot renames the robot of a single-robot scenario; {scenario.name} has "
+            f"{', '.join(str(r.name) for r in fleet)}"
         )
-        with LogWriter(args.out, header) as w:
-            for _, m in sim.events:
-                w.write(m)
-        print(f"vitagloc sim: wrote {args.out}: {summary}")
+    markers = load_marker_map(scenario.map)
+    robots = [load_robot(r.robot) for r in fleet]
+    duration = scenario.duration if args.duration is None else args.duration
+    t0 = time.perf_counter()
+    sims = simulate_fleet(scenario, markers, robots, duration, args.seed)
+    took = time.perf_counter() - t0
+    names = [args.robot or s.name for s in sims]
+    summaries = {
+        name: (
+            f"{duration:g} s, {s.trajectory.length:.0f} m path, {s.count('odom')} odom, "
+            f"{s.count('imu_yaw')} imu, {s.count('fix')} fixes"
+        )
+        for name, s in zip(names, sims, strict=True)
+    }
+    timing = f"(simulated in {took:.2f} s, {duration / max(took, 1e-9):.0f}× real time)"
+    if args.out:
+        for name, sim, spec in zip(names, sims, fleet, strict=True):
+            path = log_path(args.out, name, several)
+            header = LogHeader(
+                robot=name,
+                map=str(markers.source),
+                initial=sim.initial,
+                extra={
+                    "scenario": scenario.name,
+                    "seed": args.seed if args.seed is not None else scenario.seed,
+                    "robot_config": spec.robot,
+                },
+            )
+            with LogWriter(path, header) as w:
+                for _, m in sim.events:
+                    w.write(m)
+            print(f"vitagloc sim: wrote {path}: {summaries[name]} {timing}")
         return 0
-    from vitagloc.drivers.sim.publish import publish_run
+    from vitagloc.drivers.sim.publish import publish_runs
 
     session = open_session(settings_from_args(args))
+    for name in names:
+        print(f"vitagloc sim: {scenario.name}: {name}: {summaries[name]} {timing}", flush=True)
     print(
-        f"vitagloc sim: {scenario.name}: {summary}; "
-        f"publishing as '{name}' at {args.rate:g}× real time",
+        f"vitagloc sim: publishing as {', '.join(repr(n) for n in names)} at {args.rate:g}× "
+        "real time",
         flush=True,
     )
     try:
-        sent = publish_run(
+        sent = publish_runs(
             session,
-            sim,
-            name,
+            list(zip(names, sims, strict=True)),
             args.rate,
             truth=not args.no_truth,
             progress=lambda t: (

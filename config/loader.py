@@ -196,6 +196,7 @@ class ImuNoise:
 
     white: float = 0.0001
     random_walk: float = 0.003
+    absolute: float = 0.05  # rad: how far the chip's absolute heading strays (steel, magnets)
 
     def sigma(self, dt: float) -> float:
         """Sigma of a yaw increment over `dt` seconds."""
@@ -301,10 +302,11 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
         o.number("per_sqrt_rad", OdomNoise.per_sqrt_rad, minimum=0.0),
     )
     i = noise.child("imu_yaw")
-    i.check_unknown({"white", "random_walk"})
+    i.check_unknown({"white", "random_walk", "absolute"})
     imu = ImuNoise(
         i.number("white", ImuNoise.white, positive=True),
         i.number("random_walk", ImuNoise.random_walk, minimum=0.0),
+        i.number("absolute", ImuNoise.absolute, positive=True),
     )
     f = noise.child("fix")
     f.check_unknown({"sigma"})

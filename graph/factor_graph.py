@@ -26,6 +26,9 @@ from vitagloc.messages import InitialPose
 
 # The heading-offset variable of the absolute IMU mode; pose keys count up from 0.
 OFFSET_KEY = gtsam.symbol("o", 0)
+# One absolute heading factor a second: the chip's heading errors (steel racks) are correlated
+# over metres, so 100 readings a second are not 100 independent ones.
+ABSOLUTE_HEADING_PERIOD = 1.0
 
 
 class FactorGraphEstimator(Estimator):
@@ -43,6 +46,7 @@ class FactorGraphEstimator(Estimator):
         self.new_times: dict[int, float] = {}
         self._pending: dict[int, Pose] = {}
         self._offset_ready = False
+        self._last_heading_t = -float("inf")
 
     # -------------------------------------------------------------- building
     def _begin(self, pose0: Pose, sigma: tuple[float, float, float] | None) -> None:
@@ -58,23 +62,28 @@ class FactorGraphEstimator(Estimator):
     def _add_step(self, key: int, step: Step, guess: Pose) -> None:
         sigma = step.sigma or self.robot.odom_noise.sigma(step.dx, step.dy, step.dyaw)
         self.graph.add(odom_factor(key - 1, key, step.dx, step.dy, step.dyaw, sigma))
-        if step.imu_dyaw is not None and self.options.imu_mode == "increments":
+        if step.imu_dyaw is not None:
             imu_sigma = step.imu_sigma or self.robot.imu_noise.sigma(step.t1 - step.t0)
             self.graph.add(imu_yaw_factor(key - 1, key, step.imu_dyaw, imu_sigma))
         self._insert(key, guess)
-        if step.imu_yaw1 is not None and self.options.imu_mode == "absolute":
+        if (
+            step.imu_yaw1 is not None
+            and self.options.imu_mode == "absolute"
+            and step.t1 - self._last_heading_t >= ABSOLUTE_HEADING_PERIOD
+        ):
+            self._last_heading_t = step.t1
             self._add_heading(key, step.imu_yaw1, guess[2])
 
     def _add_heading(self, key: int, imu_yaw: float, yaw_guess: float) -> None:
-        """Absolute-heading mode: yaw_key - offset = IMU yaw, the offset estimated once."""
+        """Absolute-heading mode (on top of the increments): yaw_key - offset = IMU yaw, with
+        one offset estimated along with the poses; it bounds the heading's long-term drift."""
         if not self._offset_ready:
             offset = math.remainder(yaw_guess - imu_yaw, 2 * math.pi)
             self.values.insert(OFFSET_KEY, gtsam.Pose2(0.0, 0.0, offset))
             self.graph.add(offset_anchor_factor(OFFSET_KEY, offset))
             self._offset_ready = True
         self.new_times[OFFSET_KEY] = self.key_times[key]  # never leaves a fixed-lag window
-        sigma = self.robot.imu_noise.white * 10.0  # an absolute reading, not an increment
-        self.graph.add(imu_heading_factor(OFFSET_KEY, key, imu_yaw, sigma))
+        self.graph.add(imu_heading_factor(OFFSET_KEY, key, imu_yaw, self.robot.imu_noise.absolute))
 
     def _add_fix(self, placed: PlacedFix) -> bool:
         o = self.options

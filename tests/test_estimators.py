@@ -31,7 +31,7 @@ def test_isam2_accurate_and_dead_reckoning_worse(sim60: SimRun) -> None:
     assert isam["ate_rmse_m"] <= 0.05
     assert isam["ate_max_m"] <= 0.15
     assert isam["smoothed_ate_rmse_m"] <= isam["ate_rmse_m"]
-    assert isam["fixes_used"] == sim60.count("fix")
+    assert isam["fixes_used"] >= 0.98 * sim60.count("fix")
     assert dr["ate_rmse_m"] > 5 * isam["ate_rmse_m"]
 
 

@@ -61,9 +61,10 @@ def add_estimator_arguments(parser: argparse.ArgumentParser, default_method: str
     )
     g.add_argument(
         "--robot-config",
-        default="default",
+        default=None,
         metavar="NAME|FILE",
-        help="robot file: noise models and geometry (default: %(default)s)",
+        help="robot file: noise models and geometry (default: a log's header robot_config, "
+        "else 'default')",
     )
 
 

@@ -6,14 +6,18 @@ kinematics:
   wheel_radius: 0.05       # m, nominal
   wheel_base: 0.40         # m, distance between the wheel contact points
   ticks_per_rev: 4096      # encoder ticks per wheel revolution
-noise:                     # what the estimator assumes when a measurement carries no sigma
+noise:                     # what the estimator assumes when a measurement carries no sigma.
+  # Matched to the simulated robot (online NEES of fixed-lag ≈ 3 on warehouse_loop, dark_aisle,
+  # spacing_10m: `vitagloc replay LOG --method fixed-lag --json M` reports online_nees_mean).
+  # A real robot needs its own values: replay a log with truth and adjust until NEES ≈ 3.
   odom:                    # sigma of one increment: sqrt(floor² + per_sqrt_m²·|d| + per_sqrt_rad²·|dyaw|)
     floor: [0.0001, 0.0001, 0.0001]   # m, m, rad
-    per_sqrt_m: [0.01, 0.01, 0.01]    # m/√m, m/√m, rad/√m
-    per_sqrt_rad: 0.03                # rad/√rad (yaw only)
+    per_sqrt_m: [0.003, 0.003, 0.004]  # m/√m, m/√m, rad/√m
+    per_sqrt_rad: 0.02                # rad/√rad (yaw only)
   imu_yaw:                 # sigma of a yaw increment over dt: sqrt(white² + random_walk²·dt)
     white: 0.0001          # rad
-    random_walk: 0.003     # rad/√s
+    random_walk: 0.0015    # rad/√s
+    absolute: 0.05         # rad: error of the chip's absolute heading (--imu-mode absolute)
   fix:
     sigma: [0.05, 0.05, 0.05]   # x, y (m), yaw (rad) of a fix that carries no covariance
 camera:

@@ -50,8 +50,9 @@ def _fmt(v: object) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    robot = load_robot(args.robot_config)
     reader = LogReader(args.log)
+    named = reader.header.extra.get("robot_config")
+    robot = load_robot(args.robot_config or (named if isinstance(named, str) else "default"))
     opts = options_from_args(
         args,
         use_imu=not args.no_imu,

@@ -61,7 +61,7 @@ def parse_initial(text: str | None) -> InitialPose | None:
 def run(args: argparse.Namespace) -> int:
     from vitagloc.graph.service import SmoothingService
 
-    robot = load_robot(args.robot_config)
+    robot = load_robot(args.robot_config or "default")
     estimator = make_estimator(
         args.method, robot, parse_initial(args.initial), options_from_args(args)
     )

@@ -22,6 +22,7 @@ from vitagloc.graph.timeline import Step
 from vitagloc.messages import InitialPose, PoseEstimate
 
 CHI2_2DOF_999 = 13.82
+LEVER_STEPS = 30.0
 
 
 class KalmanFilter(Estimator):
@@ -57,7 +58,9 @@ class KalmanFilter(Estimator):
             if self._offset is None:  # calibrate the IMU to the map once, at the start
                 self._offset = wrap(prev_yaw - (step.imu_yaw1 - (step.imu_dyaw or 0.0)))
             yaw = wrap(step.imu_yaw1 + self._offset)
-            self._heading_var += self.robot.imu_noise.sigma(step.t1 - step.t0) ** 2
+            # The chip's absolute heading does not drift like an integral; it strays by up to
+            # `absolute` (steel, magnets), so that is its variance, not a growing sum.
+            self._heading_var = self.robot.imu_noise.absolute**2
         else:
             yaw = wrap(prev_yaw + step.dyaw)
             self._heading_var += self.robot.odom_noise.sigma(step.dx, step.dy, step.dyaw)[2] ** 2
@@ -68,7 +71,10 @@ class KalmanFilter(Estimator):
         sx, sy, _ = step.sigma or self.robot.odom_noise.sigma(step.dx, step.dy, step.dyaw)
         d = math.hypot(step.dx, step.dy)
         perp = R @ np.array([0.0, 1.0])
-        Q = R @ np.diag([sx**2, sy**2]) @ R.T + self._heading_var * d * d * np.outer(perp, perp)
+        # A heading error is systematic over many steps, so its lever arm grows with distance,
+        # not with √distance: LEVER_STEPS inflates the per-step term to match (tuned on sims).
+        lever = self._heading_var * d * d * LEVER_STEPS
+        Q = R @ np.diag([sx**2, sy**2]) @ R.T + lever * np.outer(perp, perp)
         self._xy.append(self._xy[-1] + D)
         self._yaw.append(yaw)
         self._P = self._P + Q

@@ -64,3 +64,39 @@ def nees(estimate: Sequence[PoseEstimate], truth: Sequence[Truth]) -> tuple[floa
         except np.linalg.LinAlgError:
             continue
     return (float(np.mean(vals)) if vals else math.nan), len(vals)
+
+
+def rpe(estimate: Sequence[PoseEstimate], truth: Sequence[Truth], delta: float = 1.0) -> float:
+    """Relative pose error: RMSE of the translation error of the motion over `delta` seconds,
+    in the frame of its start (evo's RPE with a time delta). Needs truth with yaw; nan if none."""
+    tr = [m for m in truth if m.yaw is not None]
+    if len(estimate) < 2 or len(tr) < 2:
+        return math.nan
+    et = np.array([p.t for p in estimate])
+    order = np.argsort(et, kind="stable")
+    et = et[order]
+    ex = np.array([estimate[i].x for i in order])
+    ey = np.array([estimate[i].y for i in order])
+    eyaw = np.unwrap(np.array([estimate[i].yaw for i in order]))
+    tt = np.array([m.t for m in tr])
+    keep = (tt >= et[0]) & (tt <= et[-1])
+    tt = tt[keep]
+    if len(tt) < 2:
+        return math.nan
+    gx = np.array([m.x for m in tr])[keep]
+    gy = np.array([m.y for m in tr])[keep]
+    gyaw = np.unwrap(np.array([m.yaw for m in tr])[keep])
+    px, py, pyaw = np.interp(tt, et, ex), np.interp(tt, et, ey), np.interp(tt, et, eyaw)
+    j = np.searchsorted(tt, tt + delta - 1e-9)
+    ok = j < len(tt)
+    i, j = np.flatnonzero(ok), j[ok]
+    if len(i) == 0:
+        return math.nan
+
+    def local(x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+        dx, dy = x[j] - x[i], y[j] - y[i]
+        c, s = np.cos(yaw[i]), np.sin(yaw[i])
+        return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=1)
+
+    err = local(px, py, pyaw) - local(gx, gy, gyaw)
+    return float(np.sqrt(np.mean(np.sum(err**2, axis=1))))

@@ -12,7 +12,7 @@ import numpy as np
 from vitagloc.config.loader import RobotConfig
 from vitagloc.graph.estimator import EstimatorOptions
 from vitagloc.graph.methods import make_estimator
-from vitagloc.graph.metrics import ate, nees
+from vitagloc.graph.metrics import ate, nees, rpe
 from vitagloc.messages import InitialPose, Measurement, PoseEstimate, Truth
 
 
@@ -75,6 +75,8 @@ def run_estimator(
         "online_ate_max_m": a_on.max,
         "smoothed_ate_rmse_m": a_sm.rmse,
         "smoothed_ate_max_m": a_sm.max,
+        "online_rpe_1s_m": rpe(online, truth),
+        "smoothed_rpe_1s_m": rpe(smoothed, truth),
         "n_truth_matched": a_on.n,
         "online_nees_mean": nees_mean,
         "nees_samples": nees_n,

@@ -102,3 +102,21 @@ def test_replay_counts_bad_lines_and_goes_on(tmp_path: Path) -> None:
     assert r.returncode == 0
     assert f"{log}:51: rejected" in r.stderr and f"{log}:81: rejected" in r.stderr
     assert json.loads(js.read_text())["lines_rejected"] == 2
+
+
+def test_compare_prints_one_row_per_method(tmp_path: Path) -> None:
+    log = tmp_path / "run.jsonl"
+    assert run_cli("sim", "--duration", "15", "--out", str(log)).returncode == 0
+    js, png = tmp_path / "c.json", tmp_path / "c.png"
+    r = run_cli(
+        "compare", str(log), "--methods", "fixed-lag,kf,dr", "--json", str(js), "--plot", str(png)
+    )
+    assert r.returncode == 0, r.stderr
+    rows = [line.split()[0] for line in r.stdout.splitlines()[1:4]]
+    assert rows == ["fixed-lag", "kf", "dr"]
+    m = json.loads(js.read_text())
+    assert m["fixed-lag"]["online_ate_rmse_m"] < m["dr"]["online_ate_rmse_m"]
+    assert m["fixed-lag"]["online_rpe_1s_m"] > 0
+    assert png.stat().st_size > 10_000
+    bad = run_cli("compare", str(log), "--methods", "fixed-lag,magic")
+    assert bad.returncode == 2 and "magic" in bad.stderr

@@ -232,3 +232,15 @@ def test_bench_smoother_short_run() -> None:
     assert len(lines) == 3 and "ratio" in lines[1]
     assert r["per_update"]["ours_ms"]["n"] >= 0.9 * r["per_update"]["bare_ms"]["n"]
     assert 0 < r["per_update"]["ratio_p50"] < 20 and 0 < r["end_to_end"]["ratio"] < 20
+
+
+def test_rpe_is_zero_for_a_rigidly_shifted_copy_and_sees_scale_error() -> None:
+    from vitagloc.graph.metrics import ate, rpe
+    from vitagloc.messages import PoseEstimate, Truth
+
+    truth = [Truth(k * 0.1, 0.1 * k, 0.0, 0.0) for k in range(100)]
+    shifted = [PoseEstimate(m.t, m.x, m.y + 0.5, 0.0) for m in truth]
+    assert rpe(shifted, truth) == pytest.approx(0.0, abs=1e-12)
+    assert ate(shifted, truth).rmse == pytest.approx(0.5)
+    scaled = [PoseEstimate(m.t, 1.1 * m.x, m.y, 0.0) for m in truth]
+    assert rpe(scaled, truth) == pytest.approx(0.1, rel=1e-6)  # 1 m/s · 1 s · 10 %

@@ -19,6 +19,7 @@ COMMANDS: tuple[str, ...] = (
     "sim",
     "serve",
     "replay",
+    "compare",
     "demo",
     "detect",
     "calibrate",

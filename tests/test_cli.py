@@ -120,3 +120,23 @@ def test_compare_prints_one_row_per_method(tmp_path: Path) -> None:
     assert png.stat().st_size > 10_000
     bad = run_cli("compare", str(log), "--methods", "fixed-lag,magic")
     assert bad.returncode == 2 and "magic" in bad.stderr
+
+
+def test_sim_with_rendered_camera_replays(tmp_path: Path) -> None:
+    log, js = tmp_path / "r.jsonl", tmp_path / "m.json"
+    r = run_cli("sim", "--camera", "render", "--duration", "8", "--out", str(log))
+    assert r.returncode == 0, r.stderr
+    r = run_cli(
+        "replay",
+        str(log),
+        "--method",
+        "fixed-lag",
+        "--out",
+        str(tmp_path / "e.tum"),
+        "--json",
+        str(js),
+        "--quiet",
+    )
+    assert r.returncode == 0, r.stderr
+    m = json.loads(js.read_text())
+    assert m["fixes_used"] > 20 and m["ate_rmse_m"] < 0.05

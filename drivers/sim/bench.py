@@ -77,6 +77,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="NAME|FILE",
         help="scenario (default: %(default)s)",
     )
+    p.add_argument(
+        "--camera",
+        default="both",
+        choices=("model", "render", "both"),
+        help="which camera to time: the truth-plus-noise model, rendered frames read by the "
+        "real front end, or both (default: %(default)s)",
+    )
+    p.add_argument(
+        "--render-duration",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="simulated seconds for the rendered camera (default: %(default)s)",
+    )
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -85,4 +99,22 @@ def run(args: argparse.Namespace) -> dict:
 
     if not args.duration > 0 or args.repeat < 1:
         raise UserError("--duration must be positive and --repeat at least 1")
-    return bench_sim(args.duration, args.seed, args.repeat, args.scenario)
+    out: dict = {}
+    if args.camera in ("model", "both"):
+        out["model"] = bench_sim(args.duration, args.seed, args.repeat, args.scenario)
+    if args.camera in ("render", "both"):
+        from vitagloc.drivers.sim.bench_render import bench_render
+
+        r = bench_render(args.render_duration, args.seed)
+        stages = ", ".join(f"{k} {v:.2f}" for k, v in r["stage_ms"].items())
+        print(
+            f"sim warehouse_loop, camera render, {args.render_duration:g} s simulated, one thread"
+        )
+        print(
+            f"  frames           {r['frames_rendered']:8d}   ({r['frames_per_s']:.0f} frames/s, "
+            f"{r['x_realtime_at_camera_rate']:.1f}× real time at the camera's rate)"
+        )
+        print(f"  ms per frame     {r['ms_per_frame']:8.2f}   ({stages})")
+        print(f"  detected         {r['detection_rate']:8.0%}   of markers drawn ≥ 20 px")
+        out["render"] = r
+    return out

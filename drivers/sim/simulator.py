@@ -59,8 +59,13 @@ def _robot_run(
     robot: RobotConfig,
     duration: float,
     seed: int,
+    camera: str = "model",
 ) -> SimRun:
-    """Every sensor of robot `index` over its trajectory, merged in publish order."""
+    """Every sensor of robot `index` over its trajectory, merged in publish order.
+
+    `camera`: "model" draws truth-plus-noise fixes; "render" renders every frame and reads it
+    with the real front end (drivers/sim/camera_render.py).
+    """
     spec = scenario.fleet()[index]
     traj = trajs[index]
 
@@ -95,7 +100,12 @@ def _robot_run(
     if rates["camera"] > 0:
         tc = sample_times(rates["camera"], duration, clocks["camera"], rng("camera_clock"))
         others = [t for k, t in enumerate(trajs) if k != index]
-        fixes = camera_fixes(
+        make_fixes = camera_fixes
+        if camera == "render":
+            from vitagloc.drivers.sim.camera_render import rendered_fixes
+
+            make_fixes = rendered_fixes
+        fixes = make_fixes(
             traj,
             tc.true,
             markers,
@@ -132,6 +142,7 @@ def simulate_fleet(
     robots: Sequence[RobotConfig],
     duration: float | None = None,
     seed: int | None = None,
+    camera: str = "model",
 ) -> list[SimRun]:
     """Run a scenario for every robot of it (`robots`: their configs, in the scenario's order)."""
     fleet = scenario.fleet()
@@ -142,7 +153,7 @@ def simulate_fleet(
     trajs = trajectories(scenario, duration)
     world = world_markers(markers, scenario.moved_markers, scenario.source)
     return [
-        _robot_run(scenario, k, trajs, markers, world, robot, duration, seed)
+        _robot_run(scenario, k, trajs, markers, world, robot, duration, seed, camera)
         for k, robot in enumerate(robots)
     ]
 
@@ -153,6 +164,7 @@ def simulate(
     robot: RobotConfig,
     duration: float | None = None,
     seed: int | None = None,
+    camera: str = "model",
 ) -> SimRun:
     """Run a scenario: ground truth by path following, then every sensor model over it.
 
@@ -163,4 +175,4 @@ def simulate(
     seed = scenario.seed if seed is None else seed
     trajs = trajectories(scenario, duration)
     world = world_markers(markers, scenario.moved_markers, scenario.source)
-    return _robot_run(scenario, 0, trajs, markers, world, robot, duration, seed)
+    return _robot_run(scenario, 0, trajs, markers, world, robot, duration, seed, camera)

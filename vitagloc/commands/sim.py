@@ -54,6 +54,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument(
+        "--camera",
+        default="model",
+        choices=("model", "render"),
+        help=(
+            "model: truth-plus-noise marker fixes (fast, for long sweeps); render: draw every "
+            "frame of the warehouse and read it with the real VITag front end (default: model)"
+        ),
+    )
+    p.add_argument(
         "--rate",
         type=float,
         default=1.0,
@@ -101,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     robots = [load_robot(r.robot) for r in fleet]
     duration = scenario.duration if args.duration is None else args.duration
     t0 = time.perf_counter()
-    sims = simulate_fleet(scenario, markers, robots, duration, args.seed)
+    sims = simulate_fleet(scenario, markers, robots, duration, args.seed, args.camera)
     took = time.perf_counter() - t0
     names = [args.robot or s.name for s in sims]
     summaries = {

@@ -1,0 +1,117 @@
+"""A simulated run with the rendered camera, and the benchmark of its frame rate.
+
+`simulate_rendered` is the scenario's run with the model camera's fixes replaced by rendered
+ones (same camera clock and random streams as the simulator), until `vitagloc sim --camera
+render` does this itself. `bench_render` times it on one core:
+`python -m vitagloc.drivers.sim.bench_render [DURATION] [SEED]`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from dataclasses import replace
+
+import cv2
+import numpy as np
+
+from vitagloc.config.loader import MarkerMap, RobotConfig, load_marker_map, load_robot
+from vitagloc.config.scenario import Scenario, load_scenario
+from vitagloc.drivers.sim.camera_render import RenderedCamera
+from vitagloc.drivers.sim.render_options import RenderOptions
+from vitagloc.drivers.sim.simulator import _ORDER, _STREAM, SimRun, simulate, trajectories
+from vitagloc.drivers.sim.timing import sample_times
+from vitagloc.drivers.sim.world import world_markers
+from vitagloc.messages import Fix
+
+
+def simulate_rendered(
+    scenario: Scenario,
+    markers: MarkerMap,
+    robot: RobotConfig,
+    duration: float,
+    seed: int,
+    options: RenderOptions | None = None,
+) -> tuple[SimRun, RenderedCamera, np.ndarray]:
+    """The first robot's run with rendered-camera fixes; also the camera (its counts and
+    timings) and the true times of its frames."""
+    model = simulate(scenario, markers, robot, duration, seed)
+    trajs = trajectories(scenario, duration)
+    world = world_markers(markers, scenario.moved_markers, scenario.source)
+    clock = np.random.default_rng([seed, 0, _STREAM["camera_clock"]])
+    frames = sample_times(scenario.rates["camera"], duration, scenario.clocks["camera"], clock)
+    camera = RenderedCamera(markers, robot, world, options)
+    fixes = camera.run(
+        model.trajectory,
+        frames.true,
+        scenario.camera,
+        np.random.default_rng([seed, 0, _STREAM["camera"]]),
+        frames.stamp,
+        trajs[1:],
+        scenario.robot_radius,
+    )
+    events = [e for e in model.events if e[1].kind != "fix"]
+    events += [f for f in fixes if f[0] <= duration]
+    events.sort(key=lambda e: (e[0], _ORDER[e[1].kind]))
+    return replace(model, events=events), camera, frames.true
+
+
+def fix_errors(run: SimRun, stamps: np.ndarray, true_times: np.ndarray) -> dict[str, float]:
+    """Position error RMS and mean NEES (x, y, yaw; 3 when honest) of the run's fixes against
+    the truth at the instant each frame was taken."""
+    fixes = [m for _, m in run.events if isinstance(m, Fix)]
+    if not fixes:
+        return {"fix_rmse_m": math.nan, "fix_nees_mean": math.nan, "fix_nees_median": math.nan}
+    t = np.interp([f.t for f in fixes], stamps, true_times)
+    x, y, yaw = run.trajectory.at(t)
+    err = np.array([[f.x, f.y, f.yaw] for f in fixes]) - np.column_stack([x, y, yaw])
+    err[:, 2] = (err[:, 2] + math.pi) % (2 * math.pi) - math.pi
+    nees = np.array(
+        [e @ np.linalg.solve(f.cov_matrix(), e) for e, f in zip(err, fixes, strict=True)]
+    )
+    return {
+        "fix_rmse_m": float(np.sqrt(np.mean(err[:, 0] ** 2 + err[:, 1] ** 2))),
+        "fix_nees_mean": float(nees.mean()),
+        "fix_nees_median": float(np.median(nees)),
+    }
+
+
+def bench_render(duration: float, seed: int) -> dict:
+    """Rendered frames per second of the default scenario on one core (OpenCV single-threaded),
+    × real time at the camera's rate, per-stage cost and what the front end made of it."""
+    scenario = load_scenario("warehouse_loop")
+    markers, robot = load_marker_map(scenario.map), load_robot(scenario.robot)
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        wall0 = time.perf_counter()
+        run, camera, true_times = simulate_rendered(scenario, markers, robot, duration, seed)
+        wall = time.perf_counter() - wall0
+    finally:
+        cv2.setNumThreads(threads)
+    rendered = camera.renderer.frames
+    frame_s = sum(camera.timings.values())
+    rate = scenario.rates["camera"]
+    counts = dict(camera.counts)
+    clock = np.random.default_rng([seed, 0, _STREAM["camera_clock"]])
+    stamps = sample_times(rate, duration, scenario.clocks["camera"], clock).stamp
+    return {
+        "duration_s": duration,
+        "frames_rendered": rendered,
+        "frames_per_s": rendered / frame_s,
+        "x_realtime_at_camera_rate": rendered / frame_s / rate,
+        "ms_per_frame": 1e3 * frame_s / rendered,
+        "stage_ms": {k: round(1e3 * v / rendered, 3) for k, v in camera.timings.items()},
+        "run_wall_s": wall,
+        "detection_rate": counts.get("detected", 0) / max(counts.get("drawn", 0), 1),
+        "counts": counts,
+        **fix_errors(run, stamps, true_times),
+    }
+
+
+if __name__ == "__main__":
+    args = sys.argv[1:]
+    result = bench_render(float(args[0]) if args else 30.0, int(args[1]) if len(args) > 1 else 1)
+    print(json.dumps(result, indent=2))

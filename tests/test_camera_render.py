@@ -1,0 +1,173 @@
+"""The rendered camera: frames drawn from a known pose give fixes near that pose through the real
+front end, with distortion, blur and clutter; occluders hide markers; runs are deterministic;
+a short rendered run of the default scenario smooths to centimetres."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from vitagloc.config.loader import MarkerMap, MarkerSpec, Shelf, load_marker_map, load_robot
+from vitagloc.config.scenario import Blind, CameraErrors, PathSpec, load_scenario
+from vitagloc.drivers.sim.bench_render import bench_render, simulate_rendered
+from vitagloc.drivers.sim.camera_render import rendered_fixes
+from vitagloc.drivers.sim.frame_render import FrameRenderer, camera_pose
+from vitagloc.drivers.sim.render_options import RenderOptions
+from vitagloc.drivers.sim.trajectory import follow_path
+from vitagloc.frontends.fix_frontend import CameraFrontend
+from vitagloc.graph.replay import run_estimator
+
+ROBOT = load_robot("default")
+SHELF = Shelf(0.0, 1.25, 10.0, 2.75)
+MARKER = MarkerSpec(id=7, x=5.0, y=1.25, z=0.4, yaw=-math.pi / 2, size=0.15, family="vitag")
+WORLD = MarkerMap({("vitag", 7): MARKER}, (SHELF,))
+# Robot heading +x at y = 0: the camera, 45° left, looks straight at the marker from 1.6 m.
+POSE = (5.0 - 0.15 - 1.15, 0.0, 0.0)
+NO_POSTS = RenderOptions(post_spacing=0.0)
+
+
+def frame_fixes(
+    pose: tuple[float, float, float],
+    options: RenderOptions = NO_POSTS,
+    world: MarkerMap = WORLD,
+    robot=ROBOT,
+    motion: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None,
+    billboards=(),
+    seed: int = 0,
+):
+    renderer = FrameRenderer(robot.camera, world, options)
+    cam = robot.camera
+    noise = np.random.default_rng(seed).standard_normal((cam.height, cam.width), np.float32)
+    T = camera_pose(*pose, cam.T_base_camera)
+    moving = None if motion is None else tuple(camera_pose(*p, cam.T_base_camera) for p in motion)
+    frame = renderer.render(T, noise, moving, billboards)
+    return CameraFrontend(WORLD, cam).process(0.0, frame), renderer
+
+
+def assert_near(fix, pose: tuple[float, float, float], tol: float = 0.03) -> None:
+    assert fix.marker == 7
+    assert math.hypot(fix.x - pose[0], fix.y - pose[1]) < tol
+    assert abs(math.remainder(fix.yaw - pose[2], 2 * math.pi)) < tol
+
+
+def test_rendered_frame_gives_fix_near_truth() -> None:
+    for dx, dyaw in [(0.0, 0.0), (-0.5, 0.2), (0.5, 0.3)]:
+        pose = (POSE[0] + dx, POSE[1], POSE[2] + dyaw)
+        fixes, renderer = frame_fixes(pose, RenderOptions())
+        assert [d[1] for d in renderer.drawn] == [7]
+        assert len(fixes) == 1
+        assert_near(fixes[0], pose)
+        cov = np.array(fixes[0].cov).reshape(3, 3)
+        assert 1e-4 < math.sqrt(cov[0, 0]) < 0.1
+
+
+def test_lens_distortion_is_rendered_and_undone_by_the_front_end() -> None:
+    camera = replace(ROBOT.camera, dist=(-0.28, 0.09, 0.0005, -0.0004, 0.0))
+    robot = replace(ROBOT, camera=camera)
+    # Near the image edge, where barrel distortion moves the marker by many pixels.
+    pose = (POSE[0] + 0.9, POSE[1], POSE[2] + 0.2)
+    fixes, renderer = frame_fixes(pose, robot=robot)
+    assert renderer.canvas.shape[1] > camera.width  # the canvas covers what the lens pulls in
+    assert len(fixes) == 1
+    assert_near(fixes[0], pose)
+    # The same frame read as if the lens were ideal gives a clearly worse fix.
+    cam = robot.camera
+    noise = np.zeros((cam.height, cam.width), np.float32)
+    frame = renderer.render(camera_pose(*pose, cam.T_base_camera), noise)
+    naive = CameraFrontend(WORLD, ROBOT.camera).process(0.0, frame)
+    assert not naive or math.hypot(naive[0].x - pose[0], naive[0].y - pose[1]) > 0.03
+
+
+def test_motion_blur_at_driving_speed_still_detects() -> None:
+    hits = 0
+    for k in range(10):
+        pose = (POSE[0] + 0.08 * k, POSE[1], POSE[2] + 0.02 * k)
+        # 1 m/s and 0.6 rad/s over a 10 ms exposure: several pixels of smear.
+        start = (pose[0] - 0.005, pose[1], pose[2] - 0.003)
+        end = (pose[0] + 0.005, pose[1], pose[2] + 0.003)
+        fixes, _ = frame_fixes(pose, motion=(start, end), seed=k)
+        if fixes:
+            assert_near(fixes[0], pose, 0.05)
+            hits += 1
+    assert hits >= 8
+
+
+def test_uprights_and_passers_by_hide_markers() -> None:
+    # An upright right across the marker (posts at x = 0, 5, 10) hides it from the reader.
+    fixes, _ = frame_fixes(POSE, RenderOptions(post_spacing=5.0))
+    assert fixes == []
+    # Uprights every 2.7 m stand clear of it.
+    fixes, _ = frame_fixes(POSE, RenderOptions(post_spacing=2.7))
+    assert len(fixes) == 1
+    # Someone standing between camera and marker.
+    cam_x, cam_y = POSE[0] + 0.15, 0.1
+    walker = (cam_x + 0.5, cam_y + 0.5, 0.5, 1.7, 90.0)
+    fixes, renderer = frame_fixes(POSE, billboards=[walker])
+    assert [d[1] for d in renderer.drawn] == [7] and fixes == []
+    # A shelf between camera and marker: not drawn at all.
+    world = MarkerMap(WORLD.markers, (SHELF, Shelf(4.0, 0.5, 6.0, 0.8)))
+    fixes, renderer = frame_fixes(POSE, world=world)
+    assert renderer.drawn == [] and fixes == []
+
+
+def _short_pass(seed: int, world: MarkerMap = WORLD, err: CameraErrors | None = None):
+    path = PathSpec(waypoints=((3.0, 0.0), (7.0, 0.0)), loop=False, speed=0.8)
+    traj = follow_path(path, (3.0, 0.0, 0.0), 6.0)
+    times = np.arange(0.0, 5.0, 0.1)
+    return rendered_fixes(
+        traj,
+        times,
+        WORLD,
+        ROBOT,
+        err or CameraErrors(),
+        np.random.default_rng(seed),
+        world=world,
+        options=RenderOptions(drop_rate=0.1),
+    ), traj
+
+
+def test_rendered_fixes_deterministic_for_a_seed_with_latency() -> None:
+    a, traj = _short_pass(3)
+    b, _ = _short_pass(3)
+    c, _ = _short_pass(4)
+    assert a == b
+    assert a != c
+    assert 5 <= len(a) < 50
+    for publish, fix in a:
+        assert 0.05 <= publish - fix.t < 0.15
+        x, y, _ = traj.at(np.array([fix.t]))
+        assert math.hypot(fix.x - x[0], fix.y - y[0]) < 0.05
+
+
+def test_world_is_drawn_map_is_used_and_dark_means_blind() -> None:
+    moved = MarkerMap({("vitag", 7): replace(MARKER, x=MARKER.x + 0.3)}, (SHELF,))
+    fixes, traj = _short_pass(3, world=moved)
+    assert fixes
+    for _, fix in fixes:
+        x, _, _ = traj.at(np.array([fix.t]))
+        assert fix.x - x[0] == pytest.approx(-0.3, abs=0.06)
+    dark, _ = _short_pass(3, err=CameraErrors(blind=(Blind(t=(0.0, 100.0)),)))
+    assert dark == []
+
+
+def test_rendered_run_of_default_scenario_smooths_to_centimetres() -> None:
+    sc = load_scenario("warehouse_loop")
+    markers = load_marker_map(sc.map)
+    run, camera, _ = simulate_rendered(sc, markers, ROBOT, 20.0, 1)
+    fixes = [m for _, m in run.events if m.kind == "fix"]
+    assert len(fixes) > 60
+    assert camera.counts["detected"] >= 0.6 * camera.counts["drawn"]
+    result = run_estimator("fixed-lag", [m for _, m in run.events], ROBOT, run.initial)
+    assert result.metrics["ate_rmse_m"] <= 0.05
+    assert result.metrics["fixes_used"] >= 0.9 * len(fixes)
+
+
+def test_bench_reports_rate_and_stages() -> None:
+    out = bench_render(2.0, 1)
+    assert out["frames_rendered"] >= 19
+    assert out["frames_per_s"] > 0 and out["x_realtime_at_camera_rate"] > 0
+    assert {"background", "markers", "sensor", "jpeg", "detect"} <= set(out["stage_ms"])
+    assert 0.0 <= out["detection_rate"] <= 1.0

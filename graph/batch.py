@@ -5,10 +5,9 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
-from vitagloc.config.loader import RobotConfig
-from vitagloc.graph.estimator import EstimatorOptions, Pose
+from vitagloc.graph.estimator import Pose
 from vitagloc.graph.factor_graph import FactorGraphEstimator
-from vitagloc.messages import InitialPose, PoseEstimate
+from vitagloc.messages import PoseEstimate
 
 
 class BatchSmoother(FactorGraphEstimator):
@@ -18,13 +17,7 @@ class BatchSmoother(FactorGraphEstimator):
     name = "batch"
     offline = True
 
-    def __init__(
-        self,
-        robot: RobotConfig,
-        initial: InitialPose | None = None,
-        options: EstimatorOptions | None = None,
-    ) -> None:
-        super().__init__(robot, initial, options)
+    def _setup_solver(self) -> None:
         self.all_graph = gtsam.NonlinearFactorGraph()
         self.all_values = gtsam.Values()
         self._guesses: dict[int, Pose] = {}

@@ -11,11 +11,10 @@ import math
 
 import numpy as np
 
-from vitagloc.config.loader import RobotConfig
 from vitagloc.geometry import compose
-from vitagloc.graph.estimator import Estimator, EstimatorOptions, PlacedFix, Pose
+from vitagloc.graph.estimator import Estimator, PlacedFix, Pose
 from vitagloc.graph.timeline import Step
-from vitagloc.messages import InitialPose, PoseEstimate
+from vitagloc.messages import PoseEstimate
 
 
 class DeadReckoning(Estimator):
@@ -23,13 +22,7 @@ class DeadReckoning(Estimator):
 
     name = "dr"
 
-    def __init__(
-        self,
-        robot: RobotConfig,
-        initial: InitialPose | None = None,
-        options: EstimatorOptions | None = None,
-    ) -> None:
-        super().__init__(robot, initial, options)
+    def _setup(self) -> None:
         self._poses: list[Pose] = []
         self._covs: list[np.ndarray] = []
 

@@ -96,6 +96,11 @@ class Estimator(ABC):
         self._latest: tuple[int, Pose] = (-1, (0.0, 0.0, 0.0))  # the newest key's last estimate
         self.counts: Counter[str] = Counter()
         self.fix_sigma_default = np.diag(np.asarray(robot.fix_sigma) ** 2)
+        self._setup()
+
+    @abstractmethod
+    def _setup(self) -> None:
+        """Create the backend's own state (called once, at the end of construction)."""
 
     # ------------------------------------------------------------------ backend hooks
     @abstractmethod

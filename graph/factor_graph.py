@@ -10,9 +10,8 @@ from abc import abstractmethod
 import gtsam
 import numpy as np
 
-from vitagloc.config.loader import RobotConfig
 from vitagloc.geometry import rotate_cov
-from vitagloc.graph.estimator import Estimator, EstimatorOptions, PlacedFix, Pose
+from vitagloc.graph.estimator import Estimator, PlacedFix, Pose
 from vitagloc.graph.factors import (
     imu_heading_factor,
     imu_yaw_factor,
@@ -22,7 +21,6 @@ from vitagloc.graph.factors import (
     robust_fix_prior_factor,
 )
 from vitagloc.graph.timeline import Step
-from vitagloc.messages import InitialPose
 
 # The heading-offset variable of the absolute IMU mode; pose keys count up from 0.
 OFFSET_KEY = gtsam.symbol("o", 0)
@@ -34,19 +32,18 @@ ABSOLUTE_HEADING_PERIOD = 1.0
 class FactorGraphEstimator(Estimator):
     """One Pose2 key per odometry step; odometry and IMU between-factors; fixes as robust priors."""
 
-    def __init__(
-        self,
-        robot: RobotConfig,
-        initial: InitialPose | None = None,
-        options: EstimatorOptions | None = None,
-    ) -> None:
-        super().__init__(robot, initial, options)
+    def _setup(self) -> None:
         self.graph = gtsam.NonlinearFactorGraph()
         self.values = gtsam.Values()
         self.new_times: dict[int, float] = {}
         self._pending: dict[int, Pose] = {}
         self._offset_ready = False
         self._last_heading_t = -float("inf")
+        self._setup_solver()
+
+    @abstractmethod
+    def _setup_solver(self) -> None:
+        """Create the solver (called once, at construction)."""
 
     # -------------------------------------------------------------- building
     def _begin(self, pose0: Pose, sigma: tuple[float, float, float] | None) -> None:

@@ -13,11 +13,9 @@ import logging
 import gtsam
 import numpy as np
 
-from vitagloc.config.loader import RobotConfig
-from vitagloc.graph.estimator import EstimatorOptions
 from vitagloc.graph.factor_graph import FactorGraphEstimator
 from vitagloc.graph.isam2 import isam2_params
-from vitagloc.messages import InitialPose, PoseEstimate
+from vitagloc.messages import PoseEstimate
 
 log = logging.getLogger("vitagloc.graph")
 
@@ -31,13 +29,7 @@ class FixedLagSmoother(FactorGraphEstimator):
 
     name = "fixed-lag"
 
-    def __init__(
-        self,
-        robot: RobotConfig,
-        initial: InitialPose | None = None,
-        options: EstimatorOptions | None = None,
-    ) -> None:
-        super().__init__(robot, initial, options)
+    def _setup_solver(self) -> None:
         self.lag = self.options.lag
         self.smoother = gtsam.IncrementalFixedLagSmoother(self.lag, isam2_params())
         self._final: dict[int, tuple[float, float, float]] = {}

@@ -5,10 +5,8 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
-from vitagloc.config.loader import RobotConfig
-from vitagloc.graph.estimator import EstimatorOptions
 from vitagloc.graph.factor_graph import FactorGraphEstimator
-from vitagloc.messages import InitialPose, PoseEstimate
+from vitagloc.messages import PoseEstimate
 
 
 def isam2_params() -> gtsam.ISAM2Params:
@@ -24,13 +22,7 @@ class Isam2Smoother(FactorGraphEstimator):
 
     name = "isam2"
 
-    def __init__(
-        self,
-        robot: RobotConfig,
-        initial: InitialPose | None = None,
-        options: EstimatorOptions | None = None,
-    ) -> None:
-        super().__init__(robot, initial, options)
+    def _setup_solver(self) -> None:
         self.isam = gtsam.ISAM2(isam2_params())
 
     def _update(self) -> None:

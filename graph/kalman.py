@@ -15,11 +15,10 @@ import math
 
 import numpy as np
 
-from vitagloc.config.loader import RobotConfig
 from vitagloc.geometry import wrap
-from vitagloc.graph.estimator import Estimator, EstimatorOptions, PlacedFix, Pose
+from vitagloc.graph.estimator import Estimator, PlacedFix, Pose
 from vitagloc.graph.timeline import Step
-from vitagloc.messages import InitialPose, PoseEstimate
+from vitagloc.messages import PoseEstimate
 
 CHI2_2DOF_999 = 13.82
 LEVER_STEPS = 30.0
@@ -30,13 +29,7 @@ class KalmanFilter(Estimator):
 
     name = "kf"
 
-    def __init__(
-        self,
-        robot: RobotConfig,
-        initial: InitialPose | None = None,
-        options: EstimatorOptions | None = None,
-    ) -> None:
-        super().__init__(robot, initial, options)
+    def _setup(self) -> None:
         self._xy: list[np.ndarray] = []
         self._yaw: list[float] = []
         self._P: np.ndarray = np.eye(2)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
@@ -57,6 +58,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UserError as exc:
         print(f"vitagloc {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `vitagloc … | head`: the reader left; that is not an error
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except KeyboardInterrupt:
         print(f"vitagloc {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -174,21 +174,23 @@ def run_demo(
         procs.append(sim)
         next_t = 1.0
         deadline = time.monotonic() + duration / rate + 120.0
-        while time.monotonic() < deadline:
+        done = False
+        while time.monotonic() < deadline and not done:
+            done = sim.poll() is not None
+            if done:
+                time.sleep(0.5)  # the poses of the last steps are still on their way
             truth = recorder.latest.get("sim/truth")
             t_now = truth.t if truth else 0.0
-            while next_t <= t_now:
+            while next_t <= t_now + 0.05:  # sensor clocks carry small offsets
                 pose = view.poses[-1] if view.poses else None
                 print(_status_line(next_t, pose, view, view.status.get("serve", {})), flush=True)
                 next_t += 1.0
-            if sim.poll() is not None:
-                break
             time.sleep(0.02)
         if sim.returncode not in (0, None):
             raise UserError(
                 f"the simulator failed:\n{(out_dir / 'sim.log').read_text(encoding='utf-8')}"
             )
-        time.sleep(1.0)  # the last poses
+        time.sleep(0.5)
         recorder.close()
         for s in subs:
             s.undeclare()

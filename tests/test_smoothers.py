@@ -244,3 +244,11 @@ def test_rpe_is_zero_for_a_rigidly_shifted_copy_and_sees_scale_error() -> None:
     assert ate(shifted, truth).rmse == pytest.approx(0.5)
     scaled = [PoseEstimate(m.t, 1.1 * m.x, m.y, 0.0) for m in truth]
     assert rpe(scaled, truth) == pytest.approx(0.1, rel=1e-6)  # 1 m/s · 1 s · 10 %
+
+
+def test_online_covariance_is_honest(sim60: SimRun) -> None:
+    """NEES of the published fixed-lag estimate, sampled every 10th step, within 30 % of 3."""
+    opts = EstimatorOptions(covariance=True, covariance_every=10)
+    m = run_estimator("fixed-lag", _ms(sim60), ROBOT, sim60.initial, opts).metrics
+    assert m["nees_samples"] >= 500
+    assert 2.1 <= m["online_nees_mean"] <= 3.9, m["online_nees_mean"]

@@ -14,7 +14,7 @@ from vitagloc.config.loader import MarkerMap, MarkerSpec, Shelf, load_marker_map
 from vitagloc.config.scenario import Blind, CameraErrors, PathSpec, load_scenario
 from vitagloc.drivers.sim.bench_render import bench_render, simulate_rendered
 from vitagloc.drivers.sim.camera_render import rendered_fixes
-from vitagloc.drivers.sim.frame_render import FrameRenderer, camera_pose
+from vitagloc.drivers.sim.frame_render import NOISE_CODES, FrameRenderer, camera_pose, noise_codes
 from vitagloc.drivers.sim.render_options import RenderOptions
 from vitagloc.drivers.sim.trajectory import follow_path
 from vitagloc.frontends.fix_frontend import CameraFrontend
@@ -171,3 +171,22 @@ def test_bench_reports_rate_and_stages() -> None:
     assert out["frames_per_s"] > 0 and out["x_realtime_at_camera_rate"] > 0
     assert {"background", "markers", "sensor", "jpeg", "detect"} <= set(out["stage_ms"])
     assert 0.0 <= out["detection_rate"] <= 1.0
+
+
+def test_sensor_noise_from_codes_matches_read_and_shot_noise() -> None:
+    opts = RenderOptions(vignetting=0.0, jpeg_quality=0)
+    renderer = FrameRenderer(ROBOT.camera, WORLD, opts)
+    cam = ROBOT.camera
+    rng = np.random.default_rng(1)
+    normal = rng.standard_normal((cam.height, cam.width))
+    codes = noise_codes(normal)
+    assert codes.dtype == np.uint8 and codes.max() < NOISE_CODES
+    for level in (40, 120, 200):
+        flat = np.full((cam.height, cam.width), level, np.uint8)
+        out = renderer._sensor(flat, np.ones(cam.width), codes).astype(np.float64)
+        sigma = math.sqrt(opts.read_noise**2 + opts.shot_noise * level)
+        assert abs(out.mean() - level) < 0.05
+        assert out.std() == pytest.approx(sigma, rel=0.1)
+        # The same field as floats gives the same frame; no noise gives the bare signal.
+        assert np.array_equal(renderer._sensor(flat, np.ones(cam.width), normal), out)
+        assert np.array_equal(renderer._sensor(flat, np.ones(cam.width), 0 * normal), flat)

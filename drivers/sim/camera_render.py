@@ -14,7 +14,7 @@ import numpy as np
 
 from vitagloc.config.loader import MarkerMap, RobotConfig
 from vitagloc.config.scenario import Blind, CameraErrors
-from vitagloc.drivers.sim.frame_render import Billboard, FrameRenderer, camera_pose
+from vitagloc.drivers.sim.frame_render import NOISE_CODES, Billboard, FrameRenderer, camera_pose
 from vitagloc.drivers.sim.render_options import RenderOptions
 from vitagloc.drivers.sim.trajectory import Trajectory
 from vitagloc.drivers.sim.warehouse_scene import Walker, spawn_walkers
@@ -84,7 +84,7 @@ class RenderedCamera:
         dropped = rng.random(n) < o.drop_rate
         jitter = rng.exponential(o.latency_jitter, n) if o.latency_jitter > 0 else np.zeros(n)
         size = cam.width * cam.height
-        bank = rng.standard_normal(3 * size, dtype=np.float32)
+        bank = rng.integers(0, NOISE_CODES, 3 * size, dtype=np.uint8)  # noise_codes of normals
         offsets = rng.integers(0, 2 * size, n)
         others = [np.stack(t.at(times)[:2], axis=1) for t in occluders]
         out: list[tuple[float, Fix]] = []

@@ -2,11 +2,12 @@
 the sensor do to it.
 
 A frame is composed on an undistorted canvas (the sensor's pinhole, grown to cover what the lens
-distortion pulls in): floor, walls and shelf faces at reduced resolution, markers as small
-supersampled patches from the spec geometry (`tag_image`), uprights and passers-by as
-anti-aliased polygons; then motion blur from the camera's motion during the exposure (per marker
-at its own depth), the lens distortion by one precomputed remap, lighting that changes along the
-aisles, vignetting, shot and read noise, and a JPEG round trip.
+distortion pulls in): floor, walls, shelf faces, uprights and passers-by at reduced resolution,
+blurred there with the camera's motion during the exposure and upscaled; markers as small
+supersampled patches from the spec geometry (`tag_image`), the occluders repainted over them,
+each patch blurred with the motion at its own depth; then the lens distortion by one
+precomputed remap, lighting that changes along the aisles, vignetting, shot and read noise (8-bit
+fixed point, from quantised noise codes), and a JPEG round trip.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import time
 from collections import defaultdict
 from collections.abc import Sequence
 from functools import lru_cache
+from statistics import NormalDist
 
 import cv2
 import numpy as np
@@ -31,6 +33,8 @@ CEILING_GREY = 70
 POST_GREY = 75
 TAG_LEVELS = (2, 4, 8, 16)  # px per tag unit of the marker textures
 LIGHT_RAYS = 41  # columns whose view ray finds the lit surface; the rest are interpolated
+NOISE_CODES = 16  # equiprobable bins of the standard normal a noise field is quantised to
+GAIN_ONE = 128  # fixed-point unit of the per-pixel gain
 # Marker frame at yaw 0 in the map (VITAG_SPEC): X_tag = +Y, Y_tag = +Z, Z_tag = +X.
 _R_MARKER_YAW0 = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 
@@ -63,27 +67,27 @@ def illumination(x: np.ndarray, y: np.ndarray, opts: RenderOptions) -> np.ndarra
 def _clip(pc: np.ndarray, attr: np.ndarray, planes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Clip a convex polygon (camera frame, N×3) to the half-spaces n·p ≥ d of `planes` (rows
     n_x, n_y, n_z, d), carrying a per-vertex attribute (N×k) along."""
-    for plane in planes:
-        n = len(pc)
-        if n == 0:
-            break
-        f = pc @ plane[:3] - plane[3]
-        keep = f >= 0
-        if keep.all():
+    f = pc @ planes[:, :3].T - planes[:, 3]
+    if f.min(initial=0.0) >= 0:
+        return pc, attr
+    k = attr.shape[1]
+    poly = np.hstack([pc, attr]).tolist()
+    for plane, side in zip(planes.tolist(), (f < 0).any(axis=0).tolist(), strict=True):
+        if not side or not poly:
             continue
-        out_p, out_a = [], []
-        for i in range(n):
-            j = (i + 1) % n
-            if keep[i]:
-                out_p.append(pc[i])
-                out_a.append(attr[i])
-            if keep[i] != keep[j]:
-                s = f[i] / (f[i] - f[j])
-                out_p.append(pc[i] + s * (pc[j] - pc[i]))
-                out_a.append(attr[i] + s * (attr[j] - attr[i]))
-        pc = np.array(out_p).reshape(-1, 3)
-        attr = np.array(out_a).reshape(-1, attr.shape[1])
-    return pc, attr
+        a, b, c, d = plane
+        dist = [a * p[0] + b * p[1] + c * p[2] - d for p in poly]
+        out = []
+        for i, p in enumerate(poly):
+            q, fp, fq = poly[i - 1], dist[i - 1], dist[i]
+            if (fp >= 0) != (fq >= 0):
+                s = fp / (fp - fq)
+                out.append([u + s * (v - u) for u, v in zip(q, p, strict=True)])
+            if fq >= 0:
+                out.append(p)
+        poly = out
+    arr = np.array(poly, dtype=np.float64).reshape(-1, 3 + k)
+    return arr[:, :3], arr[:, 3:]
 
 
 def _frustum(K: np.ndarray, width: int, height: int, margin: float = 1.0) -> np.ndarray:
@@ -143,7 +147,7 @@ def _first_hits(c: np.ndarray, d: np.ndarray, seg: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(t[np.arange(len(d)), first]), first, -1)
 
 
-@lru_cache(maxsize=64)
+@lru_cache(maxsize=256)
 def _tag_pyramid(tag_id: int) -> tuple[np.ndarray, ...]:
     """The tag with its quiet zone (`tag_image`) at each of TAG_LEVELS px per unit: the finest
     rendered (it is magnified for markers close to the camera, by under a pixel per texel at
@@ -155,9 +159,42 @@ def _tag_pyramid(tag_id: int) -> tuple[np.ndarray, ...]:
     return tuple(reversed(levels))
 
 
+_CODE_EDGES = np.array([NormalDist().inv_cdf(k / NOISE_CODES) for k in range(1, NOISE_CODES)])
+
+
+def noise_codes(normal: np.ndarray) -> np.ndarray:
+    """A standard-normal field quantised to NOISE_CODES equiprobable bins (uint8 codes): what
+    `FrameRenderer.render` takes as its noise. Uniform random codes are the same thing."""
+    return np.searchsorted(_CODE_EDGES, normal).astype(np.uint8)
+
+
+def _noise_table(read: float, shot: float) -> np.ndarray:
+    """LUT from (signal // 16) * 16 + code to 128 + the noise in grey levels: the code's bin
+    mean of the standard normal times the read and shot noise of the bin's middle signal."""
+    edges = np.concatenate([[-np.inf], _CODE_EDGES, [np.inf]])
+    pdf = np.exp(-0.5 * edges**2) / math.sqrt(2 * math.pi)
+    z = (pdf[:-1] - pdf[1:]) * NOISE_CODES  # E[Z | Z in bin], bins of equal probability
+    z /= np.sqrt(np.mean(z * z))  # unit variance, as the field it stands for
+    signal = np.arange(0, 256, 256 // NOISE_CODES) + 0.5 * (256 // NOISE_CODES) - 0.5
+    sigma = np.sqrt(read**2 + shot * signal)
+    table = np.round(128 + sigma[:, None] * z[None, :])
+    return np.clip(table, 0, 255).astype(np.uint8).reshape(-1)
+
+
+@lru_cache(maxsize=4096)
+def _ink_pyramid(tag_id: int, black: float, white: float) -> tuple[np.ndarray, ...]:
+    """`_tag_pyramid` as printed ink, grey black..white. Warped with a zero border it comes out
+    premultiplied by the patch's coverage (the warp is linear): canvas·(1 - coverage) + ink."""
+    scale = (white - black) / 255.0
+    return tuple(
+        np.round(black + tag.astype(np.float32) * scale).astype(np.uint8)
+        for tag in _tag_pyramid(tag_id)
+    )
+
+
 @lru_cache(maxsize=8)
 def _full(n: int) -> np.ndarray:
-    """An n×n texture of full coverage: warped like a tag, it becomes the patch's alpha."""
+    """An n×n texture of full coverage: warped like a tag, it becomes the patch's coverage."""
     return np.full((n, n), 255, np.uint8)
 
 
@@ -185,6 +222,17 @@ def _separable(dx4: int, sigma10: int) -> tuple[np.ndarray, np.ndarray]:
     """(kx, ky) of a horizontal line of dx4/4 px convolved with a gaussian, for sepFilter2D."""
     k = _kernel(dx4, 0, sigma10)
     return k.sum(axis=0).reshape(-1, 1), k.sum(axis=1).reshape(-1, 1) / k.sum()
+
+
+def _filter(src: np.ndarray, dst: np.ndarray, dx4: int, dy4: int, sigma10: int) -> None:
+    """Blur `src` into `dst` with the `_kernel` of (dx4, dy4, sigma10); separable when the
+    motion is horizontal."""
+    if abs(dy4) <= 1:
+        kx, ky = _separable(dx4, sigma10)
+        cv2.sepFilter2D(src, -1, kx, ky, dst=dst, borderType=cv2.BORDER_REPLICATE)
+    else:
+        k = _kernel(dx4, dy4, sigma10)
+        cv2.filter2D(src, -1, k, dst=dst, borderType=cv2.BORDER_REPLICATE)
 
 
 def _lens_canvas(
@@ -233,11 +281,10 @@ class FrameRenderer:
         self.frustum = _frustum(self.K, cw, ch, 2.0)
         self.bg_frustum = _frustum(self.K_bg, cw // s, ch // s, 2.0)
         self.canvas = np.empty((ch, cw), np.uint8)
-        self.blurred = np.empty_like(self.canvas)
         self.bg = np.empty((ch // s, cw // s), np.uint8)
         yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
         r2 = ((xx - K[0, 2]) ** 2 + (yy - K[1, 2]) ** 2) / (K[0, 2] ** 2 + K[1, 2] ** 2)
-        self.vignette = (1.0 - opts.vignetting * r2).astype(np.float32)
+        self.vignette = np.round(GAIN_ONE * (1.0 - opts.vignetting * r2)).astype(np.uint8)
         cols = np.linspace(0.0, W - 1.0, LIGHT_RAYS)
         self.light_cols = cols
         row = np.stack([cols, np.full(LIGHT_RAYS, K[1, 2])], axis=1).reshape(-1, 1, 2)
@@ -245,14 +292,18 @@ class FrameRenderer:
         self.light_rays = np.column_stack([norm.reshape(-1, 2), np.ones(LIGHT_RAYS)])
         self.face_normals = np.array([p.normal for p in self.scene.faces]).reshape(-1, 3)
         self.face_origins = np.array([p.origin for p in self.scene.faces]).reshape(-1, 3)
-        self.gain = np.empty((H, W), np.float32)
-        o = opts
-        self.noise_lut = np.sqrt(o.read_noise**2 + o.shot_noise * np.arange(256)).astype(np.float32)
+        self.gain = np.empty((H, W), np.uint8)
+        self.column_gain = np.empty((H, W), np.uint8)
+        self.signal = np.empty((H, W), np.uint8)
+        self.noise_index = np.empty((H, W), np.uint8)
+        self.noise_table = _noise_table(opts.read_noise, opts.shot_noise)
         specs = list(world.markers.values())
         self.marker_specs = specs
         self.m_centre = np.array([[m.x, m.y, m.z] for m in specs]).reshape(-1, 3)
         self.m_R = np.array([_rot_z(m.yaw) @ _R_MARKER_YAW0 for m in specs]).reshape(-1, 3, 3)
         self.m_extent = np.array([m.size * EXTENT / UNITS_PER_SIDE for m in specs])
+        for m in specs:  # marker textures are static scene, like the shelves: built up front
+            _ink_pyramid(m.id, opts.marker_black, opts.marker_white)
         self.timings: dict[str, float] = defaultdict(float)
         self.frames = 0
         self.drawn: list[tuple[str, int, float]] = []
@@ -280,24 +331,36 @@ class FrameRenderer:
         dark: bool = False,
     ) -> np.ndarray:
         """The grey uint8 frame a camera at `T_map_cam` takes; `noise` is a standard-normal
-        field of the sensor's shape, `motion` the camera's poses at the start and end of the
-        exposure, `billboards` upright flat shapes (people, other robots) facing the camera."""
+        field of the sensor's shape or its `noise_codes`, `motion` the camera's poses at the
+        start and end of the exposure, `billboards` upright flat shapes (people, other robots)
+        facing the camera."""
         R_cw, c = T_map_cam[:3, :3].T, T_map_cam[:3, 3]
         clock = time.perf_counter()
         hits, depth = self._light_hits(T_map_cam[:3, :3], c)
         self._background(R_cw, c)
         clock = self._lap("background", clock)
-        patches = self._markers(R_cw, c)
-        clock = self._lap("markers", clock)
-        self._occluders(R_cw, c, billboards)
+        shapes = self._occluders(R_cw, c, billboards)
+        for pts, grey in shapes:
+            self._paint(self.bg, (pts + 0.5) / self.scale - 0.5, grey)
         clock = self._lap("occluders", clock)
         centre = c + depth[LIGHT_RAYS // 2] * T_map_cam[:3, 2]
-        image = self._blur(centre, patches, motion)
+        frame_blur = self._frame_blur(centre, motion)
+        self._blur_background(frame_blur)
+        clock = self._lap("blur", clock)
+        self._upscale()
+        clock = self._lap("background", clock)
+        patches = self._markers(R_cw, c)
+        clock = self._lap("markers", clock)
+        for box, _ in patches:
+            for pts, grey in shapes:
+                self._paint(self.canvas, pts, grey, box)
+        clock = self._lap("occluders", clock)
+        image = self._blur_patches(patches, motion, frame_blur)
         clock = self._lap("blur", clock)
         gain = np.interp(np.arange(self.width), self.light_cols, illumination(*hits.T, self.opts))
         if dark:
             gain = gain * self.opts.dark_gain
-        frame = self._sensor(image, gain.astype(np.float32), noise)
+        frame = self._sensor(image, gain, noise)
         clock = self._lap("sensor", clock)
         if self.opts.jpeg_quality > 0:
             ok, buf = cv2.imencode(
@@ -326,7 +389,7 @@ class FrameRenderer:
     # ------------------------------------------------------------------ background
 
     def _background(self, R_cw: np.ndarray, c: np.ndarray) -> None:
-        """Floor, walls and shelf faces, far to near, on the reduced canvas; then upscaled."""
+        """Floor, walls and shelf faces, far to near, on the reduced canvas."""
         bg = self.bg
         bg.fill(CEILING_GREY)
         self._draw_plane(bg, self.scene.floor, R_cw, c)
@@ -343,10 +406,14 @@ class FrameRenderer:
             dist = np.hypot(*(a + f[:, None] * e - c[:2]).T)
             for k in np.flatnonzero(seen)[np.argsort(-dist[seen], kind="stable")]:
                 self._draw_plane(bg, faces[k], R_cw, c)
+
+    def _upscale(self) -> None:
+        """The reduced canvas (background and occluders, blurred) onto the full one."""
         if self.scale > 1:
-            cv2.resize(bg, self.canvas.shape[::-1], dst=self.canvas, interpolation=cv2.INTER_LINEAR)
+            size = self.canvas.shape[::-1]
+            cv2.resize(self.bg, size, dst=self.canvas, interpolation=cv2.INTER_LINEAR)
         else:
-            self.canvas[:] = bg
+            self.canvas[:] = self.bg
 
     def _unhidden(self, c: np.ndarray) -> np.ndarray:
         """Which shelf faces are the first thing some horizontal ray from c meets.
@@ -449,8 +516,7 @@ class FrameRenderer:
         patches = []
         ss = max(1, int(self.opts.supersample))
         pad = 2
-        black_level = self.opts.marker_black
-        ink_gain = (self.opts.marker_white - black_level) / 255.0
+        black, white = self.opts.marker_black, self.opts.marker_white
         for k in np.flatnonzero(visible):
             m = idx[k]
             cc = (corners[k] - c) @ R_cw.T
@@ -465,7 +531,7 @@ class FrameRenderer:
             need = ss * float(edges.max()) / EXTENT
             level = next((i for i, p in enumerate(TAG_LEVELS) if p >= need), len(TAG_LEVELS) - 1)
             spec = self.marker_specs[m]
-            tag = _tag_pyramid(spec.id)[level]
+            tag = _ink_pyramid(spec.id, black, white)[level]
             n = tag.shape[0]
             e = self.m_extent[m]
             A = np.array(
@@ -478,32 +544,46 @@ class FrameRenderer:
             )
             M = to_ss @ K @ P @ A
             size = ((x1 - x0) * ss, (y1 - y0) * ss)
-            grey = cv2.warpPerspective(tag, M, size, flags=cv2.INTER_LINEAR)
-            alpha = cv2.warpPerspective(_full(n), M, size, flags=cv2.INTER_LINEAR)
+            ink = cv2.warpPerspective(tag, M, size, flags=cv2.INTER_LINEAR)
+            cover = cv2.warpPerspective(_full(n), M, size, flags=cv2.INTER_LINEAR)
             if ss > 1:
-                grey = cv2.resize(grey, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
-                alpha = cv2.resize(alpha, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
-            a = alpha.astype(np.float32) * (1.0 / 255.0)
-            ink = black_level * a + grey.astype(np.float32) * ink_gain
+                ink = cv2.resize(ink, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
+                cover = cv2.resize(cover, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
             roi = canvas[y0:y1, x0:x1]
-            out = roi.astype(np.float32) * (1.0 - a) + ink
-            np.clip(out + 0.5, 0, 255, out=out)
-            roi[:] = out.astype(np.uint8)
+            cv2.multiply(roi, cv2.bitwise_not(cover), dst=roi, scale=1.0 / 255.0)
+            cv2.add(roi, ink, dst=roi)
             patches.append(((x0, y0, x1, y1), self.m_centre[m]))
             self.drawn.append((spec.family, spec.id, float(edges.min()) * UNITS_PER_SIDE / EXTENT))
         return patches
 
     # ------------------------------------------------------------------ occluders
 
-    def _fill(self, R_cw: np.ndarray, c: np.ndarray, quad: np.ndarray, grey: float) -> None:
-        """Paint the visible part of a world quad (4, 3) in a flat grey, anti-aliased."""
+    def _outline(self, R_cw: np.ndarray, c: np.ndarray, quad: np.ndarray) -> np.ndarray | None:
+        """Canvas outline (M, 2) of the visible part of a world quad (4, 3); None if unseen."""
         pc, _ = _clip((quad - c) @ R_cw.T, np.zeros((len(quad), 1)), self.frustum)
-        if len(pc) >= 3:
-            pts = np.round(_project(self.K, pc) * 16).astype(np.int32)
-            cv2.fillConvexPoly(self.canvas, pts, int(grey), lineType=cv2.LINE_AA, shift=4)
+        return _project(self.K, pc) if len(pc) >= 3 else None
 
-    def _occluders(self, R_cw: np.ndarray, c: np.ndarray, billboards: Sequence[Billboard]) -> None:
-        """Rack uprights, then billboards far to near, over everything drawn so far."""
+    @staticmethod
+    def _paint(
+        dst: np.ndarray, pts: np.ndarray, grey: float, box: tuple[int, ...] | None = None
+    ) -> None:
+        """Fill an outline (pixels of `dst`) in a flat grey, anti-aliased; only inside `box`
+        (x0, y0, x1, y1) when given."""
+        if box is not None:
+            x0, y0, x1, y1 = box
+            lo, hi = pts.min(axis=0), pts.max(axis=0)
+            if hi[0] < x0 - 1 or lo[0] > x1 or hi[1] < y0 - 1 or lo[1] > y1:
+                return
+            dst, pts = dst[y0:y1, x0:x1], pts - (x0, y0)
+        fixed = np.round(pts * 16).astype(np.int32)
+        cv2.fillConvexPoly(dst, fixed, int(grey), lineType=cv2.LINE_AA, shift=4)
+
+    def _occluders(
+        self, R_cw: np.ndarray, c: np.ndarray, billboards: Sequence[Billboard]
+    ) -> list[tuple[np.ndarray, float]]:
+        """Canvas outlines and greys of the rack uprights, then billboards far to near: drawn
+        in this order over everything else."""
+        shapes = []
         posts = self.scene.posts
         if len(posts):
             base = posts[:, :2, :2]
@@ -519,27 +599,27 @@ class FrameRenderer:
             if len(cand):
                 hidden = _blocked(c[:2], base[cand].reshape(-1, 2), self.scene.boxes)
                 for k in cand[~hidden.reshape(-1, 2).all(axis=1)]:
-                    self._fill(R_cw, c, posts[k], POST_GREY)
-        if not billboards:
-            return
-        bb = np.array(billboards, dtype=np.float64).reshape(-1, 5)
-        d = bb[:, :2] - c[:2]
-        dist = np.hypot(d[:, 0], d[:, 1])
-        hidden = _blocked(c[:2], bb[:, :2], self.scene.boxes)
-        for k in np.argsort(-dist):
-            if hidden[k] or dist[k] < 1e-6:
-                continue
-            x, y, width, height, grey = bb[k]
-            perp = np.array([-d[k, 1], d[k, 0]]) / dist[k] * width / 2
-            quad = np.array(
-                [
-                    [x - perp[0], y - perp[1], 0.0],
-                    [x + perp[0], y + perp[1], 0.0],
-                    [x + perp[0], y + perp[1], height],
-                    [x - perp[0], y - perp[1], height],
-                ]
-            )
-            self._fill(R_cw, c, quad, grey)
+                    shapes.append((self._outline(R_cw, c, posts[k]), POST_GREY))
+        if billboards:
+            bb = np.array(billboards, dtype=np.float64).reshape(-1, 5)
+            d = bb[:, :2] - c[:2]
+            dist = np.hypot(d[:, 0], d[:, 1])
+            hidden = _blocked(c[:2], bb[:, :2], self.scene.boxes)
+            for k in np.argsort(-dist):
+                if hidden[k] or dist[k] < 1e-6:
+                    continue
+                x, y, width, height, grey = bb[k]
+                perp = np.array([-d[k, 1], d[k, 0]]) / dist[k] * width / 2
+                quad = np.array(
+                    [
+                        [x - perp[0], y - perp[1], 0.0],
+                        [x + perp[0], y + perp[1], 0.0],
+                        [x + perp[0], y + perp[1], height],
+                        [x - perp[0], y - perp[1], height],
+                    ]
+                )
+                shapes.append((self._outline(R_cw, c, quad), grey))
+        return [(pts, grey) for pts, grey in shapes if pts is not None]
 
     # ------------------------------------------------------------------ blur and sensor
 
@@ -551,58 +631,65 @@ class FrameRenderer:
             ends.append(_project(self.K, pc[None, :])[0] if pc[2] > NEAR else np.zeros(2))
         return ends[1] - ends[0]
 
-    def _blur(
+    def _frame_blur(
+        self, centre: np.ndarray, motion: tuple[np.ndarray, np.ndarray] | None
+    ) -> tuple[int, int, int] | None:
+        """The whole frame's blur (dx4, dy4, sigma10): defocus plus the motion of the point at
+        the image centre; None for none."""
+        sig = round(10 * self.opts.defocus_sigma)
+        dx4 = dy4 = 0
+        if motion is not None and self.opts.motion_blur:
+            dx4, dy4 = (int(v) for v in np.round(4 * self._flow(centre, motion)))
+        return None if dx4 == dy4 == sig == 0 else (dx4, dy4, sig)
+
+    def _blur_background(self, blur: tuple[int, int, int] | None) -> None:
+        """The frame's blur on the reduced canvas, scaled to its pixels."""
+        if blur is None:
+            return
+        s = self.scale
+        dx4, dy4, sig = (round(v / s) for v in blur)
+        if dx4 == dy4 == sig == 0:
+            return
+        _filter(self.bg, self.bg, dx4, dy4, sig)
+
+    def _blur_patches(
         self,
-        centre: np.ndarray,
         patches: list[tuple[tuple[int, ...], np.ndarray]],
         motion: tuple[np.ndarray, np.ndarray] | None,
+        blur: tuple[int, int, int] | None,
     ) -> np.ndarray:
-        """Defocus plus motion blur: the whole frame with the motion of the point at the image
-        centre, each marker patch again with its own (depth matters for translation)."""
-        sig = round(10 * self.opts.defocus_sigma)
-        moving = motion is not None and self.opts.motion_blur
-        if not moving and sig == 0:
+        """Each marker patch (drawn sharp on the blurred background) blurred with its own
+        motion (depth matters for translation) plus defocus."""
+        if blur is None:
             return self.canvas
-        dx4, dy4 = 0, 0
-        if moving:
-            dx4, dy4 = (int(v) for v in np.round(4 * self._flow(centre, motion)))
-        if dx4 == dy4 == 0 and sig == 0:
-            self.blurred[:] = self.canvas
-        elif abs(dy4) <= 1:
-            kx, ky = _separable(dx4, sig)
-            cv2.sepFilter2D(
-                self.canvas, -1, kx, ky, dst=self.blurred, borderType=cv2.BORDER_REPLICATE
-            )
-        else:
-            cv2.filter2D(
-                self.canvas,
-                -1,
-                _kernel(dx4, dy4, sig),
-                dst=self.blurred,
-                borderType=cv2.BORDER_REPLICATE,
-            )
-        if moving:
-            H, W = self.canvas.shape
-            for (x0, y0, x1, y1), point in patches:
+        sig = blur[2]
+        moving = motion is not None and self.opts.motion_blur
+        H, W = self.canvas.shape
+        for (x0, y0, x1, y1), point in patches:
+            fx4, fy4 = blur[:2]
+            if moving:
                 fx4, fy4 = (int(v) for v in np.round(4 * self._flow(point, motion)))
-                if (fx4, fy4) == (dx4, dy4):
-                    continue
-                k = _kernel(fx4, fy4, sig)
-                r = k.shape[0] // 2
-                a0, b0, a1, b1 = max(0, x0 - r), max(0, y0 - r), min(W, x1 + r), min(H, y1 + r)
-                out = cv2.filter2D(
-                    self.canvas[b0:b1, a0:a1], -1, k, borderType=cv2.BORDER_REPLICATE
-                )
-                self.blurred[y0:y1, x0:x1] = out[y0 - b0 : y1 - b0, x0 - a0 : x1 - a0]
-        return self.blurred
+            if fx4 == fy4 == sig == 0:
+                continue
+            r = _kernel(fx4, fy4, sig).shape[0] // 2
+            a0, b0, a1, b1 = max(0, x0 - r), max(0, y0 - r), min(W, x1 + r), min(H, y1 + r)
+            out = np.empty((b1 - b0, a1 - a0), np.uint8)
+            _filter(self.canvas[b0:b1, a0:a1], out, fx4, fy4, sig)
+            self.canvas[y0:y1, x0:x1] = out[y0 - b0 : y1 - b0, x0 - a0 : x1 - a0]
+        return self.canvas
 
     def _sensor(self, image: np.ndarray, column_gain: np.ndarray, noise: np.ndarray) -> np.ndarray:
-        """Lens distortion, lighting and vignetting, shot and read noise, quantisation."""
+        """Lens distortion, lighting and vignetting, shot and read noise, in 8-bit fixed point."""
         if self._maps is not None:
             image = cv2.remap(image, *self._maps, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         else:
             image = image[: self.height, : self.width]
-        np.multiply(self.vignette, column_gain[None, :], out=self.gain)
-        signal = cv2.multiply(image, self.gain, dtype=cv2.CV_8U)
-        sigma = cv2.LUT(signal, self.noise_lut)
-        return cv2.add(signal, cv2.multiply(sigma, noise), dtype=cv2.CV_8U)
+        codes = noise if noise.dtype == np.uint8 else noise_codes(noise)
+        row = np.clip(np.round(GAIN_ONE * column_gain), 0, 255).astype(np.uint8)[None, :]
+        cv2.repeat(row, self.height, 1, dst=self.column_gain)
+        cv2.multiply(self.vignette, self.column_gain, dst=self.gain, scale=1.0 / GAIN_ONE)
+        signal = cv2.multiply(image, self.gain, dst=self.signal, scale=1.0 / GAIN_ONE)
+        index = cv2.bitwise_and(signal, 256 - 256 // NOISE_CODES, dst=self.noise_index)
+        cv2.bitwise_or(index, codes, dst=index)
+        cv2.LUT(index, self.noise_table, dst=index)
+        return cv2.addWeighted(signal, 1.0, index, 1.0, -128.0)

@@ -221,7 +221,16 @@ def robot_pose_in_map(
     T_cam_marker: np.ndarray, T_map_mk: np.ndarray, T_base_camera: np.ndarray
 ) -> np.ndarray:
     """T_map_base = T_map_marker · T_cam_marker⁻¹ · T_base_camera⁻¹ (all 4×4)."""
-    return T_map_mk @ np.linalg.inv(T_cam_marker) @ np.linalg.inv(T_base_camera)
+    return T_map_mk @ rigid_inverse(T_cam_marker) @ rigid_inverse(T_base_camera)
+
+
+def rigid_inverse(T: np.ndarray) -> np.ndarray:
+    """Inverse of a 4×4 rigid transform, (Rᵀ, −Rᵀt): exact and cheaper than a general inverse."""
+    inv = np.eye(4)
+    R = T[:3, :3]
+    inv[:3, :3] = R.T
+    inv[:3, 3] = -R.T @ T[:3, 3]
+    return inv
 
 
 def planar_pose(T: np.ndarray) -> np.ndarray:
@@ -241,10 +250,14 @@ def robot_fix_from_marker(
     if T_base_camera.shape != (4, 4):
         raise ValueError(f"T_base_camera must be 4×4, got shape {T_base_camera.shape}")
     T_mk = marker_pose_in_map(marker_entry)
+    T_camera_base = rigid_inverse(T_base_camera)
 
     def fix_of(params: np.ndarray) -> np.ndarray:
-        T_cm = _transform(cv2.Rodrigues(params[:3])[0], params[3:])
-        return planar_pose(robot_pose_in_map(T_cm, T_mk, T_base_camera))
+        R = cv2.Rodrigues(params[:3])[0]
+        T_marker_cam = np.eye(4)  # T_cam_marker⁻¹, built directly
+        T_marker_cam[:3, :3] = R.T
+        T_marker_cam[:3, 3] = -R.T @ params[3:]
+        return planar_pose(T_mk @ T_marker_cam @ T_camera_base)
 
     best = marker_pose.best
     params = np.concatenate([best.rvec, best.tvec])

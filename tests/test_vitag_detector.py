@@ -326,3 +326,21 @@ def test_bench_detect_reports_both_detectors(tmp_path, capsys):
     assert result["ratio"] == pytest.approx(result["vitag_fps"] / result["aruco_fps"], rel=0.01)
     assert result["vitag_detected"] == 3
     assert main(["bench"]) == 2
+
+
+@pytest.mark.parametrize("width_px", [32, 48, 96, 200])
+def test_detects_dim_tags_and_tags_of_every_border_thickness(width_px):
+    """The speckle filter (min_contrast, relative to the local white) keeps dim tags and the
+    middle of thick borders."""
+    rng = np.random.default_rng(width_px)
+    detector = VitagDetector()
+    hits = 0
+    for gain in (0.15, 0.3, 0.6, 1.0):
+        for _ in range(5):
+            tag_id = int(rng.integers(0, spec.MAX_ID + 1))
+            image, _ = nominal_frame(rng, tag_id, width_px, 0.0)
+            image = np.clip(image.astype(np.float32) * gain, 0, 255).astype(np.uint8)
+            found = detector.detect(image)
+            assert all(d.id == tag_id for d in found), "misread"
+            hits += len(found) == 1
+    assert hits >= 19

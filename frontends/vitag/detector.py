@@ -80,9 +80,12 @@ class VitagDetector:
     """VITag detector with reusable buffers; call `detect` once per frame.
 
     block_size and threshold_offset set the adaptive threshold (mean over a block, minus the
-    offset, in grey levels); candidates are searched on pyramid levels 0, search_step,
-    2 * search_step ... (up to max_levels); quads with a side under min_side_px are ignored;
-    px_per_unit is the rectified view's resolution.
+    offset, in grey levels); a pixel is also kept only if it is darker than (1 - min_contrast)
+    times the brightest pixel around it (a tag's border always lies next to its white quiet zone or
+    margin), which drops most of the speckle of flat, textured surfaces before the outlines are
+    traced. Candidates are searched on pyramid levels 0, search_step, 2 * search_step ... (up to
+    max_levels); quads with a side under min_side_px are ignored; px_per_unit is the rectified
+    view's resolution.
     """
 
     def __init__(
@@ -93,9 +96,11 @@ class VitagDetector:
         search_step: int = 2,
         min_side_px: float = 14.0,
         px_per_unit: int = 8,
+        min_contrast: float = 0.3,
     ) -> None:
         self.block_size = block_size
         self.threshold_offset = threshold_offset
+        self.min_contrast = min_contrast
         self.max_levels = max_levels
         self.search_step = search_step
         self.min_side_px = min_side_px
@@ -103,6 +108,10 @@ class VitagDetector:
         self._pyramid: list[np.ndarray] = []
         self._binary: dict[int, np.ndarray] = {}
         self._shapes: list[tuple[int, ...]] = []
+        self._coarse: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        half = max(block_size // 2, 1) | 1
+        self._half_block = (half, half)
+        self._bright_kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (7, 7))
         rect = self.reader.n
         self._to_tag = self.reader.rect_to_tag
         ij = np.stack(np.meshgrid(np.arange(rect), np.arange(rect)), axis=-1).reshape(-1, 1, 2)
@@ -131,6 +140,15 @@ class VitagDetector:
             self._binary = {
                 k: np.empty(s, np.uint8) for k, s in enumerate(shapes) if k % self.search_step == 0
             }
+            self._coarse = {
+                k: (
+                    np.empty(shapes[k + 1], np.uint8),
+                    np.empty(shapes[k + 1], np.uint8),
+                    np.empty(s, np.uint8),
+                )
+                for k, s in enumerate(shapes[:-1])
+                if k in self._binary
+            }
         prev = gray
         for buf in self._pyramid:
             h, w = buf.shape
@@ -140,17 +158,42 @@ class VitagDetector:
     def _level(self, k: int, gray: np.ndarray) -> np.ndarray:
         return gray if k == 0 else self._pyramid[k - 1]
 
-    def _candidates(self, image: np.ndarray, binary: np.ndarray) -> list[np.ndarray]:
+    def _threshold(self, k: int, image: np.ndarray, binary: np.ndarray) -> None:
+        """Dark pixels of level k: below the local mean minus the offset and below
+        (1 - min_contrast) times the local maximum.
+
+        Both thresholds are computed on the next, half-size level (a box mean over half the
+        block, a maximum over 7x7 of its pixels, i.e. about +-7 px of this level) and brought
+        back with pyrUp, which costs a fraction of a full-size adaptive threshold; the coarsest
+        level keeps cv2.adaptiveThreshold without the contrast test.
+        """
+        if k not in self._coarse:
+            cv2.adaptiveThreshold(
+                image,
+                255,
+                cv2.ADAPTIVE_THRESH_MEAN_C,
+                cv2.THRESH_BINARY_INV,
+                self.block_size,
+                self.threshold_offset,
+                dst=binary,
+            )
+            return
+        mean, bright, limit = self._coarse[k]
+        coarse = self._pyramid[k]
+        # p <= mean - offset  <=>  p < mean - (offset - 1) for integer grey levels
+        cv2.blur(coarse, self._half_block, dst=mean, borderType=cv2.BORDER_REPLICATE)
+        cv2.subtract(mean, self.threshold_offset - 1.0, dst=mean)
+        if self.min_contrast > 0:
+            cv2.dilate(coarse, self._bright_kernel, dst=bright)
+            cv2.convertScaleAbs(bright, dst=bright, alpha=1.0 - self.min_contrast)
+            cv2.min(mean, bright, dst=mean)
+        h, w = image.shape
+        cv2.pyrUp(mean, dst=limit, dstsize=(w, h))
+        cv2.compare(image, limit, cv2.CMP_LT, dst=binary)
+
+    def _candidates(self, k: int, image: np.ndarray, binary: np.ndarray) -> list[np.ndarray]:
         """Quads (4, 2) in this level's pixels: outer border contours whose hole holds blobs."""
-        cv2.adaptiveThreshold(
-            image,
-            255,
-            cv2.ADAPTIVE_THRESH_MEAN_C,
-            cv2.THRESH_BINARY_INV,
-            self.block_size,
-            self.threshold_offset,
-            dst=binary,
-        )
+        self._threshold(k, image, binary)
         contours, hierarchy = cv2.findContours(binary, cv2.RETR_TREE, cv2.CHAIN_APPROX_SIMPLE)
         if hierarchy is None:
             return []
@@ -306,7 +349,7 @@ class VitagDetector:
         found: list[Detection] = []
         for k, binary in self._binary.items():
             scale = 2.0**k
-            for quad in self._candidates(self._level(k, gray), binary):
+            for quad in self._candidates(k, self._level(k, gray), binary):
                 quad = scale * (quad + 0.5) - 0.5
                 centre = quad.mean(axis=0)
                 if any(

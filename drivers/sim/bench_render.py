@@ -1,8 +1,7 @@
 """A simulated run with the rendered camera, and the benchmark of its frame rate.
 
-`simulate_rendered` is the scenario's run with the model camera's fixes replaced by rendered
-ones (same camera clock and random streams as the simulator), until `vitagloc sim --camera
-render` does this itself. `bench_render` times it on one core:
+`simulate_rendered` is the scenario's run with `--camera render`, and the camera that made it.
+`bench_render` times it on one core:
 `python -m vitagloc.drivers.sim.bench_render [DURATION] [SEED]`.
 """
 
@@ -12,7 +11,6 @@ import json
 import math
 import sys
 import time
-from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -20,42 +18,18 @@ import numpy as np
 from vitagloc.config.loader import MarkerMap, RobotConfig, load_marker_map, load_robot
 from vitagloc.config.scenario import Scenario, load_scenario
 from vitagloc.drivers.sim.camera_render import RenderedCamera
-from vitagloc.drivers.sim.render_options import RenderOptions
-from vitagloc.drivers.sim.simulator import _ORDER, _STREAM, SimRun, simulate, trajectories
-from vitagloc.drivers.sim.timing import sample_times
-from vitagloc.drivers.sim.world import world_markers
+from vitagloc.drivers.sim.simulator import SimRun, simulate
 from vitagloc.messages import Fix
 
 
 def simulate_rendered(
-    scenario: Scenario,
-    markers: MarkerMap,
-    robot: RobotConfig,
-    duration: float,
-    seed: int,
-    options: RenderOptions | None = None,
+    scenario: Scenario, markers: MarkerMap, robot: RobotConfig, duration: float, seed: int
 ) -> tuple[SimRun, RenderedCamera, np.ndarray]:
     """The first robot's run with rendered-camera fixes; also the camera (its counts and
     timings) and the true times of its frames."""
-    model = simulate(scenario, markers, robot, duration, seed)
-    trajs = trajectories(scenario, duration)
-    world = world_markers(markers, scenario.moved_markers, scenario.source)
-    clock = np.random.default_rng([seed, 0, _STREAM["camera_clock"]])
-    frames = sample_times(scenario.rates["camera"], duration, scenario.clocks["camera"], clock)
-    camera = RenderedCamera(markers, robot, world, options)
-    fixes = camera.run(
-        model.trajectory,
-        frames.true,
-        scenario.camera,
-        np.random.default_rng([seed, 0, _STREAM["camera"]]),
-        frames.stamp,
-        trajs[1:],
-        scenario.robot_radius,
-    )
-    events = [e for e in model.events if e[1].kind != "fix"]
-    events += [f for f in fixes if f[0] <= duration]
-    events.sort(key=lambda e: (e[0], _ORDER[e[1].kind]))
-    return replace(model, events=events), camera, frames.true
+    run = simulate(scenario, markers, robot, duration, seed, camera="render")
+    assert run.frames is not None and run.camera is not None
+    return run, run.camera, run.frames[0]
 
 
 def fix_errors(run: SimRun, stamps: np.ndarray, true_times: np.ndarray) -> dict[str, float]:
@@ -95,8 +69,7 @@ def bench_render(duration: float, seed: int) -> dict:
     frame_s = sum(camera.timings.values())
     rate = scenario.rates["camera"]
     counts = dict(camera.counts)
-    clock = np.random.default_rng([seed, 0, _STREAM["camera_clock"]])
-    stamps = sample_times(rate, duration, scenario.clocks["camera"], clock).stamp
+    stamps = run.frames[1]
     return {
         "duration_s": duration,
         "frames_rendered": rendered,

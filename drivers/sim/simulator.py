@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -39,6 +40,8 @@ class SimRun:
     events: list[tuple[float, Measurement]]
     initial: InitialPose | None
     name: str = ""
+    frames: tuple[np.ndarray, np.ndarray] | None = None  # camera frames: (true time, stamp)
+    camera: Any = None  # the RenderedCamera (counts, stage timings) with --camera render
 
     def count(self, kind: str) -> int:
         """How many measurements of one kind the run produced."""
@@ -76,6 +79,7 @@ def _robot_run(
     pub: list[np.ndarray] = []
     ms: list[Measurement] = []
     imu = None
+    frames, rendered = None, None
     if rates["imu"] > 0:
         ti = sample_times(rates["imu"], duration, clocks["imu"], rng("imu_clock"))
         yaw = chip_yaw(traj, ti.true, scenario.imu, rng("imu"), world.shelves)
@@ -100,23 +104,33 @@ def _robot_run(
     if rates["camera"] > 0:
         tc = sample_times(rates["camera"], duration, clocks["camera"], rng("camera_clock"))
         others = [t for k, t in enumerate(trajs) if k != index]
-        make_fixes = camera_fixes
+        frames = (tc.true, tc.stamp)
         if camera == "render":
-            from vitagloc.drivers.sim.camera_render import rendered_fixes
+            from vitagloc.drivers.sim.camera_render import RenderedCamera
 
-            make_fixes = rendered_fixes
-        fixes = make_fixes(
-            traj,
-            tc.true,
-            markers,
-            robot,
-            scenario.camera,
-            rng("camera"),
-            tc.stamp,
-            world,
-            others,
-            scenario.robot_radius,
-        )
+            rendered = RenderedCamera(markers, robot, world)
+            fixes = rendered.run(
+                traj,
+                tc.true,
+                scenario.camera,
+                rng("camera"),
+                tc.stamp,
+                others,
+                scenario.robot_radius,
+            )
+        else:
+            fixes = camera_fixes(
+                traj,
+                tc.true,
+                markers,
+                robot,
+                scenario.camera,
+                rng("camera"),
+                tc.stamp,
+                world,
+                others,
+                scenario.robot_radius,
+            )
         fixes = [f for f in fixes if f[0] <= duration]
         pub.append(np.array([f[0] for f in fixes]))
         ms += [f[1] for f in fixes]
@@ -133,7 +147,7 @@ def _robot_run(
     events = [(float(times[i]), ms[i]) for i in np.lexsort((order, times)).tolist()]
     sx, sy, syaw = spec.start
     initial = InitialPose(sx, sy, syaw, (0.02, 0.02, 0.01)) if spec.initial_known else None
-    return SimRun(scenario, traj, events, initial, spec.name or robot.name)
+    return SimRun(scenario, traj, events, initial, spec.name or robot.name, frames, rendered)
 
 
 def simulate_fleet(

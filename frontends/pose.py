@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from vitagloc.frontends.detection import Detection
+from vitagloc.geometry import rot_z, wrap
 
 DEFAULT_PIXEL_SIGMA = 0.3
 """Corner noise (px, per coordinate) assumed when the caller gives none; see tests/test_aruco.py."""
@@ -213,7 +214,7 @@ def _same_rotation(a: PoseSolution, b: PoseSolution, tol_rad: float = 1e-3) -> b
 
 def marker_pose_in_map(entry: MarkerEntry) -> np.ndarray:
     """T_map_marker (4×4): centre (x, y, z), `R = Rz(yaw)·[[0,0,1],[1,0,0],[0,1,0]]` (spec)."""
-    R = _rot_z(float(entry.yaw)) @ _R_MARKER_AT_YAW0
+    R = rot_z(float(entry.yaw)) @ _R_MARKER_AT_YAW0
     return _transform(R, np.array([entry.x, entry.y, entry.z], dtype=float))
 
 
@@ -267,7 +268,7 @@ def robot_fix_from_marker(
         step = np.zeros(6)
         step[i] = _JACOBIAN_STEP
         diff = fix_of(params + step) - fix_of(params - step)
-        diff[2] = _wrap(diff[2])
+        diff[2] = wrap(diff[2])
         J[:, i] = diff / (2.0 * _JACOBIAN_STEP)
     cov = J @ marker_pose.cov @ J.T
     alt = marker_pose.alt
@@ -277,7 +278,7 @@ def robot_fix_from_marker(
         alt_fix = {"x": float(a[0]), "y": float(a[1]), "yaw": float(a[2])}
         alt_weight = ambiguity_weight(marker_pose)
         d = a - x0
-        d[2] = _wrap(d[2])
+        d[2] = wrap(d[2])
         cov = cov + alt_weight * np.outer(d, d)
     return PlanarFix(
         x=float(x0[0]),
@@ -317,17 +318,8 @@ def fix_from_detection(
     return robot_fix_from_marker(pose, marker_entry, T_base_camera)
 
 
-def _rot_z(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def _transform(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3] = R
     T[:3, 3] = np.asarray(t, dtype=float).reshape(3)
     return T
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi

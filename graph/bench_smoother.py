@@ -11,7 +11,6 @@ Two comparisons:
 from __future__ import annotations
 
 import bisect
-import math
 import time
 from collections.abc import Callable
 from typing import Any
@@ -22,6 +21,7 @@ import numpy as np
 from vitagloc.config.loader import RobotConfig, load_marker_map, load_robot
 from vitagloc.config.scenario import load_scenario
 from vitagloc.drivers.sim.simulator import simulate
+from vitagloc.geometry import wrap
 from vitagloc.graph.estimator import EstimatorOptions
 from vitagloc.graph.factors import fix_prior_factor, imu_yaw_factor, odom_factor, pose_prior_factor
 from vitagloc.graph.fixed_lag import FixedLagSmoother
@@ -87,7 +87,7 @@ def bare_loop(
                 sig = robot.odom_noise.sigma(m.dx, m.dy, m.dyaw)
                 g.add(odom_factor(k - 1, k, m.dx, m.dy, m.dyaw, sig))
                 if imu_prev is not None and imu_last is not None:
-                    d = math.remainder(imu_last - imu_prev, 2 * math.pi)
+                    d = wrap(imu_last - imu_prev)
                     g.add(imu_yaw_factor(k - 1, k, d, robot.imu_noise.sigma(0.01)))
                 pose = pose.compose(gtsam.Pose2(m.dx, m.dy, m.dyaw))
             imu_prev = imu_last

@@ -17,7 +17,7 @@ import bisect
 import math
 from abc import ABC, abstractmethod
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -282,17 +282,7 @@ class Estimator(ABC):
         candidates = [placed]
         if placed.fix.alt is not None:
             ax, ay, ayaw = placed.fix.alt
-            alt_fix = Fix(
-                placed.fix.t,
-                ax,
-                ay,
-                ayaw,
-                placed.fix.cov,
-                placed.fix.marker,
-                placed.fix.family,
-                placed.fix.range,
-                None,
-            )
+            alt_fix = replace(placed.fix, x=ax, y=ay, yaw=ayaw, alt=None)
             candidates.append(self._place(alt_fix))
         (px, py, pyaw), pcov = pred
         scored = []

@@ -4,13 +4,12 @@ factors are solved."""
 
 from __future__ import annotations
 
-import math
 from abc import abstractmethod
 
 import gtsam
 import numpy as np
 
-from vitagloc.geometry import rotate_cov
+from vitagloc.geometry import rotate_cov, wrap
 from vitagloc.graph.estimator import Estimator, PlacedFix, Pose
 from vitagloc.graph.factors import (
     imu_heading_factor,
@@ -75,7 +74,7 @@ class FactorGraphEstimator(Estimator):
         """Absolute-heading mode (on top of the increments): yaw_key - offset = IMU yaw, with
         one offset estimated along with the poses; it bounds the heading's long-term drift."""
         if not self._offset_ready:
-            offset = math.remainder(yaw_guess - imu_yaw, 2 * math.pi)
+            offset = wrap(yaw_guess - imu_yaw)
             self.values.insert(OFFSET_KEY, gtsam.Pose2(0.0, 0.0, offset))
             self.graph.add(offset_anchor_factor(OFFSET_KEY, offset))
             self._offset_ready = True

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vitagloc.geometry import wrap
 from vitagloc.messages import PoseEstimate, Truth
 
 
@@ -57,7 +58,7 @@ def nees(estimate: Sequence[PoseEstimate], truth: Sequence[Truth]) -> tuple[floa
         tr = by_t.get(round(p.t, 6))
         if p.cov is None or tr is None:
             continue
-        e = np.array([p.x - tr.x, p.y - tr.y, math.remainder(p.yaw - tr.yaw, 2 * math.pi)])
+        e = np.array([p.x - tr.x, p.y - tr.y, wrap(p.yaw - tr.yaw)])
         cov = np.array(p.cov).reshape(3, 3)
         try:
             vals.append(float(e @ np.linalg.solve(cov, e)))

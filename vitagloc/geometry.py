@@ -42,6 +42,12 @@ def between(
     return compose(inverse(a), b)
 
 
+def rot_z(yaw: float) -> np.ndarray:
+    """The 3×3 rotation about +z by `yaw`."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def rotate_cov(cov: np.ndarray, yaw: float) -> np.ndarray:
     """Rotate the x-y block of a 3×3 (x, y, yaw) covariance by `yaw` (body axes → map axes)."""
     c, s = math.cos(yaw), math.sin(yaw)

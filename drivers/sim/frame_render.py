@@ -27,6 +27,7 @@ from vitagloc.drivers.sim.render_options import RenderOptions
 from vitagloc.drivers.sim.warehouse_scene import Plane, Scene, build_scene
 from vitagloc.frontends.vitag.generator import EXTENT, tag_image
 from vitagloc.frontends.vitag.spec import UNITS_PER_SIDE
+from vitagloc.geometry import rot_z
 
 NEAR = 0.05  # m, near clipping distance
 CEILING_GREY = 70
@@ -41,15 +42,10 @@ _R_MARKER_YAW0 = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 Billboard = tuple[float, float, float, float, float]  # x, y, width, height, grey
 
 
-def _rot_z(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def camera_pose(x: float, y: float, yaw: float, T_base_camera: np.ndarray) -> np.ndarray:
     """T_map_camera (4×4, optical frame) of a robot at planar pose (x, y, yaw)."""
     T = np.eye(4)
-    T[:3, :3] = _rot_z(yaw)
+    T[:3, :3] = rot_z(yaw)
     T[:2, 3] = (x, y)
     return T @ T_base_camera
 
@@ -300,7 +296,7 @@ class FrameRenderer:
         specs = list(world.markers.values())
         self.marker_specs = specs
         self.m_centre = np.array([[m.x, m.y, m.z] for m in specs]).reshape(-1, 3)
-        self.m_R = np.array([_rot_z(m.yaw) @ _R_MARKER_YAW0 for m in specs]).reshape(-1, 3, 3)
+        self.m_R = np.array([rot_z(m.yaw) @ _R_MARKER_YAW0 for m in specs]).reshape(-1, 3, 3)
         self.m_extent = np.array([m.size * EXTENT / UNITS_PER_SIDE for m in specs])
         for m in specs:  # marker textures are static scene, like the shelves: built up front
             _ink_pyramid(m.id, opts.marker_black, opts.marker_white)

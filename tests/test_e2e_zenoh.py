@@ -4,9 +4,6 @@ this test as a third session that receives the pose stream and the simulator's t
 from __future__ import annotations
 
 import math
-import os
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -15,37 +12,18 @@ import pytest
 
 from vitagloc.bus import open_session
 from vitagloc.config.loader import ZenohSettings
-from vitagloc.demo import free_port
+from vitagloc.demo import free_port, vitagloc_process, wait_for_line
 from vitagloc.messages import PoseEstimate
 from vitagloc.wire import decode_measurement, decode_pose, decode_status, key
-
-ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
-
-
-def start(args: list[str], log: Path) -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, "-m", "vitagloc", *args],
-        stdout=log.open("w"),
-        stderr=subprocess.STDOUT,
-        env=ENV,
-    )
-
-
-def wait_ready(log: Path, proc: subprocess.Popen, timeout: float = 60.0) -> None:
-    deadline = time.monotonic() + timeout
-    while "ready" not in log.read_text():
-        assert proc.poll() is None, log.read_text()
-        assert time.monotonic() < deadline, "service not ready"
-        time.sleep(0.05)
 
 
 @pytest.fixture
 def service(tmp_path: Path):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     log = tmp_path / "serve.log"
-    proc = start(["serve", "--robot", "r1", "--listen", endpoint], log)
+    proc = vitagloc_process(["serve", "--robot", "r1", "--listen", endpoint], log)
     try:
-        wait_ready(log, proc)
+        wait_for_line(log, "ready", proc, 60.0)
         yield endpoint, log
     finally:
         proc.terminate()
@@ -73,7 +51,9 @@ def test_sim_to_service_to_pose_stream(service, tmp_path: Path) -> None:
         session.declare_subscriber(key("r1", "sim/truth"), on_truth),
     ]
     sim_log = tmp_path / "sim.log"
-    sim = start(["sim", "--duration", "30", "--rate", "6", "--connect", endpoint], sim_log)
+    sim = vitagloc_process(
+        ["sim", "--duration", "30", "--rate", "6", "--connect", endpoint], sim_log
+    )
     assert sim.wait(timeout=120) == 0, sim_log.read_text()
     time.sleep(1.0)
     for s in subs:

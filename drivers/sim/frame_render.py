@@ -60,30 +60,28 @@ def illumination(x: np.ndarray, y: np.ndarray, opts: RenderOptions) -> np.ndarra
     return np.maximum(1.0 + a * swing, 0.05)
 
 
-def _clip(pc: np.ndarray, attr: np.ndarray, planes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _clip(pc: np.ndarray, planes: Sequence[Sequence[float]]) -> np.ndarray:
     """Clip a convex polygon (camera frame, N×3) to the half-spaces n·p ≥ d of `planes` (rows
-    n_x, n_y, n_z, d), carrying a per-vertex attribute (N×k) along."""
-    f = pc @ planes[:, :3].T - planes[:, 3]
-    if f.min(initial=0.0) >= 0:
-        return pc, attr
-    k = attr.shape[1]
-    poly = np.hstack([pc, attr]).tolist()
-    for plane, side in zip(planes.tolist(), (f < 0).any(axis=0).tolist(), strict=True):
-        if not side or not poly:
+    n_x, n_y, n_z, d): Sutherland–Hodgman in plain Python, faster than numpy for a handful of
+    vertices."""
+    poly = pc.tolist()
+    for a, b, c, d in planes:
+        dist = [a * x + b * y + c * z - d for x, y, z in poly]
+        if min(dist) >= 0:
             continue
-        a, b, c, d = plane
-        dist = [a * p[0] + b * p[1] + c * p[2] - d for p in poly]
+        if max(dist) < 0:
+            return pc[:0]
         out = []
-        for i, p in enumerate(poly):
-            q, fp, fq = poly[i - 1], dist[i - 1], dist[i]
-            if (fp >= 0) != (fq >= 0):
-                s = fp / (fp - fq)
+        q, fq = poly[-1], dist[-1]
+        for p, fp in zip(poly, dist, strict=True):
+            if (fq >= 0) != (fp >= 0):
+                s = fq / (fq - fp)
                 out.append([u + s * (v - u) for u, v in zip(q, p, strict=True)])
-            if fq >= 0:
+            if fp >= 0:
                 out.append(p)
+            q, fq = p, fp
         poly = out
-    arr = np.array(poly, dtype=np.float64).reshape(-1, 3 + k)
-    return arr[:, :3], arr[:, 3:]
+    return np.array(poly, dtype=np.float64).reshape(-1, 3)
 
 
 def _frustum(K: np.ndarray, width: int, height: int, margin: float = 1.0) -> np.ndarray:
@@ -106,22 +104,18 @@ def _project(K: np.ndarray, pc: np.ndarray) -> np.ndarray:
 
 
 def _blocked(c: np.ndarray, pts: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """Whether the 2D segment from c to each point (stopping 2 cm short) enters a footprint."""
+    """Whether the 2D segment from c to each point (stopping 2 cm short) enters a footprint:
+    the slab test, all points against all boxes at once."""
     if len(boxes) == 0 or len(pts) == 0:
         return np.zeros(len(pts), dtype=bool)
     d = pts - c
-    length = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
-    lo = np.zeros((len(pts), len(boxes)))
-    hi = np.broadcast_to(np.maximum(0.0, 1.0 - 0.02 / length)[:, None], lo.shape).copy()
-    for axis in (0, 1):
-        q = d[:, axis : axis + 1]
-        flat = np.abs(q) < 1e-12
-        a0, a1 = boxes[None, :, axis], boxes[None, :, axis + 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ua, ub = (a0 - c[axis]) / q, (a1 - c[axis]) / q
-        inside = (c[axis] > a0) & (c[axis] < a1)
-        lo = np.maximum(lo, np.where(flat, np.where(inside, -np.inf, np.inf), np.minimum(ua, ub)))
-        hi = np.minimum(hi, np.where(flat, np.inf, np.maximum(ua, ub)))
+    end = 1.0 - 0.02 / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / d
+        t1 = (boxes[None, :, :2] - c) * inv[:, None, :]
+        t2 = (boxes[None, :, 2:] - c) * inv[:, None, :]
+    lo = np.fmax(np.fmin(t1, t2).max(axis=2), 0.0)
+    hi = np.fmin(np.fmax(t1, t2).min(axis=2), end[:, None])
     return np.any(lo < hi, axis=1)
 
 
@@ -134,13 +128,6 @@ def _ray_depths(c: np.ndarray, d: np.ndarray, seg: np.ndarray) -> np.ndarray:
         t = (w[..., 0] * e[None, :, 1] - w[..., 1] * e[None, :, 0]) / denom
         u = (w[..., 0] * d[:, None, 1] - w[..., 1] * d[:, None, 0]) / denom
     return np.where(np.isfinite(t) & (t > NEAR) & (u >= 0) & (u <= 1), t, np.inf)
-
-
-def _first_hits(c: np.ndarray, d: np.ndarray, seg: np.ndarray) -> np.ndarray:
-    """Index of the segment each ray meets first, -1 for none."""
-    t = _ray_depths(c, d, seg)
-    first = np.argmin(t, axis=1)
-    return np.where(np.isfinite(t[np.arange(len(d)), first]), first, -1)
 
 
 @lru_cache(maxsize=256)
@@ -271,11 +258,14 @@ class FrameRenderer:
         self.K, (cw, ch), self._maps = _lens_canvas(K, dist, self.width, self.height)
         cw, ch = -(-cw // s) * s, -(-ch // s) * s
         W, H = self.width, self.height
-        to_bg = np.array([[1 / s, 0, 0.5 / s - 0.5], [0, 1 / s, 0.5 / s - 0.5], [0, 0, 1.0]])
-        self.K_bg = to_bg @ self.K
+        # Canvas pixel u is reduced-canvas pixel u / s + offset: pyrUp puts pixel i at 2i,
+        # resize puts pixel centres on pixel centres.
+        self.bg_offset = 0.0 if s == 2 else 0.5 / s - 0.5
+        o = self.bg_offset
+        self.K_bg = np.array([[1 / s, 0, o], [0, 1 / s, o], [0, 0, 1.0]]) @ self.K
         self.scale = s
-        self.frustum = _frustum(self.K, cw, ch, 2.0)
-        self.bg_frustum = _frustum(self.K_bg, cw // s, ch // s, 2.0)
+        self.frustum = _frustum(self.K, cw, ch, 2.0).tolist()
+        self.bg_frustum = _frustum(self.K_bg, cw // s, ch // s, 2.0).tolist()
         self.canvas = np.empty((ch, cw), np.uint8)
         self.bg = np.empty((ch // s, cw // s), np.uint8)
         yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
@@ -332,12 +322,12 @@ class FrameRenderer:
         facing the camera."""
         R_cw, c = T_map_cam[:3, :3].T, T_map_cam[:3, 3]
         clock = time.perf_counter()
-        hits, depth = self._light_hits(T_map_cam[:3, :3], c)
-        self._background(R_cw, c)
+        hits, depth, unhidden = self._cast(T_map_cam[:3, :3], c)
+        self._background(R_cw, c, unhidden)
         clock = self._lap("background", clock)
         shapes = self._occluders(R_cw, c, billboards)
         for pts, grey in shapes:
-            self._paint(self.bg, (pts + 0.5) / self.scale - 0.5, grey)
+            self._paint(self.bg, pts / self.scale + self.bg_offset, grey)
         clock = self._lap("occluders", clock)
         centre = c + depth[LIGHT_RAYS // 2] * T_map_cam[:3, 2]
         frame_blur = self._frame_blur(centre, motion)
@@ -374,18 +364,39 @@ class FrameRenderer:
         self.timings[stage] += now - since
         return now
 
-    def _light_hits(self, R_wc: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Where the view rays of a few columns of the centre row first meet a vertical face
-        (x, y), and their depth; rays that meet none stop at 10 m."""
-        d = (self.light_rays @ R_wc.T)[:, :2]
-        depth = _ray_depths(c[:2], d, self.scene.segments).min(axis=1, initial=np.inf)
-        depth = np.where(np.isfinite(depth), depth, 10.0)
-        return c[:2] + depth[:, None] * d, depth
+    def _cast(self, R_wc: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One 2D ray cast for two questions: where the view rays of a few columns of the centre
+        row first meet a vertical face (x, y) and their depth (10 m if none), and which shelf
+        faces are the first thing some horizontal ray from c meets.
+
+        Racks stand on the floor and are taller than the camera, so a face hidden in the top
+        view is hidden in the image. Between consecutive face-end directions the first face met
+        does not change, so one ray per gap decides exactly. The walls enclose the shelves, so
+        casting against them too changes no answer.
+        """
+        n_faces = len(self.scene.faces)
+        seg = self.scene.segments
+        ends = seg[:n_faces].reshape(-1, 2) - c[:2]
+        ang = np.sort(np.arctan2(ends[:, 1], ends[:, 0]))
+        mid = ang + 0.5 * np.diff(ang, append=ang[:1] + 2 * np.pi)
+        d = np.vstack(
+            [(self.light_rays @ R_wc.T)[:, :2], np.column_stack([np.cos(mid), np.sin(mid)])]
+        )
+        t = _ray_depths(c[:2], d, seg)
+        first = np.argmin(t, axis=1)
+        depth = t[np.arange(len(d)), first]
+        found = np.isfinite(depth)
+        light = np.where(found[:LIGHT_RAYS], depth[:LIGHT_RAYS], 10.0)
+        hit = first[LIGHT_RAYS:][found[LIGHT_RAYS:]]
+        seen = np.zeros(n_faces, dtype=bool)
+        seen[hit[hit < n_faces]] = True
+        return c[:2] + light[:, None] * d[:LIGHT_RAYS], light, seen
 
     # ------------------------------------------------------------------ background
 
-    def _background(self, R_cw: np.ndarray, c: np.ndarray) -> None:
-        """Floor, walls and shelf faces, far to near, on the reduced canvas."""
+    def _background(self, R_cw: np.ndarray, c: np.ndarray, unhidden: np.ndarray) -> None:
+        """Floor, walls and shelf faces, far to near, on the reduced canvas; `unhidden`: the
+        faces some horizontal ray from the camera meets first (`_cast`)."""
         bg = self.bg
         bg.fill(CEILING_GREY)
         self._draw_plane(bg, self.scene.floor, R_cw, c)
@@ -395,7 +406,7 @@ class FrameRenderer:
         if faces:
             seen = np.einsum("ij,ij->i", self.face_normals, c - self.face_origins) > 1e-9
             if c[2] < self.opts.shelf_height:
-                seen &= self._unhidden(c)
+                seen &= unhidden
             seg = self.scene.segments[: len(faces)]
             a, e = seg[:, :2], seg[:, 2:] - seg[:, :2]
             f = np.clip(np.sum((c[:2] - a) * e, axis=1) / np.sum(e * e, axis=1), 0.0, 1.0)
@@ -405,73 +416,61 @@ class FrameRenderer:
 
     def _upscale(self) -> None:
         """The reduced canvas (background and occluders, blurred) onto the full one."""
-        if self.scale > 1:
+        if self.scale == 2:
+            cv2.pyrUp(self.bg, dst=self.canvas)
+        elif self.scale > 1:
             size = self.canvas.shape[::-1]
             cv2.resize(self.bg, size, dst=self.canvas, interpolation=cv2.INTER_LINEAR)
         else:
             self.canvas[:] = self.bg
 
-    def _unhidden(self, c: np.ndarray) -> np.ndarray:
-        """Which shelf faces are the first thing some horizontal ray from c meets.
-
-        Racks stand on the floor and are taller than the camera, so a face hidden in the top
-        view is hidden in the image. Between consecutive face-end directions the first face met
-        does not change, so one ray per gap decides exactly.
-        """
-        seg = self.scene.segments[: len(self.scene.faces)]
-        ends = seg.reshape(-1, 2) - c[:2]
-        ang = np.sort(np.arctan2(ends[:, 1], ends[:, 0]))
-        mid = ang + 0.5 * np.diff(ang, append=ang[0] + 2 * np.pi)
-        d = np.column_stack([np.cos(mid), np.sin(mid)])
-        first = _first_hits(c[:2], d, seg)
-        seen = np.zeros(len(seg), dtype=bool)
-        seen[first[first >= 0]] = True
-        return seen
-
     def _draw_plane(self, dst: np.ndarray, plane: Plane, R_cw: np.ndarray, c: np.ndarray) -> None:
         """Warp the plane's texture into `dst` where the plane is visible in front of the camera."""
         if plane.normal @ (c - plane.origin) <= 1e-9:
             return
-        w, h = plane.width, plane.height
-        ab = np.array([[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]])
-        pc, ab = _clip((plane.corners - c) @ R_cw.T, ab, self.bg_frustum)
+        pc = _clip((plane.corners - c) @ R_cw.T, self.bg_frustum)
         if len(pc) < 3:
             return
+        w, h = plane.width, plane.height
+        ab = (pc @ R_cw + (c - plane.origin)) @ np.column_stack([plane.u, plane.v])
         K = self.K_bg
         px = _project(K, pc)
         H, W = dst.shape
-        x0, y0 = max(0, int(np.floor(px[:, 0].min()))), max(0, int(np.floor(px[:, 1].min())))
-        x1, y1 = min(W, int(np.ceil(px[:, 0].max())) + 1), min(H, int(np.ceil(px[:, 1].max())) + 1)
+        (u_lo, v_lo), (u_hi, v_hi) = px.min(axis=0).tolist(), px.max(axis=0).tolist()
+        x0, y0 = max(0, math.floor(u_lo)), max(0, math.floor(v_lo))
+        x1, y1 = min(W, math.ceil(u_hi) + 1), min(H, math.ceil(v_hi) + 1)
         if x1 <= x0 or y1 <= y0:
             return
-        need = K[0, 0] / pc[:, 2].min()
+        need = K[0, 0] / float(pc[:, 2].min())
         level = 0
         while level + 1 < len(plane.mips) and plane.ppm / 2 ** (level + 1) >= need:
             level += 1
         tex = plane.mips[level]
         rows, cols = tex.shape
         sx, sy = cols / w, rows / h
-        c0 = max(0, int(np.floor(ab[:, 0].min() * sx)) - 1)
-        c1 = min(cols, int(np.ceil(ab[:, 0].max() * sx)) + 1)
-        r0 = max(0, int(np.floor((h - ab[:, 1].max()) * sy)) - 1)
-        r1 = min(rows, int(np.ceil((h - ab[:, 1].min()) * sy)) + 1)
+        (a_lo, b_lo), (a_hi, b_hi) = ab.min(axis=0).tolist(), ab.max(axis=0).tolist()
+        c0, c1 = max(0, math.floor(a_lo * sx) - 1), min(cols, math.ceil(a_hi * sx) + 1)
+        r0, r1 = max(0, math.floor((h - b_hi) * sy) - 1), min(rows, math.ceil((h - b_lo) * sy) + 1)
         if c1 <= c0 or r1 <= r0:
             return
-        P = np.column_stack([R_cw @ plane.u, R_cw @ plane.v, R_cw @ (plane.origin - c)])
+        P = R_cw @ np.column_stack([plane.u, plane.v, plane.origin - c])
         A = np.array([[1 / sx, 0, (c0 + 0.5) / sx], [0, -1 / sy, h - (r0 + 0.5) / sy], [0, 0, 1]])
-        roi_shift = np.array([[1.0, 0, -x0], [0, 1.0, -y0], [0, 0, 1]])
-        M = roi_shift @ K @ P @ A
-        size = (x1 - x0, y1 - y0)
-        roi = dst[y0:y1, x0:x1]
-        sub = tex[r0:r1, c0:c1]
-        crop = np.array([[c0 / sx, h - r0 / sy, 1], [c1 / sx, h - r0 / sy, 1]])
-        crop = np.vstack([crop, crop * (1, 0, 1) + (0, h - r1 / sy, 0)])
-        if (crop @ P[2]).min() > 1e-4:
+        M = (K - np.array([[0.0, 0.0, x0], [0.0, 0.0, y0], [0.0, 0.0, 0.0]])) @ P @ A
+        sub, roi = tex[r0:r1, c0:c1], dst[y0:y1, x0:x1]
+        # Depth is affine in (a, b): the texture crop is all in front when its nearest corner is.
+        za, zb, z0 = P[2].tolist()
+        a0, a1, b0, b1 = c0 / sx, c1 / sx, h - r1 / sy, h - r0 / sy
+        if z0 + min(za * a0, za * a1) + min(zb * b0, zb * b1) > 1e-4:
             cv2.warpPerspective(
-                sub, M, size, dst=roi, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT
+                sub,
+                M,
+                roi.shape[::-1],
+                dst=roi,
+                flags=cv2.INTER_LINEAR,
+                borderMode=cv2.BORDER_TRANSPARENT,
             )
             return
-        tmp = cv2.warpPerspective(sub, M, size, flags=cv2.INTER_LINEAR)
+        tmp = cv2.warpPerspective(sub, M, roi.shape[::-1], flags=cv2.INTER_LINEAR)
         mask = np.zeros(roi.shape, np.uint8)
         pts = np.round((px - (x0, y0)) * 16).astype(np.int32)
         cv2.fillConvexPoly(mask, pts, 255, lineType=cv2.LINE_8, shift=4)
@@ -556,7 +555,7 @@ class FrameRenderer:
 
     def _outline(self, R_cw: np.ndarray, c: np.ndarray, quad: np.ndarray) -> np.ndarray | None:
         """Canvas outline (M, 2) of the visible part of a world quad (4, 3); None if unseen."""
-        pc, _ = _clip((quad - c) @ R_cw.T, np.zeros((len(quad), 1)), self.frustum)
+        pc = _clip((quad - c) @ R_cw.T, self.frustum)
         return _project(self.K, pc) if len(pc) >= 3 else None
 
     @staticmethod

@@ -166,19 +166,12 @@ def _noise_table(read: float, shot: float) -> np.ndarray:
 
 @lru_cache(maxsize=4096)
 def _ink_pyramid(tag_id: int, black: float, white: float) -> tuple[np.ndarray, ...]:
-    """`_tag_pyramid` as printed ink, grey black..white. Warped with a zero border it comes out
-    premultiplied by the patch's coverage (the warp is linear): canvas·(1 - coverage) + ink."""
+    """`_tag_pyramid` as printed ink, grey black..white."""
     scale = (white - black) / 255.0
     return tuple(
         np.round(black + tag.astype(np.float32) * scale).astype(np.uint8)
         for tag in _tag_pyramid(tag_id)
     )
-
-
-@lru_cache(maxsize=8)
-def _full(n: int) -> np.ndarray:
-    """An n×n texture of full coverage: warped like a tag, it becomes the patch's coverage."""
-    return np.full((n, n), 255, np.uint8)
 
 
 @lru_cache(maxsize=512)
@@ -399,7 +392,7 @@ class FrameRenderer:
         faces some horizontal ray from the camera meets first (`_cast`)."""
         bg = self.bg
         bg.fill(CEILING_GREY)
-        self._draw_plane(bg, self.scene.floor, R_cw, c)
+        self._draw_plane(bg, self.scene.floor, R_cw, c, under=CEILING_GREY)
         for p in self.scene.walls:
             self._draw_plane(bg, p, R_cw, c)
         faces = self.scene.faces
@@ -424,15 +417,26 @@ class FrameRenderer:
         else:
             self.canvas[:] = self.bg
 
-    def _draw_plane(self, dst: np.ndarray, plane: Plane, R_cw: np.ndarray, c: np.ndarray) -> None:
-        """Warp the plane's texture into `dst` where the plane is visible in front of the camera."""
+    def _draw_plane(
+        self,
+        dst: np.ndarray,
+        plane: Plane,
+        R_cw: np.ndarray,
+        c: np.ndarray,
+        under: int | None = None,
+    ) -> None:
+        """Warp the plane's texture into `dst` where the plane is visible in front of the camera.
+        `under`: the grey `dst` is filled with, when nothing is drawn on it yet; the warp then
+        writes it outside the plane (a constant border, about half the cost of a transparent
+        one)."""
         if plane.normal @ (c - plane.origin) <= 1e-9:
             return
         pc = _clip((plane.corners - c) @ R_cw.T, self.bg_frustum)
         if len(pc) < 3:
             return
         w, h = plane.width, plane.height
-        ab = (pc @ R_cw + (c - plane.origin)) @ np.column_stack([plane.u, plane.v])
+        basis = np.column_stack([plane.u, plane.v, plane.origin - c])
+        ab = (pc @ R_cw - basis[:, 2]) @ basis[:, :2]
         K = self.K_bg
         px = _project(K, pc)
         H, W = dst.shape
@@ -453,7 +457,7 @@ class FrameRenderer:
         r0, r1 = max(0, math.floor((h - b_hi) * sy) - 1), min(rows, math.ceil((h - b_lo) * sy) + 1)
         if c1 <= c0 or r1 <= r0:
             return
-        P = R_cw @ np.column_stack([plane.u, plane.v, plane.origin - c])
+        P = R_cw @ basis
         A = np.array([[1 / sx, 0, (c0 + 0.5) / sx], [0, -1 / sy, h - (r0 + 0.5) / sy], [0, 0, 1]])
         M = (K - np.array([[0.0, 0.0, x0], [0.0, 0.0, y0], [0.0, 0.0, 0.0]])) @ P @ A
         sub, roi = tex[r0:r1, c0:c1], dst[y0:y1, x0:x1]
@@ -467,7 +471,8 @@ class FrameRenderer:
                 roi.shape[::-1],
                 dst=roi,
                 flags=cv2.INTER_LINEAR,
-                borderMode=cv2.BORDER_TRANSPARENT,
+                borderMode=cv2.BORDER_TRANSPARENT if under is None else cv2.BORDER_CONSTANT,
+                borderValue=0 if under is None else under,
             )
             return
         tmp = cv2.warpPerspective(sub, M, roi.shape[::-1], flags=cv2.INTER_LINEAR)
@@ -479,8 +484,9 @@ class FrameRenderer:
     # ------------------------------------------------------------------ markers
 
     def _markers(self, R_cw: np.ndarray, c: np.ndarray) -> list[tuple[tuple[int, ...], np.ndarray]]:
-        """Composite every visible marker into the canvas as a supersampled patch; return each
-        patch's box (x0, y0, x1, y1) and the marker centre (for its own motion blur)."""
+        """Composite every visible marker into the canvas as a supersampled patch (the canvas
+        under it replicated `supersample`× , the tag warped over it, box-averaged back); return
+        each patch's box (x0, y0, x1, y1) and the marker centre (for its own motion blur)."""
         self.drawn = []
         if len(self.marker_specs) == 0:
             return []
@@ -512,18 +518,27 @@ class FrameRenderer:
         ss = max(1, int(self.opts.supersample))
         pad = 2
         black, white = self.opts.marker_black, self.opts.marker_white
-        for k in np.flatnonzero(visible):
-            m = idx[k]
-            cc = (corners[k] - c) @ R_cw.T
-            px = _project(K, cc)
-            x0 = max(0, int(np.floor(px[:, 0].min())) - pad)
-            y0 = max(0, int(np.floor(px[:, 1].min())) - pad)
-            x1 = min(W, int(np.ceil(px[:, 0].max())) + pad + 1)
-            y1 = min(H, int(np.ceil(px[:, 1].max())) + pad + 1)
+        shown = np.flatnonzero(visible)
+        if len(shown) == 0:
+            return patches
+        h = (corners[shown] - c) @ R_cw.T @ K.T
+        px = h[..., :2] / h[..., 2:3]  # (M, 4, 2) corner pixels
+        lo = np.floor(px.min(axis=1)).astype(int) - pad
+        hi = np.ceil(px.max(axis=1)).astype(int) + pad + 1
+        edges = np.linalg.norm(px - np.roll(px, 1, axis=1), axis=2)
+        to_cam = R_cw @ self.m_R[idx[shown]]  # (M, 3, 3) marker axes in the camera frame
+        for m, R_cm, (x0, y0), (x1, y1), e_min, e_max in zip(
+            idx[shown].tolist(),
+            to_cam,
+            np.maximum(lo, 0).tolist(),
+            np.minimum(hi, (W, H)).tolist(),
+            edges.min(axis=1).tolist(),
+            edges.max(axis=1).tolist(),
+            strict=True,
+        ):
             if x1 <= x0 or y1 <= y0:
                 continue
-            edges = np.hypot(*(px - np.roll(px, 1, axis=0)).T)
-            need = ss * float(edges.max()) / EXTENT
+            need = ss * e_max / EXTENT
             level = next((i for i, p in enumerate(TAG_LEVELS) if p >= need), len(TAG_LEVELS) - 1)
             spec = self.marker_specs[m]
             tag = _ink_pyramid(spec.id, black, white)[level]
@@ -532,23 +547,35 @@ class FrameRenderer:
             A = np.array(
                 [[e / n, 0, 0.5 * e / n - e / 2], [0, -e / n, e / 2 - 0.5 * e / n], [0, 0, 1]]
             )
-            R_cm = R_cw @ self.m_R[m]
             P = np.column_stack([R_cm[:, 0], R_cm[:, 1], pc[m]])
             to_ss = np.array(
                 [[ss, 0, (ss - 1) / 2 - ss * x0], [0, ss, (ss - 1) / 2 - ss * y0], [0, 0, 1.0]]
             )
             M = to_ss @ K @ P @ A
             size = ((x1 - x0) * ss, (y1 - y0) * ss)
-            ink = cv2.warpPerspective(tag, M, size, flags=cv2.INTER_LINEAR)
-            cover = cv2.warpPerspective(_full(n), M, size, flags=cv2.INTER_LINEAR)
-            if ss > 1:
-                ink = cv2.resize(ink, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
-                cover = cv2.resize(cover, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
             roi = canvas[y0:y1, x0:x1]
-            cv2.multiply(roi, cv2.bitwise_not(cover), dst=roi, scale=1.0 / 255.0)
-            cv2.add(roi, ink, dst=roi)
+            if ss > 1:
+                fine = cv2.resize(roi, size, interpolation=cv2.INTER_NEAREST)
+                cv2.warpPerspective(
+                    tag,
+                    M,
+                    size,
+                    dst=fine,
+                    flags=cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_TRANSPARENT,
+                )
+                cv2.resize(fine, roi.shape[::-1], dst=roi, interpolation=cv2.INTER_AREA)
+            else:
+                cv2.warpPerspective(
+                    tag,
+                    M,
+                    size,
+                    dst=roi,
+                    flags=cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_TRANSPARENT,
+                )
             patches.append(((x0, y0, x1, y1), self.m_centre[m]))
-            self.drawn.append((spec.family, spec.id, float(edges.min()) * UNITS_PER_SIDE / EXTENT))
+            self.drawn.append((spec.family, spec.id, e_min * UNITS_PER_SIDE / EXTENT))
         return patches
 
     # ------------------------------------------------------------------ occluders

@@ -190,3 +190,31 @@ def test_sensor_noise_from_codes_matches_read_and_shot_noise() -> None:
         # The same field as floats gives the same frame; no noise gives the bare signal.
         assert np.array_equal(renderer._sensor(flat, np.ones(cam.width), normal), out)
         assert np.array_equal(renderer._sensor(flat, np.ones(cam.width), 0 * normal), flat)
+
+
+def test_walls_hidden_by_racks_are_skipped_without_changing_the_picture() -> None:
+    """Culling walls behind the racks gives the same background as drawing every wall in view,
+    from poses all over the default warehouse looking every way: some see a wall, some don't."""
+    scenario = load_scenario("warehouse_loop")
+    world = load_marker_map(scenario.map)
+    culled = FrameRenderer(ROBOT.camera, world)
+    always = FrameRenderer(ROBOT.camera, world, scene=culled.scene)
+    always._uncovered = lambda px, covered: True  # draw every wall in view
+    no_walls = FrameRenderer(ROBOT.camera, world, scene=replace(culled.scene, walls=()))
+    rng = np.random.default_rng(3)
+    boxes = culled.scene.boxes
+    lo, hi = boxes[:, :2].min(axis=0) - 3.0, boxes[:, 2:].max(axis=0) + 3.0
+    wall_seen = []
+    while len(wall_seen) < 150:
+        x, y = rng.uniform(lo, hi)
+        if ((boxes[:, 0] < x) & (x < boxes[:, 2]) & (boxes[:, 1] < y) & (y < boxes[:, 3])).any():
+            continue
+        T = camera_pose(x, y, rng.uniform(-math.pi, math.pi), ROBOT.camera.T_base_camera)
+        R_cw, c = T[:3, :3].T, T[:3, 3]
+        pictures = []
+        for renderer in (culled, always, no_walls):
+            renderer._background(R_cw, c, renderer._cast(T[:3, :3], c)[2])
+            pictures.append(renderer.bg.copy())
+        assert np.array_equal(pictures[0], pictures[1])
+        wall_seen.append(not np.array_equal(pictures[1], pictures[2]))
+    assert 10 < sum(wall_seen) < len(wall_seen) - 10

@@ -261,6 +261,8 @@ class FrameRenderer:
         self.bg_frustum = _frustum(self.K_bg, cw // s, ch // s, 2.0).tolist()
         self.canvas = np.empty((ch, cw), np.uint8)
         self.bg = np.empty((ch // s, cw // s), np.uint8)
+        self._face_mask = np.empty_like(self.bg)
+        self._wall_mask = np.empty_like(self.bg)
         yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
         r2 = ((xx - K[0, 2]) ** 2 + (yy - K[1, 2]) ** 2) / (K[0, 2] ** 2 + K[1, 2] ** 2)
         self.vignette = np.round(GAIN_ONE * (1.0 - opts.vignetting * r2)).astype(np.uint8)
@@ -389,13 +391,15 @@ class FrameRenderer:
 
     def _background(self, R_cw: np.ndarray, c: np.ndarray, unhidden: np.ndarray) -> None:
         """Floor, walls and shelf faces, far to near, on the reduced canvas; `unhidden`: the
-        faces some horizontal ray from the camera meets first (`_cast`)."""
+        faces some horizontal ray from the camera meets first (`_cast`). A wall is drawn only
+        where the faces in front leave a pixel of it uncovered: in an aisle, racks hide it."""
         bg = self.bg
         bg.fill(CEILING_GREY)
-        self._draw_plane(bg, self.scene.floor, R_cw, c, under=CEILING_GREY)
-        for p in self.scene.walls:
-            self._draw_plane(bg, p, R_cw, c)
+        floor = self._view(self.scene.floor, R_cw, c)
+        if floor is not None:
+            self._draw_plane(bg, self.scene.floor, R_cw, c, floor, under=CEILING_GREY)
         faces = self.scene.faces
+        order: list[tuple[Plane, tuple[np.ndarray, np.ndarray]]] = []
         if faces:
             seen = np.einsum("ij,ij->i", self.face_normals, c - self.face_origins) > 1e-9
             if c[2] < self.opts.shelf_height:
@@ -405,7 +409,32 @@ class FrameRenderer:
             f = np.clip(np.sum((c[:2] - a) * e, axis=1) / np.sum(e * e, axis=1), 0.0, 1.0)
             dist = np.hypot(*(a + f[:, None] * e - c[:2]).T)
             for k in np.flatnonzero(seen)[np.argsort(-dist[seen], kind="stable")]:
-                self._draw_plane(bg, faces[k], R_cw, c)
+                view = self._view(faces[k], R_cw, c)
+                if view is not None:
+                    order.append((faces[k], view))
+        walls = [(p, v) for p in self.scene.walls if (v := self._view(p, R_cw, c)) is not None]
+        if walls and order:
+            covered = self._face_mask
+            covered.fill(0)
+            for _, (_, px) in order:
+                self._fill(covered, px)
+            walls = [(p, v) for p, v in walls if self._uncovered(v[1], covered)]
+        for plane, view in walls + order:
+            self._draw_plane(bg, plane, R_cw, c, view)
+
+    @staticmethod
+    def _fill(mask: np.ndarray, px: np.ndarray) -> None:
+        """Set the pixels whose centres a convex outline (pixels of `mask`) contains."""
+        pts = np.round(px * 16).astype(np.int32)
+        cv2.fillConvexPoly(mask, pts, 255, lineType=cv2.LINE_8, shift=4)
+
+    def _uncovered(self, px: np.ndarray, covered: np.ndarray) -> bool:
+        """Whether a convex outline has a pixel that `covered` does not."""
+        mask = self._wall_mask
+        mask.fill(0)
+        self._fill(mask, px)
+        cv2.subtract(mask, covered, dst=mask)
+        return cv2.countNonZero(mask) > 0
 
     def _upscale(self) -> None:
         """The reduced canvas (background and occluders, blurred) onto the full one."""
@@ -417,28 +446,35 @@ class FrameRenderer:
         else:
             self.canvas[:] = self.bg
 
+    def _view(
+        self, plane: Plane, R_cw: np.ndarray, c: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The part of a plane the camera sees on the reduced canvas: its corners in the camera
+        frame and in pixels, clipped to the view; None if it is out of sight."""
+        if plane.normal @ (c - plane.origin) <= 1e-9:
+            return None
+        pc = _clip((plane.corners - c) @ R_cw.T, self.bg_frustum)
+        if len(pc) < 3:
+            return None
+        return pc, _project(self.K_bg, pc)
+
     def _draw_plane(
         self,
         dst: np.ndarray,
         plane: Plane,
         R_cw: np.ndarray,
         c: np.ndarray,
+        view: tuple[np.ndarray, np.ndarray],
         under: int | None = None,
     ) -> None:
-        """Warp the plane's texture into `dst` where the plane is visible in front of the camera.
-        `under`: the grey `dst` is filled with, when nothing is drawn on it yet; the warp then
-        writes it outside the plane (a constant border, about half the cost of a transparent
-        one)."""
-        if plane.normal @ (c - plane.origin) <= 1e-9:
-            return
-        pc = _clip((plane.corners - c) @ R_cw.T, self.bg_frustum)
-        if len(pc) < 3:
-            return
+        """Warp the plane's texture into `dst` over its `view`. `under`: the grey `dst` is filled
+        with, when nothing is drawn on it yet; the warp then writes it outside the plane (a
+        constant border, about half the cost of a transparent one)."""
+        pc, px = view
         w, h = plane.width, plane.height
         basis = np.column_stack([plane.u, plane.v, plane.origin - c])
         ab = (pc @ R_cw - basis[:, 2]) @ basis[:, :2]
         K = self.K_bg
-        px = _project(K, pc)
         H, W = dst.shape
         (u_lo, v_lo), (u_hi, v_hi) = px.min(axis=0).tolist(), px.max(axis=0).tolist()
         x0, y0 = max(0, math.floor(u_lo)), max(0, math.floor(v_lo))

@@ -271,6 +271,10 @@ class FrameRenderer:
         row = np.stack([cols, np.full(LIGHT_RAYS, K[1, 2])], axis=1).reshape(-1, 1, 2)
         norm = self._undistort(row, K, dist) if np.any(dist != 0) else self._normalise(row, K)
         self.light_rays = np.column_stack([norm.reshape(-1, 2), np.ones(LIGHT_RAYS)])
+        self.post_base = self.scene.posts[:, :2, :2]  # the two floor corners of each upright
+        self.post_centre = np.column_stack(
+            [self.post_base.mean(axis=1), np.zeros(len(self.post_base))]
+        )
         self.face_normals = np.array([p.normal for p in self.scene.faces]).reshape(-1, 3)
         self.face_origins = np.array([p.origin for p in self.scene.faces]).reshape(-1, 3)
         self.gain = np.empty((H, W), np.uint8)
@@ -644,9 +648,8 @@ class FrameRenderer:
         shapes = []
         posts = self.scene.posts
         if len(posts):
-            base = posts[:, :2, :2]
-            centre = base.mean(axis=1)
-            rel = np.column_stack([centre - c[:2], np.zeros(len(centre))])
+            base = self.post_base
+            rel = self.post_centre - (c[0], c[1], 0.0)  # at the camera's height
             depth = rel @ R_cw[2]
             with np.errstate(divide="ignore", invalid="ignore"):
                 u = self.K[0, 0] * (rel @ R_cw[0]) / depth + self.K[0, 2]

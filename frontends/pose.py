@@ -187,7 +187,7 @@ class _Fit:
     def solution(self, rvec: np.ndarray, tvec: np.ndarray) -> PoseSolution:
         projected, _ = cv2.projectPoints(self.object_points, rvec, tvec, self.K, self.dist)
         residual = projected.reshape(-1, 2) - self.image_points
-        err = float(np.sqrt(np.mean(np.sum(residual**2, axis=1))))
+        err = math.sqrt(float(np.einsum("ij,ij->", residual, residual)) / len(residual))
         rvec, tvec = np.asarray(rvec, float).reshape(3), np.asarray(tvec, float).reshape(3)
         return PoseSolution(rvec, tvec, err)
 
@@ -252,29 +252,34 @@ def robot_fix_from_marker(
         raise ValueError(f"T_base_camera must be 4×4, got shape {T_base_camera.shape}")
     T_mk = marker_pose_in_map(marker_entry)
     T_camera_base = rigid_inverse(T_base_camera)
+    head = T_mk[:2]  # only the planar rows of T_map_base are needed
 
-    def fix_of(params: np.ndarray) -> np.ndarray:
-        R = cv2.Rodrigues(params[:3])[0]
-        T_marker_cam = np.eye(4)  # T_cam_marker⁻¹, built directly
-        T_marker_cam[:3, :3] = R.T
-        T_marker_cam[:3, 3] = -R.T @ params[3:]
-        return planar_pose(T_mk @ T_marker_cam @ T_camera_base)
+    def fixes_of(params: np.ndarray) -> np.ndarray:
+        """(x, y, yaw) of T_map_marker · T_cam_marker⁻¹ · T_camera_base for each row of
+        (rvec, tvec) params, all at once."""
+        R = _rodrigues(params[:, :3])
+        T = np.zeros((len(params), 4, 4))
+        T[:, :3, :3] = R.transpose(0, 2, 1)  # T_cam_marker⁻¹, built directly
+        T[:, :3, 3] = -np.einsum("nji,nj->ni", R, params[:, 3:])
+        T[:, 3, 3] = 1.0
+        rows = head @ T @ T_camera_base
+        return np.stack([rows[:, 0, 3], rows[:, 1, 3], np.arctan2(rows[:, 1, 0], rows[:, 0, 0])], 1)
 
-    best = marker_pose.best
+    best, alt = marker_pose.best, marker_pose.alt
     params = np.concatenate([best.rvec, best.tvec])
-    x0 = fix_of(params)
-    J = np.zeros((3, 6))
-    for i in range(6):
-        step = np.zeros(6)
-        step[i] = _JACOBIAN_STEP
-        diff = fix_of(params + step) - fix_of(params - step)
-        diff[2] = wrap(diff[2])
-        J[:, i] = diff / (2.0 * _JACOBIAN_STEP)
+    steps = _JACOBIAN_STEP * np.eye(6)
+    rows = [params, params + steps, params - steps]
+    if alt is not None:
+        rows.append(np.concatenate([alt.rvec, alt.tvec]))
+    out = fixes_of(np.vstack(rows))
+    x0 = out[0]
+    diff = out[1:7] - out[7:13]
+    diff[:, 2] = wrap(diff[:, 2])
+    J = diff.T / (2.0 * _JACOBIAN_STEP)
     cov = J @ marker_pose.cov @ J.T
-    alt = marker_pose.alt
     alt_fix, alt_weight = None, 0.0
     if alt is not None:
-        a = fix_of(np.concatenate([alt.rvec, alt.tvec]))
+        a = out[13]
         alt_fix = {"x": float(a[0]), "y": float(a[1]), "yaw": float(a[2])}
         alt_weight = ambiguity_weight(marker_pose)
         d = a - x0
@@ -316,6 +321,17 @@ def fix_from_detection(
     """Detection → marker pose (side from the map entry) → planar robot fix in `map`."""
     pose = estimate_marker_pose(detection.corners, marker_entry.size, intrinsics, pixel_sigma)
     return robot_fix_from_marker(pose, marker_entry, T_base_camera)
+
+
+def _rodrigues(rvecs: np.ndarray) -> np.ndarray:
+    """Rotation matrices (N, 3, 3) of rotation vectors (N, 3), as cv2.Rodrigues, batched:
+    R = cos θ·I + sin θ·[k]× + (1 − cos θ)·k kᵀ."""
+    theta = np.sqrt(np.einsum("ij,ij->i", rvecs, rvecs))
+    k = rvecs / np.maximum(theta, 1e-300)[:, None]  # θ = 0 gives k = 0 and R = I
+    cross = np.zeros((len(rvecs), 9))
+    cross[:, [1, 2, 3, 5, 6, 7]] = k[:, [2, 1, 2, 0, 1, 0]] * (-1.0, 1.0, 1.0, -1.0, -1.0, 1.0)
+    c, s = np.cos(theta)[:, None, None], np.sin(theta)[:, None, None]
+    return c * np.eye(3) + s * cross.reshape(-1, 3, 3) + (1.0 - c) * (k[:, :, None] * k[:, None, :])
 
 
 def _transform(R: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -12,6 +12,7 @@ import pytest
 from vitagloc.frontends.camera_model import CameraIntrinsics
 from vitagloc.frontends.detection import Detection
 from vitagloc.frontends.pose import (
+    _rodrigues,
     estimate_marker_pose,
     fix_from_detection,
     marker_object_points,
@@ -201,3 +202,11 @@ def test_bad_inputs_raise():
     pose = estimate_marker_pose(frontal_corners(0.1, (0, 0, 1)), 0.1, INTR)
     with pytest.raises(ValueError, match="4×4"):
         robot_fix_from_marker(pose, marker(), np.eye(3))
+
+
+def test_batched_rodrigues_matches_opencv_including_zero_rotation() -> None:
+    rng = np.random.default_rng(0)
+    rvecs = rng.normal(size=(100, 3)) * rng.uniform(0.0, 3.1, (100, 1))
+    rvecs[0], rvecs[1] = 0.0, 1e-9
+    expected = np.array([cv2.Rodrigues(r)[0] for r in rvecs])
+    assert np.abs(_rodrigues(rvecs) - expected).max() < 1e-12

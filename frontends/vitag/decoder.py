@@ -138,40 +138,48 @@ class TagReader:
         self._cell_white = weights @ np.stack([np.ones_like(dx), dx - 6.0, dy - 6.0], axis=1)
         self._cell_design = np.array(cell_design * 5 + [[1.0, 0.0, 0.0]])
         self._binary = np.empty((d1 - d0, d1 - d0), np.uint8)
+        self._data_cols = self._data_x.reshape(d1 - d0, d1 - d0)[:1, :]
+        self._data_rows = self._data_y.reshape(d1 - d0, d1 - d0)[:, :1]
+        cells = np.arange(9).reshape(3, 3)
+        self._rotations = [np.rot90(cells, k).ravel() for k in range(4)]
+        self._data_cells = np.array([3 * r + c for r, c in spec.DATA_CELLS])
         self.last_reject = ""
         self.last_sizes = np.zeros((3, 3))
 
     def read(self, rect: np.ndarray) -> Reading | None:
         """The validated reading of a rectified view (n x n grey), or None if any check fails.
 
-        After a rejection `last_reject` names the check that failed.
+        After a rejection `last_reject` names the check that failed. The handful of scalars
+        each check needs are compared as plain floats, which is cheaper than array operations.
         """
         lim = self.limits
         samples = rect.reshape(-1)[self._view_idx].astype(np.float64)
         view = np.add.reduceat(samples, self._view_starts) * self._view_scale
         white = view[:16]
         cw = self._white_pinv @ white
-        side = (self._strip_design @ cw - view[16:20]) / self._strip_norm
-        c0 = float(side.sum()) / 4.0
-        if side.min() < lim.min_contrast:
+        sides = (self._strip_design @ cw - view[16:20]) / self._strip_norm
+        c0 = float(sides.sum()) / 4.0
+        side = sides.tolist()
+        s0, s1, s2, s3 = side
+        if min(side) < lim.min_contrast:
             return self._reject("contrast")
-        if abs(side[0] + side[2] - side[1] - side[3]) > lim.max_contrast_mismatch * c0:
+        if abs(s0 + s2 - s1 - s3) > lim.max_contrast_mismatch * c0:
             return self._reject("contrast mismatch")
         if np.abs(white - self._white_design @ cw).max() > lim.max_white_residual * c0:
             return self._reject("white levels")
-        cc = np.array([c0, (side[1] - side[3]) / 11.0, (side[2] - side[0]) / 11.0])
+        cc = np.array([c0, (s1 - s3) / 11.0, (s2 - s0) / 11.0])
         band_ink = (self._band_design @ cw - view[20:22]) / (self._band_design @ cc)
         if band_ink.max() > lim.max_band_darkness:
             return self._reject("margin or quiet zone not white")
-        if cc[0] - 4.0 * (abs(cc[1]) + abs(cc[2])) < lim.min_contrast:
+        if c0 - 4.0 * (abs(cc[1]) + abs(cc[2])) < lim.min_contrast:
             return self._reject("contrast")
-        data = rect[self._data, self._data].reshape(-1).astype(np.float32)
+        data = rect[self._data, self._data].astype(np.float32).reshape(-1)
         if not self._blobs_ok(data, cw, cc):
             return self._reject("blobs")
         ink = self._cell_white @ cw - (self._cell_weights @ data)
         m = ink / (self._cell_design @ cc)
         sizes, mx, my = m[0:9], m[9:18], m[18:27]
-        ring = self._ring_cell(m[27:36] / np.maximum(m[36:45], 1e-6))
+        ring = self._ring_cell((m[27:36] / np.maximum(m[36:45], 1e-6)).tolist())
         if ring is None:
             return self._reject("ring")
         if sizes.min() <= 0:
@@ -180,22 +188,19 @@ class TagReader:
             return self._reject("centroid")
         if m[45] > lim.max_stray_darkness:
             return self._reject("stray ink")
-        grid = np.rot90(sizes.reshape(3, 3), ring)
-        self.last_sizes = grid
-        if abs(grid[0, 0] / RING_AREA - 1.0) > lim.ring_area_tolerance:
+        grid = sizes[self._rotations[ring]]
+        self.last_sizes = grid.reshape(3, 3)
+        if abs(grid[0] / RING_AREA - 1.0) > lim.ring_area_tolerance:
             return self._reject("ring size")
-        areas = np.array([grid[r, c] for r, c in spec.DATA_CELLS])
-        err = np.abs(0.5 * np.log(areas / np.pi)[:, None] - LOG_RADII[None, :])
-        trits = err.argmin(axis=1)
-        worst = err[np.arange(8), trits].max()
+        err = np.abs(0.5 * np.log(grid[self._data_cells] / np.pi)[:, None] - LOG_RADII[None, :])
+        trits = err.argmin(axis=1).tolist()
+        worst = float(err.min(axis=1).max())
         if worst > lim.size_tolerance:
             return self._reject("disc size")
-        tag_id = spec.trits_to_id([int(t) for t in trits])
+        tag_id = spec.trits_to_id(trits)
         if tag_id is None:
             return self._reject("check trit")
-        return Reading(
-            tag_id, tuple(int(t) for t in trits), ring, float(lim.size_tolerance - worst), float(c0)
-        )
+        return Reading(tag_id, tuple(trits), ring, float(lim.size_tolerance - worst), float(c0))
 
     def _reject(self, reason: str) -> None:
         self.last_reject = reason
@@ -205,13 +210,18 @@ class TagReader:
 
         The data area (flat grey) is cut where its ink (white - grey) / contrast exceeds each of
         a few levels in turn (blur lowers small discs' peaks and fills the gaps between large
-        ones); it passes if one cut shows nine blobs, each near a distinct cell centre.
+        ones); it passes if one cut shows nine blobs, each near a distinct cell centre. The
+        threshold plane is built from one row and one column; 16-bit labels are the fast path
+        of OpenCV's labelling.
         """
-        binary = self._binary.view(bool).reshape(-1)
+        binary = self._binary.view(bool)
         for level in self.limits.blob_levels:
             t = (cw - level * cc).astype(np.float32)
-            np.less(data, t[0] + t[1] * self._data_x + t[2] * self._data_y, out=binary)
-            n, _, _, centroids = cv2.connectedComponentsWithStats(self._binary, connectivity=8)
+            plane = (t[0] + t[1] * self._data_cols) + t[2] * self._data_rows
+            np.less(data.reshape(binary.shape), plane, out=binary)
+            n, _, _, centroids = cv2.connectedComponentsWithStats(
+                self._binary, connectivity=8, ltype=cv2.CV_16U
+            )
             if n != 10:
                 continue
             pos = (centroids[1:] + 0.5) / self.s + self._data_origin
@@ -223,7 +233,7 @@ class TagReader:
                 return True
         return False
 
-    def _ring_cell(self, hole_ratio: np.ndarray) -> int | None:
+    def _ring_cell(self, hole_ratio: list[float]) -> int | None:
         """Index (0..3, clockwise from top-left) of the one corner cell whose blob has a hole.
 
         `hole_ratio` is each cell's ink at its centre over its ink at the ring body's radius: a
@@ -231,8 +241,10 @@ class TagReader:
         darkest there (ratio 1 or more). Every other cell must be clearly solid.
         """
         lim = self.limits
-        hole = hole_ratio < lim.max_hole_ratio
-        if hole.sum() != 1 or (hole_ratio[~hole] < lim.min_solid_ratio).any():
+        holes = [i for i, r in enumerate(hole_ratio) if r < lim.max_hole_ratio]
+        if len(holes) != 1:
             return None
-        rc = divmod(int(hole.argmax()), 3)
+        if any(r < lim.min_solid_ratio for i, r in enumerate(hole_ratio) if i != holes[0]):
+            return None
+        rc = divmod(holes[0], 3)
         return CORNER_CELLS.index(rc) if rc in CORNER_CELLS else None

@@ -18,6 +18,8 @@ from vitagloc.frontends.vitag.decoder import TagReader
 FAMILY = "vitag"
 _NEXT = np.array([1, 2, 3, 0])
 _PREV = np.array([3, 0, 1, 2])
+_TURN = np.array([[0.0, -1.0], [1.0, 0.0]])
+_CORNERS_TAG32 = spec.CORNERS_TAG.astype(np.float32)
 
 
 def _distort(points: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
@@ -38,42 +40,55 @@ def _undistort(points: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarra
     return und.reshape(-1, 2)
 
 
-def _fit_lines(px: np.ndarray, py: np.ndarray, valid: np.ndarray) -> np.ndarray | None:
-    """Robust total-least-squares lines (4, 3) `a x + b y + c = 0`, (a, b) unit, one per side.
+def _fit_lines(
+    px: np.ndarray, py: np.ndarray, valid: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Robust total-least-squares lines `a x + b y + c = 0`, (a, b) unit, one per side: (a, b, c).
 
     Points (4, n) with a validity mask (4, n); if some lie far from the first fit, the lines are
     fitted again without them. None when a side keeps fewer than half its points (or than four).
+    Reductions go through `np.add.reduce` (what `sum` calls, minus its dispatch cost).
     """
     keep = valid
+    need = max(4, valid.shape[1] // 2)
     for _ in range(2):
         w = keep.astype(np.float64)
-        cnt = w.sum(axis=1)
-        if cnt.min() < max(4, valid.shape[1] // 2):
+        cnt = np.add.reduce(w, 1)
+        if cnt.min() < need:
             return None
-        cx = (w * px).sum(axis=1) / cnt
-        cy = (w * py).sum(axis=1) / cnt
+        cx = np.add.reduce(w * px, 1) / cnt
+        cy = np.add.reduce(w * py, 1) / cnt
         dx = (px - cx[:, None]) * w
         dy = (py - cy[:, None]) * w
-        theta = 0.5 * np.arctan2(2.0 * (dx * dy).sum(axis=1), (dx * dx - dy * dy).sum(axis=1))
+        theta = 0.5 * np.arctan2(
+            2.0 * np.add.reduce(dx * dy, 1), np.add.reduce(dx * dx - dy * dy, 1)
+        )
         a, b = -np.sin(theta), np.cos(theta)
         c = -(a * cx + b * cy)
         res = np.abs(px * a[:, None] + py * b[:, None] + c[:, None])
-        spread = np.sqrt((res * res * w).sum(axis=1) / cnt)
+        spread = np.sqrt(np.add.reduce(res * res * w, 1) / cnt)
         far = res > np.maximum(2.5 * spread, 0.2)[:, None]
-        if not (far & keep).any():
+        if not np.count_nonzero(far & keep):
             break
         keep = valid & ~far
-    return np.stack([a, b, c], axis=1)
+    return a, b, c
 
 
-def _intersections(lines: np.ndarray) -> np.ndarray | None:
-    """Corner i = intersection of line i-1 and line i; None if two neighbours are parallel."""
-    a1, b1, c1 = lines[_PREV].T
-    a2, b2, c2 = lines.T
-    det = a1 * b2 - a2 * b1
-    if np.abs(det).min() < 1e-6:
-        return None
-    return np.stack([(b1 * c2 - b2 * c1) / det, (a2 * c1 - a1 * c2) / det], axis=1)
+def _intersections(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray | None:
+    """Corner i = intersection of line i-1 and line i; None if two neighbours are parallel.
+
+    Four 2x2 solves are cheaper in plain floats than as array operations.
+    """
+    al, bl, cl = a.tolist(), b.tolist(), c.tolist()
+    out = []
+    for i in range(4):
+        a1, b1, c1 = al[i - 1], bl[i - 1], cl[i - 1]
+        a2, b2, c2 = al[i], bl[i], cl[i]
+        det = a1 * b2 - a2 * b1
+        if abs(det) < 1e-6:
+            return None
+        out.append(((b1 * c2 - b2 * c1) / det, (a2 * c1 - a1 * c2) / det))
+    return np.array(out)
 
 
 class VitagDetector:
@@ -108,6 +123,7 @@ class VitagDetector:
         self._pyramid: list[np.ndarray] = []
         self._binary: dict[int, np.ndarray] = {}
         self._shapes: list[tuple[int, ...]] = []
+        self._far_edge = np.zeros(4)
         self._coarse: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         half = max(block_size // 2, 1) | 1
         self._half_block = (half, half)
@@ -117,7 +133,11 @@ class VitagDetector:
         ij = np.stack(np.meshgrid(np.arange(rect), np.arange(rect)), axis=-1).reshape(-1, 1, 2)
         self._rect_tag = cv2.perspectiveTransform(ij.astype(np.float64), self._to_tag)
         self._rect_buf = np.empty((rect, rect), np.uint8)
-        self._fractions = {n: np.linspace(0.12, 0.88, n) for n in range(8, 25)}
+        self._to_levels = [
+            np.array([[s, 0, 0.5 * s - 0.5], [0, s, 0.5 * s - 0.5], [0, 0, 1]])
+            for s in (0.5**level for level in range(max_levels))
+        ]
+        self._fractions = {n: np.linspace(0.12, 0.88, n)[:, None] for n in range(8, 25)}
         self._rows = np.arange(4 * 24)
         self._cols = np.arange(512)[None, :]
 
@@ -136,6 +156,8 @@ class VitagDetector:
             shapes.append((h // 2, w // 2))
         if shapes != self._shapes:
             self._shapes = shapes
+            h, w = gray.shape
+            self._far_edge = np.array([w - 1.0, w - 1.0, h - 1.0, h - 1.0])
             self._pyramid = [np.empty(s, np.uint8) for s in shapes[1:]]
             self._binary = {
                 k: np.empty(s, np.uint8) for k, s in enumerate(shapes) if k % self.search_step == 0
@@ -192,23 +214,28 @@ class VitagDetector:
         cv2.compare(image, limit, cv2.CMP_LT, dst=binary)
 
     def _candidates(self, k: int, image: np.ndarray, binary: np.ndarray) -> list[np.ndarray]:
-        """Quads (4, 2) in this level's pixels: outer border contours whose hole holds blobs."""
+        """Quads (4, 2) in this level's pixels: outer border contours whose hole holds blobs.
+
+        Children are counted with one bincount over all parents; only the few contours with
+        6 to 40 children are then looked at one by one.
+        """
         self._threshold(k, image, binary)
         contours, hierarchy = cv2.findContours(binary, cv2.RETR_TREE, cv2.CHAIN_APPROX_SIMPLE)
         if hierarchy is None:
             return []
         parent = hierarchy[0, :, 3]
-        has_parent = parent >= 0
-        children = np.bincount(parent[has_parent], minlength=len(parent))
-        holes = np.flatnonzero((children >= 6) & (children <= 40) & has_parent)
+        children = np.bincount(parent + 1, minlength=len(parent) + 1)[1:]
         quads = []
-        for j in holes:
-            p = parent[j]
+        min_area = self.min_side_px**2
+        for j in np.flatnonzero(children >= 6).tolist():
+            p = int(parent[j])
+            if p < 0 or children[j] > 40:
+                continue
             outer = contours[p]
             if len(outer) < 4:
                 continue
             area = cv2.contourArea(outer)
-            if area < self.min_side_px**2:
+            if area < min_area:
                 continue
             hole_area = cv2.contourArea(contours[j])
             if not 0.4 * area <= hole_area <= 0.9 * area:
@@ -216,11 +243,11 @@ class VitagDetector:
             quad = cv2.approxPolyDP(outer, 0.04 * cv2.arcLength(outer, True), True)
             if len(quad) != 4 or not cv2.isContourConvex(quad):
                 continue
-            quad = quad.reshape(4, 2).astype(np.float64)
-            x, y = quad[:, 0], quad[:, 1]
-            if x @ y[_NEXT] - x[_NEXT] @ y < 0:
+            (x0, y0), (x1, y1), (x2, y2), (x3, y3) = quad.reshape(4, 2).tolist()
+            turn = x0 * y1 - x1 * y0 + x1 * y2 - x2 * y1 + x2 * y3 - x3 * y2 + x3 * y0 - x0 * y3
+            if turn < 0:
                 quad = quad[::-1]
-            quads.append(quad)
+            quads.append(quad.reshape(4, 2).astype(np.float64))
         return quads
 
     def _refine(
@@ -233,11 +260,10 @@ class VitagDetector:
         the new corners and kept only if it then stays put.
         """
         for in_units, in_px in ((0.6, 2.0), (0.1, 0.5)):
-            corners = self._fit_corners(gray, quad, K, dist)
-            if corners is None:
+            fit = self._fit_corners(gray, quad, K, dist)
+            if fit is None:
                 return None
-            delta = quad[_NEXT] - quad
-            unit = float(np.sqrt((delta * delta).sum(axis=1)).sum()) / (4.0 * spec.UNITS_PER_SIDE)
+            corners, unit = fit
             if np.abs(corners - quad).max() <= in_units * unit + in_px:
                 return corners
             quad = corners
@@ -245,89 +271,94 @@ class VitagDetector:
 
     def _fit_corners(
         self, gray: np.ndarray, quad: np.ndarray, K: np.ndarray | None, dist: np.ndarray | None
-    ) -> np.ndarray | None:
-        """One pass of the edge fit around `quad`.
+    ) -> tuple[np.ndarray, float] | None:
+        """One pass of the edge fit around `quad`: the corners and the quad's unit length (px).
 
         Each edge point is where a grey profile across the edge crosses halfway between the
         border's black and the quiet zone's white (unbiased under symmetric blur); with a
-        calibration the points are undistorted before the lines are fitted.
+        calibration the points are undistorted before the lines are fitted. The four sides are
+        sampled by one remap and handled as one array, in as few small array operations as can
+        be (their dispatch, not the arithmetic, is what a candidate costs).
         """
-        h, w = gray.shape
         delta = quad[_NEXT] - quad
-        sides = np.sqrt((delta * delta).sum(axis=1))
-        if sides.min() < 0.5 * self.min_side_px:
+        sides = np.sqrt(np.add.reduce(delta * delta, 1))
+        shortest = float(sides.min())
+        if shortest < 0.5 * self.min_side_px:
             return None
         unit = float(sides.sum()) / (4.0 * spec.UNITS_PER_SIDE)
         step = max(min(max(unit / 8.0, 0.25), 1.0), unit / 250.0)
         offsets = np.arange(-0.7 * unit, 1.1 * unit + step, step, dtype=np.float32)
-        n = int(min(max(sides.min() / 3.0, 8), 24))
-        along = delta / sides[:, None]
-        nx, ny = along[:, 1:2], -along[:, 0:1]
-        frac = self._fractions[n][None, :]
-        bx = quad[:, 0:1] + frac * delta[:, 0:1]
-        by = quad[:, 1:2] + frac * delta[:, 1:2]
-        lo_x, hi_x = bx + offsets[0] * nx, bx + offsets[-1] * nx
-        lo_y, hi_y = by + offsets[0] * ny, by + offsets[-1] * ny
-        inside = (np.minimum(lo_x, hi_x) >= 0) & (np.maximum(lo_x, hi_x) <= w - 1)
-        inside &= (np.minimum(lo_y, hi_y) >= 0) & (np.maximum(lo_y, hi_y) <= h - 1)
+        n = int(min(max(shortest / 3.0, 8), 24))
         m = len(offsets)
-        mx = (bx[:, :, None] + nx[:, :, None] * offsets).astype(np.float32).reshape(4 * n, m)
-        my = (by[:, :, None] + ny[:, :, None] * offsets).astype(np.float32).reshape(4 * n, m)
-        prof = cv2.remap(gray, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        prof = prof.astype(np.float32)
-        rows = self._rows[: 4 * n]
+        normal = (delta / sides[:, None]) @ _TURN
+        base = quad[:, None, :] + self._fractions[n] * delta[:, None, :]
+        bx, by = base[:, :, 0:1], base[:, :, 1:2]
+        nx, ny = normal[:, 0:1, None], normal[:, 1:2, None]
+        mx = bx + nx * offsets
+        my = by + ny * offsets
+        ends = np.concatenate([mx[:, :, :: m - 1], my[:, :, :: m - 1]], axis=2)
+        inside = (ends >= 0.0) & (ends <= self._far_edge)
+        inside = inside.reshape(4 * n, 4).all(axis=1)
+        prof = cv2.remap(
+            gray,
+            mx.astype(np.float32).reshape(4 * n, m),
+            my.astype(np.float32).reshape(4 * n, m),
+            cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REPLICATE,
+        ).astype(np.float32)
         lo_i = prof.argmin(axis=1)
-        lo = prof[rows, lo_i]
-        hi = prof.max(axis=1)
+        lo = np.minimum.reduce(prof, 1)
+        hi = np.maximum.reduce(prof, 1)
         mid = 0.5 * (lo + hi)
         above = prof >= mid[:, None]
         above &= self._cols[:, :m] > lo_i[:, None]
         j = np.maximum(above.argmax(axis=1), 1)
-        valid = inside.reshape(-1) & above[rows, j] & (hi - lo >= 10.0)
-        p0, p1 = prof[rows, j - 1], prof[rows, j]
-        t = np.clip((mid - p0) / np.maximum(p1 - p0, 1e-6), 0.0, 1.0)
-        dpos = (offsets[j - 1] + t * step).reshape(4, n)
-        ex, ey = bx + dpos * nx, by + dpos * ny
+        at = self._rows[: 4 * n] * m + j
+        valid = inside & above.ravel()[at] & (hi - lo >= 10.0)
+        flat = prof.ravel()
+        p0, p1 = flat[at - 1], flat[at]
+        t = np.minimum(np.maximum((mid - p0) / np.maximum(p1 - p0, 1e-6), 0.0), 1.0)
+        dpos = (offsets[j - 1] + t * step).reshape(4, n, 1)
+        edge = base + dpos * normal[:, None, :]
         if dist is not None:
-            und = _undistort(np.stack([ex, ey], axis=-1).reshape(-1, 2), K, dist)
-            ex, ey = und[:, 0].reshape(4, n), und[:, 1].reshape(4, n)
-        lines = _fit_lines(ex, ey, valid.reshape(4, n))
+            edge = _undistort(edge.reshape(-1, 2), K, dist).reshape(4, n, 2)
+        lines = _fit_lines(edge[:, :, 0], edge[:, :, 1], valid.reshape(4, n))
         if lines is None:
             return None
-        corners = _intersections(lines)
+        corners = _intersections(*lines)
         if corners is None:
             return None
         if dist is not None:
             corners = _distort(corners, K, dist)
-        return corners
+        return corners, unit
 
     def _rectify(
         self, gray: np.ndarray, corners: np.ndarray, K: np.ndarray | None, dist: np.ndarray | None
     ) -> np.ndarray:
-        """Rectified view of the tag sampled from the pyramid level closest to the view's scale."""
+        """Rectified view (uint8) of the tag sampled from the pyramid level closest to its scale.
+
+        Without distortion it is written into a reused buffer, valid until the next call.
+        """
         und = corners if K is None or dist is None else _undistort(corners, K, dist)
-        H = cv2.getPerspectiveTransform(spec.CORNERS_TAG.astype(np.float32), und.astype(np.float32))
+        H = cv2.getPerspectiveTransform(_CORNERS_TAG32, und.astype(np.float32))
         delta = corners[_NEXT] - corners
-        unit = float(np.sqrt((delta * delta).sum(axis=1)).sum()) / (4.0 * spec.UNITS_PER_SIDE)
+        unit = float(np.sqrt(np.add.reduce(delta * delta, 1)).sum()) / (4.0 * spec.UNITS_PER_SIDE)
         level = 0
         while level < len(self._pyramid) and unit / 2 ** (level + 1) >= 0.75 * self.reader.s:
             level += 1
-        scale = 0.5**level
-        to_level = np.array(
-            [[scale, 0, 0.5 * scale - 0.5], [0, scale, 0.5 * scale - 0.5], [0, 0, 1]]
-        )
         image = self._level(level, gray)
         n = self.reader.n
         if K is None or dist is None:
-            M = to_level @ H @ self._to_tag
+            M = self._to_levels[level] @ H @ self._to_tag
             cv2.warpPerspective(
                 image, M, (n, n), dst=self._rect_buf, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
             )
-            return self._rect_buf.astype(np.float32)
+            return self._rect_buf
+        scale = 0.5**level
         pix = cv2.perspectiveTransform(self._rect_tag, H).reshape(-1, 2)
         pix = _distort(pix, K, dist) * scale + (0.5 * scale - 0.5)
         maps = pix.reshape(n, n, 2).astype(np.float32)
-        return cv2.remap(image, maps[..., 0], maps[..., 1], cv2.INTER_LINEAR).astype(np.float32)
+        return cv2.remap(image, maps[..., 0], maps[..., 1], cv2.INTER_LINEAR)
 
     def detect(
         self,

@@ -33,6 +33,7 @@ NEAR = 0.05  # m, near clipping distance
 CEILING_GREY = 70
 POST_GREY = 75
 TAG_LEVELS = (2, 4, 8, 16)  # px per tag unit of the marker textures
+SUPERSAMPLE_FULL_BELOW = 40.0  # px: markers whose shortest side is shorter get full supersampling
 LIGHT_RAYS = 41  # columns whose view ray finds the lit surface; the rest are interpolated
 NOISE_CODES = 16  # equiprobable bins of the standard normal a noise field is quantised to
 GAIN_ONE = 128  # fixed-point unit of the per-pixel gain
@@ -120,14 +121,17 @@ def _blocked(c: np.ndarray, pts: np.ndarray, boxes: np.ndarray) -> np.ndarray:
 
 
 def _ray_depths(c: np.ndarray, d: np.ndarray, seg: np.ndarray) -> np.ndarray:
-    """Ray parameter (R, S) at which each 2D ray c + t·d meets each segment; inf when it misses."""
+    """Ray parameter (R, S) at which each 2D ray c + t·d meets each segment; inf when it misses.
+    With w = a − c and e the segment's direction: t = (w × e) / (d × e), u = (w × d) / (d × e);
+    a parallel ray gives inf or nan, which no comparison below admits."""
     a, e = seg[:, :2], seg[:, 2:] - seg[:, :2]
-    denom = d[:, None, 0] * e[None, :, 1] - d[:, None, 1] * e[None, :, 0]
-    w = a[None, :, :] - c
+    w = a - c
+    dx, dy = d[:, :1], d[:, 1:]
+    denom = dx * e[:, 1] - dy * e[:, 0]
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = (w[..., 0] * e[None, :, 1] - w[..., 1] * e[None, :, 0]) / denom
-        u = (w[..., 0] * d[:, None, 1] - w[..., 1] * d[:, None, 0]) / denom
-    return np.where(np.isfinite(t) & (t > NEAR) & (u >= 0) & (u <= 1), t, np.inf)
+        t = (w[:, 0] * e[:, 1] - w[:, 1] * e[:, 0]) / denom
+        u = (w[:, 0] * dy - w[:, 1] * dx) / denom
+    return np.where((t > NEAR) & (u >= 0) & (u <= 1), t, np.inf)
 
 
 @lru_cache(maxsize=256)
@@ -555,7 +559,8 @@ class FrameRenderer:
         blocked = _blocked(c[:2], corners[:, :2, :2].reshape(-1, 2), self.scene.boxes)
         visible = ~blocked.reshape(-1, 2).any(axis=1)
         patches = []
-        ss = max(1, int(self.opts.supersample))
+        ss_small = max(1, int(self.opts.supersample))
+        ss_large = max(1, ss_small - 1)  # a marker this big has more texels than aliasing
         pad = 2
         black, white = self.opts.marker_black, self.opts.marker_white
         shown = np.flatnonzero(visible)
@@ -578,6 +583,7 @@ class FrameRenderer:
         ):
             if x1 <= x0 or y1 <= y0:
                 continue
+            ss = ss_small if e_min * UNITS_PER_SIDE / EXTENT < SUPERSAMPLE_FULL_BELOW else ss_large
             need = ss * e_max / EXTENT
             level = next((i for i, p in enumerate(TAG_LEVELS) if p >= need), len(TAG_LEVELS) - 1)
             spec = self.marker_specs[m]

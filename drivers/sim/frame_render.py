@@ -570,11 +570,14 @@ class FrameRenderer:
         px = h[..., :2] / h[..., 2:3]  # (M, 4, 2) corner pixels
         lo = np.floor(px.min(axis=1)).astype(int) - pad
         hi = np.ceil(px.max(axis=1)).astype(int) + pad + 1
-        edges = np.linalg.norm(px - np.roll(px, 1, axis=1), axis=2)
-        to_cam = R_cw @ self.m_R[idx[shown]]  # (M, 3, 3) marker axes in the camera frame
-        for m, R_cm, (x0, y0), (x1, y1), e_min, e_max in zip(
+        step = px - np.roll(px, 1, axis=1)
+        edges = np.sqrt(np.einsum("mki,mki->mk", step, step))
+        # Marker plane (x, y, 1) → canvas pixels: K · [r_x  r_y  centre] in the camera frame.
+        plane = R_cw @ self.m_R[idx[shown]]
+        plane[:, :, 2] = pc[idx[shown]]
+        for m, KP, (x0, y0), (x1, y1), e_min, e_max in zip(
             idx[shown].tolist(),
-            to_cam,
+            K @ plane,
             np.maximum(lo, 0).tolist(),
             np.minimum(hi, (W, H)).tolist(),
             edges.min(axis=1).tolist(),
@@ -593,11 +596,10 @@ class FrameRenderer:
             A = np.array(
                 [[e / n, 0, 0.5 * e / n - e / 2], [0, -e / n, e / 2 - 0.5 * e / n], [0, 0, 1]]
             )
-            P = np.column_stack([R_cm[:, 0], R_cm[:, 1], pc[m]])
             to_ss = np.array(
                 [[ss, 0, (ss - 1) / 2 - ss * x0], [0, ss, (ss - 1) / 2 - ss * y0], [0, 0, 1.0]]
             )
-            M = to_ss @ K @ P @ A
+            M = to_ss @ KP @ A
             size = ((x1 - x0) * ss, (y1 - y0) * ss)
             roi = canvas[y0:y1, x0:x1]
             if ss > 1:

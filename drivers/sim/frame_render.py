@@ -194,6 +194,10 @@ def _kernel(dx4: int, dy4: int, sigma10: int) -> np.ndarray:
     np.add.at(k, (y0 + 1, x0 + 1), fx * fy)
     if sigma > 0:
         k = cv2.GaussianBlur(k, (2 * r + 1, 2 * r + 1), sigma, borderType=cv2.BORDER_CONSTANT)
+    k /= k.sum()
+    # Drop the outer rings that carry under 1e-4 of the weight: every tap is a pass over the image.
+    while r > 0 and k[[0, -1], :].sum() + k[1:-1, [0, -1]].sum() < 1e-4:
+        k, r = k[1:-1, 1:-1], r - 1
     return k / k.sum()
 
 

@@ -169,6 +169,8 @@ def test_bench_reports_rate_and_stages() -> None:
     out = bench_render(2.0, 1)
     assert out["frames_rendered"] >= 19
     assert out["frames_per_s"] > 0 and out["x_realtime_at_camera_rate"] > 0
+    assert out["x_realtime_render_only"] > out["x_realtime_at_camera_rate"]
+    assert 0 < out["x_realtime_run_wall"] < out["x_realtime_at_camera_rate"]
     assert {"background", "markers", "sensor", "jpeg", "detect"} <= set(out["stage_ms"])
     assert 0.0 <= out["detection_rate"] <= 1.0
 

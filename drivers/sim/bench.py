@@ -115,6 +115,11 @@ def run(args: argparse.Namespace) -> dict:
             f"{r['x_realtime_at_camera_rate']:.1f}× real time at the camera's rate)"
         )
         print(f"  ms per frame     {r['ms_per_frame']:8.2f}   ({stages})")
+        print(
+            f"  × real time      {r['x_realtime_at_camera_rate']:8.1f}   (drawn only "
+            f"{r['x_realtime_render_only']:.1f}×; whole run, setup included "
+            f"{r['x_realtime_run_wall']:.1f}×)"
+        )
         print(f"  detected         {r['detection_rate']:8.0%}   of markers drawn ≥ 20 px")
         out["render"] = r
     return out

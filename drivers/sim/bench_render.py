@@ -54,7 +54,8 @@ def fix_errors(run: SimRun, stamps: np.ndarray, true_times: np.ndarray) -> dict[
 
 def bench_render(duration: float, seed: int) -> dict:
     """Rendered frames per second of the default scenario on one core (OpenCV single-threaded),
-    × real time at the camera's rate, per-stage cost and what the front end made of it."""
+    × real time at the camera's rate (frames drawn and read by the front end; drawn only; the
+    whole run's wall clock, setup included), per-stage cost and what the front end made of it."""
     scenario = load_scenario("warehouse_loop")
     markers, robot = load_marker_map(scenario.map), load_robot(scenario.robot)
     threads = cv2.getNumThreads()
@@ -67,6 +68,7 @@ def bench_render(duration: float, seed: int) -> dict:
         cv2.setNumThreads(threads)
     rendered = camera.renderer.frames
     frame_s = sum(camera.timings.values())
+    render_s = frame_s - camera.timings.get("detect", 0.0)
     rate = scenario.rates["camera"]
     counts = dict(camera.counts)
     stamps = run.frames[1]
@@ -76,6 +78,8 @@ def bench_render(duration: float, seed: int) -> dict:
         "frames_per_s": rendered / frame_s,
         "x_realtime_at_camera_rate": rendered / frame_s / rate,
         "ms_per_frame": 1e3 * frame_s / rendered,
+        "x_realtime_render_only": rendered / render_s / rate,
+        "x_realtime_run_wall": duration / wall,
         "stage_ms": {k: round(1e3 * v / rendered, 3) for k, v in camera.timings.items()},
         "run_wall_s": wall,
         "detection_rate": counts.get("detected", 0) / max(counts.get("drawn", 0), 1),

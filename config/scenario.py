@@ -11,11 +11,12 @@ docs/simulator.md. A scenario may start from another one with `base: NAME` and o
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 from vitagloc.config.loader import resolve
+from vitagloc.config.render_options import RenderOptions
 from vitagloc.config.yamlio import ConfigError, Node, load_yaml
 
 PATH_MODES = ("follow", "rotate", "still")
@@ -150,6 +151,7 @@ class Scenario:
     encoders: EncoderErrors = EncoderErrors()
     imu: ImuErrors = ImuErrors()
     camera: CameraErrors = CameraErrors()
+    render: RenderOptions = field(default_factory=RenderOptions)
     source: str = ""
     clocks: dict[str, Clock] = field(default_factory=lambda: {s: Clock() for s in SENSORS})
     moved_markers: dict[tuple[str, int], tuple[float, float, float]] = field(default_factory=dict)
@@ -315,6 +317,30 @@ def _parse_camera(c: Node) -> CameraErrors:
     )
 
 
+_RENDER_AT_MOST = {"drop_rate": 1.0, "jpeg_quality": 100, "vignetting": 1.0, "dark_gain": 1.0}
+_RENDER_AT_LEAST = {"supersample": 1, "background_scale": 1}
+
+
+def _parse_render(n: Node) -> RenderOptions:
+    """The rendered camera's scene and image degradation (`--camera render`): any field of
+    RenderOptions, each optional, none negative."""
+    d = RenderOptions()
+    names = [f.name for f in fields(RenderOptions)]
+    n.check_unknown(set(names))
+    values: dict[str, Any] = {}
+    for name in names:
+        default = getattr(d, name)
+        if isinstance(default, bool):
+            values[name] = n.boolean(name, default)
+        elif isinstance(default, int):
+            values[name] = n.integer(name, default, minimum=_RENDER_AT_LEAST.get(name, 0))
+        else:
+            values[name] = n.number(name, default, minimum=0.0)
+        if name in _RENDER_AT_MOST and values[name] > _RENDER_AT_MOST[name]:
+            n.fail(name, f"a number ≤ {_RENDER_AT_MOST[name]}", values[name])
+    return RenderOptions(**values)
+
+
 def _parse_clocks(root: Node, rates: dict[str, float]) -> dict[str, Clock]:
     n = root.child("clocks")
     n.check_unknown(set(SENSORS))
@@ -401,6 +427,7 @@ def parse_scenario(data: Any, source: str) -> Scenario:
             "encoders",
             "imu",
             "camera",
+            "render",
             "moved_markers",
             "robots",
             "robot_radius",
@@ -438,6 +465,7 @@ def parse_scenario(data: Any, source: str) -> Scenario:
         encoders=_parse_encoders(root.child("encoders")),
         imu=_parse_imu(root.child("imu")),
         camera=_parse_camera(root.child("camera")),
+        render=_parse_render(root.child("render")),
         source=source,
         clocks=_parse_clocks(root, rates),
         moved_markers=_parse_moved(root),

@@ -11,14 +11,15 @@ import numpy as np
 import pytest
 
 from vitagloc.config.loader import MarkerMap, MarkerSpec, Shelf, load_marker_map, load_robot
+from vitagloc.config.render_options import RenderOptions
 from vitagloc.config.scenario import Blind, CameraErrors, PathSpec, load_scenario
 from vitagloc.drivers.sim.bench_render import bench_render, simulate_rendered
 from vitagloc.drivers.sim.camera_render import rendered_fixes
 from vitagloc.drivers.sim.frame_render import NOISE_CODES, FrameRenderer, camera_pose, noise_codes
-from vitagloc.drivers.sim.render_options import RenderOptions
 from vitagloc.drivers.sim.trajectory import follow_path
 from vitagloc.frontends.fix_frontend import CameraFrontend
 from vitagloc.graph.replay import run_estimator
+from vitagloc.messages import Fix
 
 ROBOT = load_robot("default")
 SHELF = Shelf(0.0, 1.25, 10.0, 2.75)
@@ -220,3 +221,14 @@ def test_walls_hidden_by_racks_are_skipped_without_changing_the_picture() -> Non
         assert np.array_equal(pictures[0], pictures[1])
         wall_seen.append(not np.array_equal(pictures[1], pictures[2]))
     assert 10 < sum(wall_seen) < len(wall_seen) - 10
+
+
+def test_scenario_render_options_reach_the_rendered_camera() -> None:
+    scenario = load_scenario("warehouse_loop")
+    markers, robot = load_marker_map(scenario.map), load_robot(scenario.robot)
+    blind = replace(scenario, render=RenderOptions(drop_rate=1.0))
+    run, camera, _ = simulate_rendered(blind, markers, robot, 2.0, 1)
+    assert camera.opts.drop_rate == 1.0
+    assert not any(isinstance(m, Fix) for _, m in run.events)
+    assert camera.counts["frames"] == camera.counts["dropped"] >= 19
+    assert camera.renderer.frames == 0

@@ -122,3 +122,18 @@ def test_robot_bad_value(tmp_path: Path) -> None:
 def test_unknown_scenario_lists_shipped_ones() -> None:
     with pytest.raises(ConfigError, match="warehouse_loop"):
         load_scenario("no_such_scenario")
+
+
+def test_scenario_render_section_overrides_and_rejects(tmp_path: Path) -> None:
+    p = write(tmp_path, "base: warehouse_loop\nrender: {jpeg_quality: 0, supersample: 2}\n")
+    render = load_scenario(p).render
+    assert (render.jpeg_quality, render.supersample, render.drop_rate) == (0, 2, 0.01)
+    for text, message in [
+        ("render: {jpeg: 80}", "render.jpeg: unknown key"),
+        ("render: {drop_rate: 1.5}", r"render.drop_rate: expected a number ≤ 1.0"),
+        ("render: {supersample: 0}", r"render.supersample: expected an integer ≥ 1"),
+        ("render: {motion_blur: 1}", "render.motion_blur: expected true or false"),
+        ("render: {read_noise: -1}", r"render.read_noise: expected a number ≥ 0.0"),
+    ]:
+        with pytest.raises(ConfigError, match=message):
+            load_scenario(write(tmp_path, f"base: warehouse_loop\n{text}\n"))

@@ -63,3 +63,28 @@ camera:
   ambiguity_deg: 25    # views within this of frontal also carry the mirrored hypothesis as `alt`
   flip_rate: 0.0       # probability such a fix reports the wrong hypothesis, the right one as alt
   blind: []            # [{t: [from, to]}, {x: [x0, x1], y: [y0, y1]}]: no fixes there (dark)
+render:                # the rendered camera (--camera render); every key optional, defaults shown
+  shelf_height: 2.5    # m, racks are taller than anything the camera looks at
+  wall_margin: 6.0     # m, perimeter walls this far outside the shelves and markers
+  wall_height: 6.0     # m
+  post_spacing: 2.7    # m between rack uprights along every long shelf face (0: none)
+  post_width: 0.08     # m
+  post_standoff: 0.03  # m, uprights stand this far in front of the face
+  marker_black: 25     # grey of the printed black at unit lighting
+  marker_white: 215    # grey of the printed white
+  supersample: 3       # of marker patches (one less for markers 40 px and larger)
+  background_scale: 2  # floor, walls and shelf faces drawn at 1/scale resolution
+  exposure: 0.005      # s, motion blur integrates the camera's motion over this
+  motion_blur: true
+  defocus_sigma: 0.5   # px, gaussian part of the blur
+  lighting_amplitude: 0.35  # relative swing of the light along the aisles
+  light_spacing: 6.0   # m between ceiling lights along x
+  vignetting: 0.25     # relative fall-off at the image corners
+  dark_gain: 0.0       # lighting inside the camera's blind regions (0: lights off)
+  read_noise: 1.5      # grey levels
+  shot_noise: 0.03     # variance per grey level of signal
+  jpeg_quality: 85     # 0: no compression
+  drop_rate: 0.01      # probability a frame is lost between sensor and front end
+  latency_jitter: 0.004  # s, mean of the exponential extra delay on top of camera.latency
+  passing_rate: 0.03333333333333333  # per second: someone crosses the view every 30 s
+  world_seed: 0        # seeds the clutter: the warehouse looks the same in every run

@@ -13,9 +13,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from vitagloc.config.loader import MarkerMap, RobotConfig
+from vitagloc.config.render_options import RenderOptions
 from vitagloc.config.scenario import Blind, CameraErrors
 from vitagloc.drivers.sim.frame_render import NOISE_CODES, Billboard, FrameRenderer, camera_pose
-from vitagloc.drivers.sim.render_options import RenderOptions
 from vitagloc.drivers.sim.trajectory import Trajectory
 from vitagloc.drivers.sim.warehouse_scene import Walker, spawn_walkers
 from vitagloc.frontends.fix_frontend import CameraFrontend

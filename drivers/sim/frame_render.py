@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 
 from vitagloc.config.loader import CameraConfig, MarkerMap
-from vitagloc.drivers.sim.render_options import RenderOptions
+from vitagloc.config.render_options import RenderOptions
 from vitagloc.drivers.sim.warehouse_scene import Plane, Scene, build_scene
 from vitagloc.frontends.vitag.generator import EXTENT, tag_image
 from vitagloc.frontends.vitag.spec import UNITS_PER_SIDE

@@ -108,7 +108,7 @@ def _robot_run(
         if camera == "render":
             from vitagloc.drivers.sim.camera_render import RenderedCamera
 
-            rendered = RenderedCamera(markers, robot, world)
+            rendered = RenderedCamera(markers, robot, world, scenario.render)
             fixes = rendered.run(
                 traj,
                 tc.true,

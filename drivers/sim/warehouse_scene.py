@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from vitagloc.config.loader import MarkerMap
-from vitagloc.drivers.sim.render_options import RenderOptions
+from vitagloc.config.render_options import RenderOptions
 
 _UP = np.array([0.0, 0.0, 1.0])
 

@@ -232,3 +232,18 @@ def test_scenario_render_options_reach_the_rendered_camera() -> None:
     assert not any(isinstance(m, Fix) for _, m in run.events)
     assert camera.counts["frames"] == camera.counts["dropped"] >= 19
     assert camera.renderer.frames == 0
+
+
+@pytest.mark.parametrize("family", ["aruco:DICT_4X4_50", "apriltag:36h11"])
+def test_aruco_and_apriltag_markers_are_drawn_as_their_family(family: str) -> None:
+    marker = replace(MARKER, family=family)
+    world = MarkerMap({(family, 7): marker}, (SHELF,))
+    cam = ROBOT.camera
+    for dx, dyaw in [(0.0, 0.0), (-0.4, 0.25)]:
+        pose = (POSE[0] + dx, POSE[1], POSE[2] + dyaw)
+        renderer = FrameRenderer(cam, world, NO_POSTS)
+        noise = np.random.default_rng(0).standard_normal((cam.height, cam.width), np.float32)
+        frame = renderer.render(camera_pose(*pose, cam.T_base_camera), noise)
+        fixes = CameraFrontend(world, cam).process(0.0, frame)
+        assert [(f.family, f.marker) for f in fixes] == [(family, 7)]
+        assert_near(fixes[0], pose)

@@ -4,7 +4,7 @@ the sensor do to it.
 A frame is composed on an undistorted canvas (the sensor's pinhole, grown to cover what the lens
 distortion pulls in): floor, walls, shelf faces, uprights and passers-by at reduced resolution,
 blurred there with the camera's motion during the exposure and upscaled; markers as small
-supersampled patches from the spec geometry (`tag_image`), the occluders repainted over them,
+supersampled patches (`marker_textures`), the occluders repainted over them,
 each patch blurred with the motion at its own depth; then the lens distortion by one
 precomputed remap, lighting that changes along the aisles, vignetting, shot and read noise (8-bit
 fixed point, from quantised noise codes), and a JPEG round trip.
@@ -24,15 +24,15 @@ import numpy as np
 
 from vitagloc.config.loader import CameraConfig, MarkerMap
 from vitagloc.config.render_options import RenderOptions
+from vitagloc.drivers.sim.marker_textures import TAG_LEVELS, ink_pyramid
 from vitagloc.drivers.sim.warehouse_scene import Plane, Scene, build_scene
-from vitagloc.frontends.vitag.generator import EXTENT, tag_image
+from vitagloc.frontends.vitag.generator import EXTENT
 from vitagloc.frontends.vitag.spec import UNITS_PER_SIDE
 from vitagloc.geometry import rot_z
 
 NEAR = 0.05  # m, near clipping distance
 CEILING_GREY = 70
 POST_GREY = 75
-TAG_LEVELS = (2, 4, 8, 16)  # px per tag unit of the marker textures
 SUPERSAMPLE_FULL_BELOW = 40.0  # px: markers whose shortest side is shorter get full supersampling
 LIGHT_RAYS = 41  # columns whose view ray finds the lit surface; the rest are interpolated
 NOISE_CODES = 16  # equiprobable bins of the standard normal a noise field is quantised to
@@ -134,18 +134,6 @@ def _ray_depths(c: np.ndarray, d: np.ndarray, seg: np.ndarray) -> np.ndarray:
     return np.where((t > NEAR) & (u >= 0) & (u <= 1), t, np.inf)
 
 
-@lru_cache(maxsize=256)
-def _tag_pyramid(tag_id: int) -> tuple[np.ndarray, ...]:
-    """The tag with its quiet zone (`tag_image`) at each of TAG_LEVELS px per unit: the finest
-    rendered (it is magnified for markers close to the camera, by under a pixel per texel at
-    any distance the detector reads), the others its 2×2 box averages."""
-    levels = [tag_image(tag_id, TAG_LEVELS[-1], supersample=2)]
-    while len(levels) < len(TAG_LEVELS):
-        n = levels[-1].shape[0] // 2
-        levels.append(cv2.resize(levels[-1], (n, n), interpolation=cv2.INTER_AREA))
-    return tuple(reversed(levels))
-
-
 _CODE_EDGES = np.array([NormalDist().inv_cdf(k / NOISE_CODES) for k in range(1, NOISE_CODES)])
 
 
@@ -166,16 +154,6 @@ def _noise_table(read: float, shot: float) -> np.ndarray:
     sigma = np.sqrt(read**2 + shot * signal)
     table = np.round(128 + sigma[:, None] * z[None, :])
     return np.clip(table, 0, 255).astype(np.uint8).reshape(-1)
-
-
-@lru_cache(maxsize=4096)
-def _ink_pyramid(tag_id: int, black: float, white: float) -> tuple[np.ndarray, ...]:
-    """`_tag_pyramid` as printed ink, grey black..white."""
-    scale = (white - black) / 255.0
-    return tuple(
-        np.round(black + tag.astype(np.float32) * scale).astype(np.uint8)
-        for tag in _tag_pyramid(tag_id)
-    )
 
 
 @lru_cache(maxsize=512)
@@ -296,7 +274,7 @@ class FrameRenderer:
         self.m_R = np.array([rot_z(m.yaw) @ _R_MARKER_YAW0 for m in specs]).reshape(-1, 3, 3)
         self.m_extent = np.array([m.size * EXTENT / UNITS_PER_SIDE for m in specs])
         for m in specs:  # marker textures are static scene, like the shelves: built up front
-            _ink_pyramid(m.id, opts.marker_black, opts.marker_white)
+            ink_pyramid(m.family, m.id, opts.marker_black, opts.marker_white)
         self.timings: dict[str, float] = defaultdict(float)
         self.frames = 0
         self.drawn: list[tuple[str, int, float]] = []
@@ -594,7 +572,7 @@ class FrameRenderer:
             need = ss * e_max / EXTENT
             level = next((i for i, p in enumerate(TAG_LEVELS) if p >= need), len(TAG_LEVELS) - 1)
             spec = self.marker_specs[m]
-            tag = _ink_pyramid(spec.id, black, white)[level]
+            tag = ink_pyramid(spec.family, spec.id, black, white)[level]
             n = tag.shape[0]
             e = self.m_extent[m]
             A = np.array(

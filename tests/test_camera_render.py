@@ -247,3 +247,28 @@ def test_aruco_and_apriltag_markers_are_drawn_as_their_family(family: str) -> No
         fixes = CameraFrontend(world, cam).process(0.0, frame)
         assert [(f.family, f.marker) for f in fixes] == [(family, 7)]
         assert_near(fixes[0], pose)
+
+
+def test_marker_partly_behind_a_shelf_is_drawn_cut_by_it() -> None:
+    """A rack corner between the camera and part of a marker hides that part only: the rest is
+    drawn (it used to be skipped whole), and what shows is not read as some other marker."""
+    blocker = Shelf(3.9, 0.6, 4.36, 0.9)  # cuts the sight lines to the marker's left half
+    cam = ROBOT.camera
+    T = camera_pose(*POSE, cam.T_base_camera)
+    noise = np.random.default_rng(0).standard_normal((cam.height, cam.width), np.float32)
+
+    def ink(shelves: tuple[Shelf, ...]) -> int:
+        """Pixels the marker darkens by more than 40 grey levels with these shelves."""
+        frames = []
+        for markers in ({("vitag", 7): MARKER}, {}):
+            world = MarkerMap(markers, shelves)
+            renderer = FrameRenderer(cam, world, NO_POSTS)
+            frames.append(renderer.render(T, noise))
+            if markers and len(shelves) > 1:
+                assert renderer.drawn == [] and [m[1] for m in renderer.partly_hidden] == [7]
+                fixes = CameraFrontend(world, cam).process(0.0, frames[-1])
+                assert all(f.marker == 7 for f in fixes)
+        return int((frames[1].astype(int) - frames[0] > 40).sum())
+
+    whole, cut = ink((SHELF,)), ink((SHELF, blocker))
+    assert 50 < cut < 0.8 * whole

@@ -119,12 +119,20 @@ class RenderedCamera:
         return out
 
     def _score(self, fixes: list[Fix], err: CameraErrors) -> None:
-        """Count markers drawn at least `min_px` wide and how many of those gave a fix."""
+        """Count markers drawn whole at least `min_px` wide and how many of those gave a fix;
+        markers a shelf partly hides, and how many of those were read anyway; and fixes of a
+        marker that is not in the frame at all (misreads)."""
         seen = {(f.family, f.marker) for f in fixes}
         for family, mid, side in self.renderer.drawn:
             if side >= err.min_px:
                 self.counts["drawn"] += 1
                 self.counts["detected"] += (family, mid) in seen
+        for family, mid, side in self.renderer.partly_hidden:
+            if side >= err.min_px:
+                self.counts["partly_hidden"] += 1
+                self.counts["partly_hidden_read"] += (family, mid) in seen
+        shown = {(f, m) for f, m, _ in self.renderer.drawn + self.renderer.partly_hidden}
+        self.counts["misread"] += len(seen - shown)
 
 
 def _billboards(walkers: Sequence[Walker], t: float) -> list[Billboard]:

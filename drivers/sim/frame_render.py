@@ -277,7 +277,10 @@ class FrameRenderer:
             ink_pyramid(m.family, m.id, opts.marker_black, opts.marker_white)
         self.timings: dict[str, float] = defaultdict(float)
         self.frames = 0
-        self.drawn: list[tuple[str, int, float]] = []
+        self.drawn: list[
+            tuple[str, int, float]
+        ] = []  # family, id, side px of each marker seen whole
+        self.partly_hidden: list[tuple[str, int, float]] = []  # and of those a shelf cuts
 
     @staticmethod
     def _normalise(points: np.ndarray, K: np.ndarray) -> np.ndarray:
@@ -437,16 +440,16 @@ class FrameRenderer:
             self.canvas[:] = self.bg
 
     def _view(
-        self, plane: Plane, R_cw: np.ndarray, c: np.ndarray
+        self, plane: Plane, R_cw: np.ndarray, c: np.ndarray, full: bool = False
     ) -> tuple[np.ndarray, np.ndarray] | None:
-        """The part of a plane the camera sees on the reduced canvas: its corners in the camera
-        frame and in pixels, clipped to the view; None if it is out of sight."""
+        """The part of a plane the camera sees on the reduced canvas (`full`: the full one): its
+        corners in the camera frame and in pixels, clipped to the view; None if out of sight."""
         if plane.normal @ (c - plane.origin) <= 1e-9:
             return None
-        pc = _clip((plane.corners - c) @ R_cw.T, self.bg_frustum)
+        pc = _clip((plane.corners - c) @ R_cw.T, self.frustum if full else self.bg_frustum)
         if len(pc) < 3:
             return None
-        return pc, _project(self.K_bg, pc)
+        return pc, _project(self.K if full else self.K_bg, pc)
 
     def _draw_plane(
         self,
@@ -456,19 +459,22 @@ class FrameRenderer:
         c: np.ndarray,
         view: tuple[np.ndarray, np.ndarray],
         under: int | None = None,
+        box: tuple[int, int, int, int] | None = None,
     ) -> None:
-        """Warp the plane's texture into `dst` over its `view`. `under`: the grey `dst` is filled
-        with, when nothing is drawn on it yet; the warp then writes it outside the plane (a
-        constant border, about half the cost of a transparent one)."""
+        """Warp the plane's texture into `dst` over its `view` (the reduced canvas, or the full
+        one when `dst` is), only inside `box` (x0, y0, x1, y1) when given. `under`: the grey
+        `dst` is filled with, when nothing is drawn on it yet; the warp then writes it outside
+        the plane (a constant border, about half the cost of a transparent one)."""
         pc, px = view
         w, h = plane.width, plane.height
         basis = np.column_stack([plane.u, plane.v, plane.origin - c])
         ab = (pc @ R_cw - basis[:, 2]) @ basis[:, :2]
-        K = self.K_bg
+        K = self.K if dst is self.canvas else self.K_bg
         H, W = dst.shape
+        bx0, by0, bx1, by1 = (0, 0, W, H) if box is None else box
         (u_lo, v_lo), (u_hi, v_hi) = px.min(axis=0).tolist(), px.max(axis=0).tolist()
-        x0, y0 = max(0, math.floor(u_lo)), max(0, math.floor(v_lo))
-        x1, y1 = min(W, math.ceil(u_hi) + 1), min(H, math.ceil(v_hi) + 1)
+        x0, y0 = max(bx0, math.floor(u_lo)), max(by0, math.floor(v_lo))
+        x1, y1 = min(bx1, math.ceil(u_hi) + 1), min(by1, math.ceil(v_hi) + 1)
         if x1 <= x0 or y1 <= y0:
             return
         need = K[0, 0] / float(pc[:, 2].min())
@@ -513,7 +519,7 @@ class FrameRenderer:
         """Composite every visible marker into the canvas as a supersampled patch (the canvas
         under it replicated `supersample`× , the tag warped over it, box-averaged back); return
         each patch's box (x0, y0, x1, y1) and the marker centre (for its own motion blur)."""
-        self.drawn = []
+        self.drawn, self.partly_hidden = [], []
         if len(self.marker_specs) == 0:
             return []
         K, canvas = self.K, self.canvas
@@ -539,7 +545,9 @@ class FrameRenderer:
             + np.einsum("mij,kj->mki", self.m_R[idx, :, :2], sq) * half[:, :, None]
         )
         blocked = _blocked(c[:2], corners[:, :2, :2].reshape(-1, 2), self.scene.boxes)
-        visible = ~blocked.reshape(-1, 2).any(axis=1)
+        blocked = blocked.reshape(-1, 2)
+        partly = blocked.any(axis=1) & ~blocked.all(axis=1)
+        visible = ~blocked.all(axis=1)
         patches = []
         ss_small = max(1, int(self.opts.supersample))
         ss_large = max(1, ss_small - 1)  # a marker this big has more texels than aliasing
@@ -557,7 +565,8 @@ class FrameRenderer:
         # Marker plane (x, y, 1) → canvas pixels: K · [r_x  r_y  centre] in the camera frame.
         plane = R_cw @ self.m_R[idx[shown]]
         plane[:, :, 2] = pc[idx[shown]]
-        for m, KP, (x0, y0), (x1, y1), e_min, e_max in zip(
+        for k, m, KP, (x0, y0), (x1, y1), e_min, e_max in zip(
+            shown.tolist(),
             idx[shown].tolist(),
             K @ plane,
             np.maximum(lo, 0).tolist(),
@@ -605,8 +614,30 @@ class FrameRenderer:
                     borderMode=cv2.BORDER_TRANSPARENT,
                 )
             patches.append(((x0, y0, x1, y1), self.m_centre[m]))
-            self.drawn.append((spec.family, spec.id, e_min * UNITS_PER_SIDE / EXTENT))
+            side = e_min * UNITS_PER_SIDE / EXTENT
+            if partly[k]:
+                self._hide_behind_faces(R_cw, c, corners[k, :2, :2], (x0, y0, x1, y1))
+                self.partly_hidden.append((spec.family, spec.id, side))
+            else:
+                self.drawn.append((spec.family, spec.id, side))
         return patches
+
+    def _hide_behind_faces(
+        self, R_cw: np.ndarray, c: np.ndarray, ends: np.ndarray, box: tuple[int, int, int, int]
+    ) -> None:
+        """Repaint, inside a marker's patch `box`, the shelf faces that stand between the camera
+        and some of the marker (plan view: its two edge points `ends`, and points between)."""
+        faces = self.scene.faces
+        if not faces:
+            return
+        targets = ends[0] + np.linspace(0.0, 1.0, 9)[:, None] * (ends[1] - ends[0])
+        d = targets - c[:2]
+        t = _ray_depths(c[:2], d, self.scene.segments[: len(faces)])
+        short = 1.0 - 0.02 / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
+        for f in np.flatnonzero((t < short[:, None]).any(axis=0)).tolist():
+            view = self._view(faces[f], R_cw, c, full=True)
+            if view is not None:
+                self._draw_plane(self.canvas, faces[f], R_cw, c, view, box=box)
 
     # ------------------------------------------------------------------ occluders
 

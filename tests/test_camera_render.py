@@ -186,13 +186,13 @@ def test_sensor_noise_from_codes_matches_read_and_shot_noise() -> None:
     assert codes.dtype == np.uint8 and codes.max() < NOISE_CODES
     for level in (40, 120, 200):
         flat = np.full((cam.height, cam.width), level, np.uint8)
-        out = renderer._sensor(flat, np.ones(cam.width), codes).astype(np.float64)
+        out = renderer._sensor(flat, renderer.vignette, codes).astype(np.float64)
         sigma = math.sqrt(opts.read_noise**2 + opts.shot_noise * level)
         assert abs(out.mean() - level) < 0.05
         assert out.std() == pytest.approx(sigma, rel=0.1)
         # The same field as floats gives the same frame; no noise gives the bare signal.
-        assert np.array_equal(renderer._sensor(flat, np.ones(cam.width), normal), out)
-        assert np.array_equal(renderer._sensor(flat, np.ones(cam.width), 0 * normal), flat)
+        assert np.array_equal(renderer._sensor(flat, renderer.vignette, normal), out)
+        assert np.array_equal(renderer._sensor(flat, renderer.vignette, 0 * normal), flat)
 
 
 def test_walls_hidden_by_racks_are_skipped_without_changing_the_picture() -> None:
@@ -216,7 +216,7 @@ def test_walls_hidden_by_racks_are_skipped_without_changing_the_picture() -> Non
         R_cw, c = T[:3, :3].T, T[:3, 3]
         pictures = []
         for renderer in (culled, always, no_walls):
-            renderer._background(R_cw, c, renderer._cast(T[:3, :3], c)[2])
+            renderer._background(R_cw, c, renderer._cast(T[:3, :3], c)[1])
             pictures.append(renderer.bg.copy())
         assert np.array_equal(pictures[0], pictures[1])
         wall_seen.append(not np.array_equal(pictures[1], pictures[2]))

@@ -25,7 +25,7 @@ import numpy as np
 from vitagloc.config.loader import CameraConfig, MarkerMap
 from vitagloc.config.render_options import RenderOptions
 from vitagloc.drivers.sim.marker_textures import TAG_LEVELS, ink_pyramid
-from vitagloc.drivers.sim.warehouse_scene import Plane, Scene, build_scene
+from vitagloc.drivers.sim.warehouse_scene import Plane, Scene, build_scene, illumination
 from vitagloc.frontends.vitag.generator import EXTENT
 from vitagloc.frontends.vitag.spec import UNITS_PER_SIDE
 from vitagloc.geometry import rot_z
@@ -34,7 +34,6 @@ NEAR = 0.05  # m, near clipping distance
 CEILING_GREY = 70
 POST_GREY = 75
 SUPERSAMPLE_FULL_BELOW = 40.0  # px: markers whose shortest side is shorter get full supersampling
-LIGHT_RAYS = 41  # columns whose view ray finds the lit surface; the rest are interpolated
 NOISE_CODES = 16  # equiprobable bins of the standard normal a noise field is quantised to
 GAIN_ONE = 128  # fixed-point unit of the per-pixel gain
 # Marker frame at yaw 0 in the map (VITAG_SPEC): X_tag = +Y, Y_tag = +Z, Z_tag = +X.
@@ -49,16 +48,6 @@ def camera_pose(x: float, y: float, yaw: float, T_base_camera: np.ndarray) -> np
     T[:3, :3] = rot_z(yaw)
     T[:2, 3] = (x, y)
     return T @ T_base_camera
-
-
-def illumination(x: np.ndarray, y: np.ndarray, opts: RenderOptions) -> np.ndarray:
-    """Relative light at floor position (x, y): ceiling lights every `light_spacing` m along x
-    and a slower swing that differs from aisle to aisle."""
-    a = opts.lighting_amplitude
-    swing = 0.5 * np.cos(2 * np.pi * x / opts.light_spacing) + 0.5 * np.sin(
-        2 * np.pi * x / 29.0 + 0.9 * y
-    )
-    return np.maximum(1.0 + a * swing, 0.05)
 
 
 def _clip(pc: np.ndarray, planes: Sequence[Sequence[float]]) -> np.ndarray:
@@ -252,19 +241,14 @@ class FrameRenderer:
         yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
         r2 = ((xx - K[0, 2]) ** 2 + (yy - K[1, 2]) ** 2) / (K[0, 2] ** 2 + K[1, 2] ** 2)
         self.vignette = np.round(GAIN_ONE * (1.0 - opts.vignetting * r2)).astype(np.uint8)
-        cols = np.linspace(0.0, W - 1.0, LIGHT_RAYS)
-        self.light_cols = cols
-        row = np.stack([cols, np.full(LIGHT_RAYS, K[1, 2])], axis=1).reshape(-1, 1, 2)
-        norm = self._undistort(row, K, dist) if np.any(dist != 0) else self._normalise(row, K)
-        self.light_rays = np.column_stack([norm.reshape(-1, 2), np.ones(LIGHT_RAYS)])
+        self.dark_vignette = np.round(self.vignette * opts.dark_gain).astype(np.uint8)
         self.post_base = self.scene.posts[:, :2, :2]  # the two floor corners of each upright
         self.post_centre = np.column_stack(
             [self.post_base.mean(axis=1), np.zeros(len(self.post_base))]
         )
+        self.post_grey = POST_GREY * illumination(*self.post_centre[:, :2].T, opts)
         self.face_normals = np.array([p.normal for p in self.scene.faces]).reshape(-1, 3)
         self.face_origins = np.array([p.origin for p in self.scene.faces]).reshape(-1, 3)
-        self.gain = np.empty((H, W), np.uint8)
-        self.column_gain = np.empty((H, W), np.uint8)
         self.signal = np.empty((H, W), np.uint8)
         self.noise_index = np.empty((H, W), np.uint8)
         self.noise_table = _noise_table(opts.read_noise, opts.shot_noise)
@@ -273,19 +257,18 @@ class FrameRenderer:
         self.m_centre = np.array([[m.x, m.y, m.z] for m in specs]).reshape(-1, 3)
         self.m_R = np.array([rot_z(m.yaw) @ _R_MARKER_YAW0 for m in specs]).reshape(-1, 3, 3)
         self.m_extent = np.array([m.size * EXTENT / UNITS_PER_SIDE for m in specs])
-        for m in specs:  # marker textures are static scene, like the shelves: built up front
-            ink_pyramid(m.family, m.id, opts.marker_black, opts.marker_white)
+        # The light on each marker, and its textures: static scene like the shelves, built up front.
+        self.m_light = illumination(self.m_centre[:, 0], self.m_centre[:, 1], opts)
+        self.m_ink = [
+            ink_pyramid(m.family, m.id, opts.marker_black * light, opts.marker_white * light)
+            for m, light in zip(specs, self.m_light.tolist(), strict=True)
+        ]
         self.timings: dict[str, float] = defaultdict(float)
         self.frames = 0
         self.drawn: list[
             tuple[str, int, float]
         ] = []  # family, id, side px of each marker seen whole
         self.partly_hidden: list[tuple[str, int, float]] = []  # and of those a shelf cuts
-
-    @staticmethod
-    def _normalise(points: np.ndarray, K: np.ndarray) -> np.ndarray:
-        p = points.reshape(-1, 2)
-        return np.stack([(p[:, 0] - K[0, 2]) / K[0, 0], (p[:, 1] - K[1, 2]) / K[1, 1]], axis=1)
 
     @staticmethod
     def _undistort(points: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
@@ -310,14 +293,14 @@ class FrameRenderer:
         facing the camera."""
         R_cw, c = T_map_cam[:3, :3].T, T_map_cam[:3, 3]
         clock = time.perf_counter()
-        hits, depth, unhidden = self._cast(T_map_cam[:3, :3], c)
+        depth, unhidden = self._cast(T_map_cam[:3, :3], c)
         self._background(R_cw, c, unhidden)
         clock = self._lap("background", clock)
         shapes = self._occluders(R_cw, c, billboards)
         for pts, grey in shapes:
             self._paint(self.bg, pts / self.scale + self.bg_offset, grey)
         clock = self._lap("occluders", clock)
-        centre = c + depth[LIGHT_RAYS // 2] * T_map_cam[:3, 2]
+        centre = c + depth * T_map_cam[:3, 2]
         frame_blur = self._frame_blur(centre, motion)
         self._blur_background(frame_blur)
         clock = self._lap("blur", clock)
@@ -331,10 +314,7 @@ class FrameRenderer:
         clock = self._lap("occluders", clock)
         image = self._blur_patches(patches, motion, frame_blur)
         clock = self._lap("blur", clock)
-        gain = np.interp(np.arange(self.width), self.light_cols, illumination(*hits.T, self.opts))
-        if dark:
-            gain = gain * self.opts.dark_gain
-        frame = self._sensor(image, gain, noise)
+        frame = self._sensor(image, self.dark_vignette if dark else self.vignette, noise)
         clock = self._lap("sensor", clock)
         if self.opts.jpeg_quality > 0:
             ok, buf = cv2.imencode(
@@ -352,10 +332,10 @@ class FrameRenderer:
         self.timings[stage] += now - since
         return now
 
-    def _cast(self, R_wc: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """One 2D ray cast for two questions: where the view rays of a few columns of the centre
-        row first meet a vertical face (x, y) and their depth (10 m if none), and which shelf
-        faces are the first thing some horizontal ray from c meets.
+    def _cast(self, R_wc: np.ndarray, c: np.ndarray) -> tuple[float, np.ndarray]:
+        """One 2D ray cast for two questions: how far along the optical axis the first vertical
+        face is (10 m if none), and which shelf faces are the first thing some horizontal ray
+        from c meets.
 
         Racks stand on the floor and are taller than the camera, so a face hidden in the top
         view is hidden in the image. Between consecutive face-end directions the first face met
@@ -367,18 +347,14 @@ class FrameRenderer:
         ends = seg[:n_faces].reshape(-1, 2) - c[:2]
         ang = np.sort(np.arctan2(ends[:, 1], ends[:, 0]))
         mid = ang + 0.5 * np.diff(ang, append=ang[:1] + 2 * np.pi)
-        d = np.vstack(
-            [(self.light_rays @ R_wc.T)[:, :2], np.column_stack([np.cos(mid), np.sin(mid)])]
-        )
+        d = np.vstack([R_wc[:2, 2], np.column_stack([np.cos(mid), np.sin(mid)])])
         t = _ray_depths(c[:2], d, seg)
         first = np.argmin(t, axis=1)
         depth = t[np.arange(len(d)), first]
-        found = np.isfinite(depth)
-        light = np.where(found[:LIGHT_RAYS], depth[:LIGHT_RAYS], 10.0)
-        hit = first[LIGHT_RAYS:][found[LIGHT_RAYS:]]
+        hit = first[1:][np.isfinite(depth[1:])]
         seen = np.zeros(n_faces, dtype=bool)
         seen[hit[hit < n_faces]] = True
-        return c[:2] + light[:, None] * d[:LIGHT_RAYS], light, seen
+        return float(depth[0]) if np.isfinite(depth[0]) else 10.0, seen
 
     # ------------------------------------------------------------------ background
 
@@ -552,7 +528,6 @@ class FrameRenderer:
         ss_small = max(1, int(self.opts.supersample))
         ss_large = max(1, ss_small - 1)  # a marker this big has more texels than aliasing
         pad = 2
-        black, white = self.opts.marker_black, self.opts.marker_white
         shown = np.flatnonzero(visible)
         if len(shown) == 0:
             return patches
@@ -581,7 +556,7 @@ class FrameRenderer:
             need = ss * e_max / EXTENT
             level = next((i for i, p in enumerate(TAG_LEVELS) if p >= need), len(TAG_LEVELS) - 1)
             spec = self.marker_specs[m]
-            tag = ink_pyramid(spec.family, spec.id, black, white)[level]
+            tag = self.m_ink[m][level]
             n = tag.shape[0]
             e = self.m_extent[m]
             A = np.array(
@@ -681,7 +656,7 @@ class FrameRenderer:
             if len(cand):
                 hidden = _blocked(c[:2], base[cand].reshape(-1, 2), self.scene.boxes)
                 for k in cand[~hidden.reshape(-1, 2).all(axis=1)]:
-                    shapes.append((self._outline(R_cw, c, posts[k]), POST_GREY))
+                    shapes.append((self._outline(R_cw, c, posts[k]), float(self.post_grey[k])))
         if billboards:
             bb = np.array(billboards, dtype=np.float64).reshape(-1, 5)
             d = bb[:, :2] - c[:2]
@@ -700,7 +675,8 @@ class FrameRenderer:
                         [x - perp[0], y - perp[1], height],
                     ]
                 )
-                shapes.append((self._outline(R_cw, c, quad), grey))
+                light = float(illumination(x, y, self.opts))
+                shapes.append((self._outline(R_cw, c, quad), grey * light))
         return [(pts, grey) for pts, grey in shapes if pts is not None]
 
     # ------------------------------------------------------------------ blur and sensor
@@ -760,17 +736,15 @@ class FrameRenderer:
             self.canvas[y0:y1, x0:x1] = out[y0 - b0 : y1 - b0, x0 - a0 : x1 - a0]
         return self.canvas
 
-    def _sensor(self, image: np.ndarray, column_gain: np.ndarray, noise: np.ndarray) -> np.ndarray:
-        """Lens distortion, lighting and vignetting, shot and read noise, in 8-bit fixed point."""
+    def _sensor(self, image: np.ndarray, gain: np.ndarray, noise: np.ndarray) -> np.ndarray:
+        """Lens distortion, the per-pixel `gain` (vignetting, in units of GAIN_ONE), shot and
+        read noise, in 8-bit fixed point."""
         if self._maps is not None:
             image = cv2.remap(image, *self._maps, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         else:
             image = image[: self.height, : self.width]
         codes = noise if noise.dtype == np.uint8 else noise_codes(noise)
-        row = np.clip(np.round(GAIN_ONE * column_gain), 0, 255).astype(np.uint8)[None, :]
-        cv2.repeat(row, self.height, 1, dst=self.column_gain)
-        cv2.multiply(self.vignette, self.column_gain, dst=self.gain, scale=1.0 / GAIN_ONE)
-        signal = cv2.multiply(image, self.gain, dst=self.signal, scale=1.0 / GAIN_ONE)
+        signal = cv2.multiply(image, gain, dst=self.signal, scale=1.0 / GAIN_ONE)
         index = cv2.bitwise_and(signal, 256 - 256 // NOISE_CODES, dst=self.noise_index)
         cv2.bitwise_or(index, codes, dst=index)
         cv2.LUT(index, self.noise_table, dst=index)

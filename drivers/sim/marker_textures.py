@@ -54,9 +54,9 @@ def tag_pyramid(family: str, marker_id: int) -> tuple[np.ndarray, ...]:
 
 @lru_cache(maxsize=4096)
 def ink_pyramid(family: str, marker_id: int, black: float, white: float) -> tuple[np.ndarray, ...]:
-    """`tag_pyramid` as printed ink, grey black..white."""
+    """`tag_pyramid` as printed ink, grey black..white (as lit: saturating at 255)."""
     scale = (white - black) / 255.0
     return tuple(
-        np.round(black + tag.astype(np.float32) * scale).astype(np.uint8)
+        np.clip(np.round(black + tag.astype(np.float32) * scale), 0, 255).astype(np.uint8)
         for tag in tag_pyramid(family, marker_id)
     )

@@ -227,6 +227,21 @@ def wall_texture(width: float, height: float, ppm: float, rng: np.random.Generat
     return img
 
 
+def illumination(x: np.ndarray, y: np.ndarray, opts: RenderOptions) -> np.ndarray:
+    """Relative light at floor position (x, y): ceiling lights every `light_spacing` m along x
+    and a slower swing that differs from aisle to aisle."""
+    a = opts.lighting_amplitude
+    swing = 0.5 * np.cos(2 * np.pi * x / opts.light_spacing) + 0.5 * np.sin(
+        2 * np.pi * x / 29.0 + 0.9 * y
+    )
+    return np.maximum(1.0 + a * swing, 0.05)
+
+
+def lit(texture: np.ndarray, light: np.ndarray) -> np.ndarray:
+    """A texture (grey under unit light) under `light`, broadcast over it, saturating at 255."""
+    return np.clip(np.round(texture * light), 0, 255).astype(np.uint8)
+
+
 def _vertical_plane(
     centre: np.ndarray,
     normal: np.ndarray,
@@ -234,12 +249,16 @@ def _vertical_plane(
     height: float,
     texture: np.ndarray,
     ppm: float,
+    opts: RenderOptions,
 ) -> Plane:
-    """An upright rectangle standing on the floor at `centre` (x, y), seen from `normal`."""
+    """An upright rectangle standing on the floor at `centre` (x, y), seen from `normal`, lit
+    column by column by the light where it stands."""
     n = np.array([normal[0], normal[1], 0.0])
     u = np.cross(_UP, n)
     origin = np.array([centre[0], centre[1], 0.0]) - u * width / 2
-    return make_plane(origin, u, _UP.copy(), width, height, texture, ppm)
+    a = (np.arange(texture.shape[1]) + 0.5) * width / texture.shape[1]
+    light = illumination(origin[0] + a * u[0], origin[1] + a * u[1], opts)
+    return make_plane(origin, u, _UP.copy(), width, height, lit(texture, light[None, :]), ppm)
 
 
 def _box_faces(box: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float]]:
@@ -295,12 +314,14 @@ def build_scene(world: MarkerMap, opts: RenderOptions) -> Scene:
             tex = shelf_texture(
                 width, opts.shelf_height, 150.0, np.random.default_rng([seed, 1, i, j])
             )
-            faces.append(_vertical_plane(centre, normal, width, opts.shelf_height, tex, 150.0))
+            faces.append(
+                _vertical_plane(centre, normal, width, opts.shelf_height, tex, 150.0, opts)
+            )
     walls = []
     outer = np.array([lo[0], lo[1], hi[0], hi[1]])
     for j, (centre, normal, width) in enumerate(_box_faces(outer)):
         tex = wall_texture(width, opts.wall_height, 25.0, np.random.default_rng([seed, 2, j]))
-        walls.append(_vertical_plane(centre, -normal, width, opts.wall_height, tex, 25.0))
+        walls.append(_vertical_plane(centre, -normal, width, opts.wall_height, tex, 25.0, opts))
     for p in faces + walls:
         a, b = p.origin[:2], p.origin[:2] + p.u[:2] * p.width
         segments.append([a[0], a[1], b[0], b[1]])
@@ -308,13 +329,16 @@ def build_scene(world: MarkerMap, opts: RenderOptions) -> Scene:
     floor_tex = floor_texture(
         size[0], size[1], 40.0, boxes, lo[0], lo[1], np.random.default_rng([seed, 3])
     )
+    rows, cols = floor_tex.shape
+    x = lo[0] + (np.arange(cols) + 0.5) * size[0] / cols
+    y = lo[1] + size[1] - (np.arange(rows) + 0.5) * size[1] / rows  # row 0 is the far edge
     floor = make_plane(
         np.array([lo[0], lo[1], 0.0]),
         np.array([1.0, 0.0, 0.0]),
         np.array([0.0, 1.0, 0.0]),
         float(size[0]),
         float(size[1]),
-        floor_tex,
+        lit(floor_tex, illumination(x[None, :], y[:, None], opts)),
         40.0,
     )
     return Scene(floor, tuple(walls), tuple(faces), _posts(boxes, opts), boxes, np.array(segments))

@@ -6,8 +6,9 @@ distortion pulls in): floor, walls, shelf faces, uprights and passers-by at redu
 blurred there with the camera's motion during the exposure and upscaled; markers as small
 supersampled patches (`marker_textures`), the occluders repainted over them,
 each patch blurred with the motion at its own depth; then the lens distortion by one
-precomputed remap, lighting that changes along the aisles, vignetting, shot and read noise (8-bit
-fixed point, from quantised noise codes), and a JPEG round trip.
+precomputed remap, vignetting, shot and read noise (8-bit fixed point, from quantised noise
+codes), and a JPEG round trip. The aisle lighting is in the scene: baked into the textures
+(`warehouse_scene`), the markers and the uprights by where they are.
 """
 
 from __future__ import annotations

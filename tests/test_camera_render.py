@@ -174,6 +174,7 @@ def test_bench_reports_rate_and_stages() -> None:
     assert 0 < out["x_realtime_run_wall"] < out["x_realtime_at_camera_rate"]
     assert {"background", "markers", "sensor", "jpeg", "detect"} <= set(out["stage_ms"])
     assert 0.0 <= out["detection_rate"] <= 1.0
+    assert 0 < out["fix_error_p95_m"] <= out["fix_error_max_m"]
 
 
 def test_sensor_noise_from_codes_matches_read_and_shot_noise() -> None:

@@ -121,5 +121,9 @@ def run(args: argparse.Namespace) -> dict:
             f"{r['x_realtime_run_wall']:.1f}×)"
         )
         print(f"  detected         {r['detection_rate']:8.0%}   of markers drawn ≥ 20 px")
+        print(
+            f"  fix error        {r['fix_rmse_m']:8.3f}   m RMS (95th percentile "
+            f"{r['fix_error_p95_m']:.3f} m, largest {r['fix_error_max_m']:.3f} m)"
+        )
         out["render"] = r
     return out

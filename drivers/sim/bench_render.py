@@ -33,11 +33,13 @@ def simulate_rendered(
 
 
 def fix_errors(run: SimRun, stamps: np.ndarray, true_times: np.ndarray) -> dict[str, float]:
-    """Position error RMS and mean NEES (x, y, yaw; 3 when honest) of the run's fixes against
-    the truth at the instant each frame was taken."""
+    """Position error (RMS, 95th percentile, largest) and NEES (x, y, yaw; 3 when honest) of the
+    run's fixes against the truth at the instant each frame was taken. One flipped IPPE solution
+    of a far marker moves the RMS; the percentile shows the rest."""
     fixes = [m for _, m in run.events if isinstance(m, Fix)]
     if not fixes:
-        return {"fix_rmse_m": math.nan, "fix_nees_mean": math.nan, "fix_nees_median": math.nan}
+        keys = ("fix_rmse_m", "fix_error_p95_m", "fix_error_max_m", "fix_nees_mean")
+        return {k: math.nan for k in (*keys, "fix_nees_median")}
     t = np.interp([f.t for f in fixes], stamps, true_times)
     x, y, yaw = run.trajectory.at(t)
     err = np.array([[f.x, f.y, f.yaw] for f in fixes]) - np.column_stack([x, y, yaw])
@@ -45,8 +47,11 @@ def fix_errors(run: SimRun, stamps: np.ndarray, true_times: np.ndarray) -> dict[
     nees = np.array(
         [e @ np.linalg.solve(f.cov_matrix(), e) for e, f in zip(err, fixes, strict=True)]
     )
+    dist = np.hypot(err[:, 0], err[:, 1])
     return {
-        "fix_rmse_m": float(np.sqrt(np.mean(err[:, 0] ** 2 + err[:, 1] ** 2))),
+        "fix_rmse_m": float(np.sqrt(np.mean(dist**2))),
+        "fix_error_p95_m": float(np.percentile(dist, 95)),
+        "fix_error_max_m": float(dist.max()),
         "fix_nees_mean": float(nees.mean()),
         "fix_nees_median": float(np.median(nees)),
     }

@@ -569,26 +569,13 @@ class FrameRenderer:
             M = to_ss @ KP @ A
             size = ((x1 - x0) * ss, (y1 - y0) * ss)
             roi = canvas[y0:y1, x0:x1]
+            fine = cv2.resize(roi, size, interpolation=cv2.INTER_NEAREST) if ss > 1 else roi
+            flags = cv2.INTER_LINEAR
+            cv2.warpPerspective(
+                tag, M, size, dst=fine, flags=flags, borderMode=cv2.BORDER_TRANSPARENT
+            )
             if ss > 1:
-                fine = cv2.resize(roi, size, interpolation=cv2.INTER_NEAREST)
-                cv2.warpPerspective(
-                    tag,
-                    M,
-                    size,
-                    dst=fine,
-                    flags=cv2.INTER_LINEAR,
-                    borderMode=cv2.BORDER_TRANSPARENT,
-                )
                 cv2.resize(fine, roi.shape[::-1], dst=roi, interpolation=cv2.INTER_AREA)
-            else:
-                cv2.warpPerspective(
-                    tag,
-                    M,
-                    size,
-                    dst=roi,
-                    flags=cv2.INTER_LINEAR,
-                    borderMode=cv2.BORDER_TRANSPARENT,
-                )
             patches.append(((x0, y0, x1, y1), self.m_centre[m]))
             side = e_min * UNITS_PER_SIDE / EXTENT
             if partly[k]:

@@ -259,17 +259,16 @@ class FrameRenderer:
         self.m_R = np.array([rot_z(m.yaw) @ _R_MARKER_YAW0 for m in specs]).reshape(-1, 3, 3)
         self.m_extent = np.array([m.size * EXTENT / UNITS_PER_SIDE for m in specs])
         # The light on each marker, and its textures: static scene like the shelves, built up front.
-        self.m_light = illumination(self.m_centre[:, 0], self.m_centre[:, 1], opts)
+        light = illumination(self.m_centre[:, 0], self.m_centre[:, 1], opts).tolist()
         self.m_ink = [
-            ink_pyramid(m.family, m.id, opts.marker_black * light, opts.marker_white * light)
-            for m, light in zip(specs, self.m_light.tolist(), strict=True)
+            ink_pyramid(m.family, m.id, opts.marker_black * lm, opts.marker_white * lm)
+            for m, lm in zip(specs, light, strict=True)
         ]
         self.timings: dict[str, float] = defaultdict(float)
         self.frames = 0
-        self.drawn: list[
-            tuple[str, int, float]
-        ] = []  # family, id, side px of each marker seen whole
-        self.partly_hidden: list[tuple[str, int, float]] = []  # and of those a shelf cuts
+        # (family, id, side px) of the markers in the last frame: seen whole, and partly hidden
+        self.drawn: list[tuple[str, int, float]] = []
+        self.partly_hidden: list[tuple[str, int, float]] = []
 
     @staticmethod
     def _undistort(points: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
@@ -486,8 +485,7 @@ class FrameRenderer:
             return
         tmp = cv2.warpPerspective(sub, M, roi.shape[::-1], flags=cv2.INTER_LINEAR)
         mask = np.zeros(roi.shape, np.uint8)
-        pts = np.round((px - (x0, y0)) * 16).astype(np.int32)
-        cv2.fillConvexPoly(mask, pts, 255, lineType=cv2.LINE_8, shift=4)
+        self._fill(mask, px - (x0, y0))
         cv2.copyTo(tmp, mask, roi)
 
     # ------------------------------------------------------------------ markers
@@ -527,7 +525,7 @@ class FrameRenderer:
         visible = ~blocked.all(axis=1)
         patches = []
         ss_small = max(1, int(self.opts.supersample))
-        ss_large = max(1, ss_small - 1)  # a marker this big has more texels than aliasing
+        ss_large = max(1, ss_small - 1)  # for big markers, whose edges span many pixels
         pad = 2
         shown = np.flatnonzero(visible)
         if len(shown) == 0:
@@ -570,9 +568,8 @@ class FrameRenderer:
             size = ((x1 - x0) * ss, (y1 - y0) * ss)
             roi = canvas[y0:y1, x0:x1]
             fine = cv2.resize(roi, size, interpolation=cv2.INTER_NEAREST) if ss > 1 else roi
-            flags = cv2.INTER_LINEAR
             cv2.warpPerspective(
-                tag, M, size, dst=fine, flags=flags, borderMode=cv2.BORDER_TRANSPARENT
+                tag, M, size, dst=fine, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT
             )
             if ss > 1:
                 cv2.resize(fine, roi.shape[::-1], dst=roi, interpolation=cv2.INTER_AREA)

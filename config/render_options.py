@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class RenderOptions:
-    """How `rendered_fixes` draws and degrades each frame (lengths m, times s, grey levels)."""
+    """How the rendered camera draws and degrades each frame (lengths m, times s, grey levels)."""
 
     shelf_height: float = 2.5  # racks are taller than anything the camera looks at
     wall_margin: float = 6.0  # perimeter walls this far outside the shelves and markers

@@ -14,7 +14,7 @@ from vitagloc.config.loader import MarkerMap, MarkerSpec, Shelf, load_marker_map
 from vitagloc.config.render_options import RenderOptions
 from vitagloc.config.scenario import Blind, CameraErrors, PathSpec, load_scenario
 from vitagloc.drivers.sim.bench_render import bench_render, simulate_rendered
-from vitagloc.drivers.sim.camera_render import rendered_fixes
+from vitagloc.drivers.sim.camera_render import RenderedCamera
 from vitagloc.drivers.sim.frame_render import NOISE_CODES, FrameRenderer, camera_pose, noise_codes
 from vitagloc.drivers.sim.trajectory import follow_path
 from vitagloc.frontends.fix_frontend import CameraFrontend
@@ -118,16 +118,8 @@ def _short_pass(seed: int, world: MarkerMap = WORLD, err: CameraErrors | None = 
     path = PathSpec(waypoints=((3.0, 0.0), (7.0, 0.0)), loop=False, speed=0.8)
     traj = follow_path(path, (3.0, 0.0, 0.0), 6.0)
     times = np.arange(0.0, 5.0, 0.1)
-    return rendered_fixes(
-        traj,
-        times,
-        WORLD,
-        ROBOT,
-        err or CameraErrors(),
-        np.random.default_rng(seed),
-        world=world,
-        options=RenderOptions(drop_rate=0.1),
-    ), traj
+    camera = RenderedCamera(WORLD, ROBOT, world, RenderOptions(drop_rate=0.1))
+    return camera.run(traj, times, err or CameraErrors(), np.random.default_rng(seed)), traj
 
 
 def test_rendered_fixes_deterministic_for_a_seed_with_latency() -> None:

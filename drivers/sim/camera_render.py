@@ -1,6 +1,6 @@
 """The rendered camera over a run: every frame drawn from the camera's true pose
 (`frame_render`), then read by the real front end, so that a fix is only as good as detection,
-corner refinement and IPPE make it. `rendered_fixes` has the contract of `camera_fixes`.
+corner refinement and IPPE make it. `RenderedCamera.run` has the contract of `camera_fixes`.
 """
 
 from __future__ import annotations
@@ -14,19 +14,13 @@ import numpy as np
 
 from vitagloc.config.loader import MarkerMap, RobotConfig
 from vitagloc.config.render_options import RenderOptions
-from vitagloc.config.scenario import Blind, CameraErrors
+from vitagloc.config.scenario import CameraErrors
 from vitagloc.drivers.sim.frame_render import NOISE_CODES, Billboard, FrameRenderer, camera_pose
+from vitagloc.drivers.sim.sensors import in_blind
 from vitagloc.drivers.sim.trajectory import Trajectory
 from vitagloc.drivers.sim.warehouse_scene import Walker, spawn_walkers
 from vitagloc.frontends.fix_frontend import CameraFrontend
 from vitagloc.messages import Fix
-
-
-def _in_blind(blind: Sequence[Blind], t: float, x: float, y: float) -> bool:
-    for b in blind:
-        if all(r is None or r[0] <= v <= r[1] for r, v in ((b.t, t), (b.x, x), (b.y, y))):
-            return True
-    return False
 
 
 class RenderedCamera:
@@ -57,7 +51,14 @@ class RenderedCamera:
         occluders: Sequence[Trajectory] = (),
         robot_radius: float = 0.35,
     ) -> list[tuple[float, Fix]]:
-        """(publish time, fix) for every fix the front end reads off the frame at each time."""
+        """(publish time, fix) for every fix the front end reads off the frame at each time.
+
+        The camera's world is what is drawn (markers where they really are), its map what the
+        front end is given; `occluders` are other robots (upright shapes `robot_radius` wide);
+        the scenario's blind regions are drawn dark; fixes beyond `err.max_range` are dropped
+        as the robot would. Publish time = frame time + `err.latency` + an exponential jitter
+        (options.latency_jitter).
+        """
         stamps = times if stamps is None else stamps
         times = np.asarray(times, dtype=np.float64)
         n = len(times)
@@ -81,6 +82,7 @@ class RenderedCamera:
         walkers = spawn_walkers(
             times, cam_xy, heading, half_fov, o.passing_rate, self.renderer.scene.boxes, rng
         )
+        dark = in_blind(err.blind, times, x, y)
         dropped = rng.random(n) < o.drop_rate
         jitter = rng.exponential(o.latency_jitter, n) if o.latency_jitter > 0 else np.zeros(n)
         size = cam.width * cam.height
@@ -102,10 +104,9 @@ class RenderedCamera:
             boards = _billboards(walkers, t) + [
                 (float(p[i, 0]), float(p[i, 1]), 2 * robot_radius, 0.9, 60.0) for p in others
             ]
-            dark = _in_blind(err.blind, t, float(x[i]), float(y[i]))
-            self.counts["dark"] += dark
+            self.counts["dark"] += bool(dark[i])
             noise = bank[offsets[i] : offsets[i] + size].reshape(cam.height, cam.width)
-            frame = self.renderer.render(T, noise, motion, boards, dark)
+            frame = self.renderer.render(T, noise, motion, boards, bool(dark[i]))
             clock = time.perf_counter()
             fixes = self.frontend.process(float(stamps[i]), frame)
             self.timings["detect"] += time.perf_counter() - clock
@@ -142,28 +143,3 @@ def _billboards(walkers: Sequence[Walker], t: float) -> list[Billboard]:
             px, py = w.at(t)
             out.append((px, py, w.width, w.height, w.grey))
     return out
-
-
-def rendered_fixes(
-    traj: Trajectory,
-    times: np.ndarray,
-    markers: MarkerMap,
-    robot: RobotConfig,
-    err: CameraErrors,
-    rng: np.random.Generator,
-    stamps: np.ndarray | None = None,
-    world: MarkerMap | None = None,
-    occluders: Sequence[Trajectory] = (),
-    robot_radius: float = 0.35,
-    options: RenderOptions | None = None,
-) -> list[tuple[float, Fix]]:
-    """`camera_fixes` with rendered frames: (publish time, fix) for every fix the real front end
-    reads off the frame drawn at each time.
-
-    `world` is what is drawn (markers where they really are), `markers` the map the front end
-    is given; `occluders` are other robots (upright shapes `robot_radius` wide); the scenario's
-    blind regions are drawn dark; fixes beyond `err.max_range` are dropped as the robot would.
-    Publish time = frame time + `err.latency` + an exponential jitter (options.latency_jitter).
-    """
-    camera = RenderedCamera(markers, robot, world, options)
-    return camera.run(traj, times, err, rng, stamps, occluders, robot_radius)

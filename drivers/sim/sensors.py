@@ -166,12 +166,16 @@ def _segments_hit_discs(
     return np.any(np.hypot(gap[..., 0], gap[..., 1]) < radius, axis=1)
 
 
-def _in_blind(b: Blind, t: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    hit = np.ones(len(t), dtype=bool)
-    for rng_, v in ((b.t, t), (b.x, x), (b.y, y)):
-        if rng_ is not None:
-            hit &= (v >= rng_[0]) & (v <= rng_[1])
-    return hit
+def in_blind(blind: Sequence[Blind], t: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Which of the camera positions (x, y) at times t lie in any of the blind regions."""
+    dark = np.zeros(len(t), dtype=bool)
+    for b in blind:
+        hit = np.ones(len(t), dtype=bool)
+        for rng_, v in ((b.t, t), (b.x, x), (b.y, y)):
+            if rng_ is not None:
+                hit &= (v >= rng_[0]) & (v <= rng_[1])
+        dark |= hit
+    return dark
 
 
 def camera_fixes(
@@ -240,8 +244,7 @@ def camera_fixes(
         & (cos_view > cos_view_max)
         & (cam.fx * msize[mi] * cos_view.clip(0) / fc >= err.min_px)
     )
-    for b in err.blind:
-        ok &= ~_in_blind(b, times[fi], x[fi], y[fi])
+    ok &= ~in_blind(err.blind, times[fi], x[fi], y[fi])
     idx = np.flatnonzero(ok)
     cam_xy = np.stack([cx[fi[idx]], cy[fi[idx]]], axis=1)
     blocked = _segments_hit_boxes(cam_xy, mp[mi[idx]], shelves)

@@ -146,6 +146,20 @@ def test_world_is_drawn_map_is_used_and_dark_means_blind() -> None:
     assert dark == []
 
 
+def test_markers_in_the_dark_do_not_count_as_missed() -> None:
+    path = PathSpec(waypoints=((3.0, 0.0), (7.0, 0.0)), loop=False, speed=0.8)
+    traj = follow_path(path, (3.0, 0.0, 0.0), 6.0)
+    times = np.arange(0.0, 5.0, 0.1)
+    counts = []
+    for blind in ((), (Blind(t=(0.0, 100.0)),)):
+        camera = RenderedCamera(WORLD, ROBOT, WORLD, NO_POSTS)
+        camera.run(traj, times, CameraErrors(blind=blind), np.random.default_rng(3))
+        counts.append(camera.counts)
+    lit, dark = counts
+    assert lit["drawn"] > 10 and lit["detected"] > 0.8 * lit["drawn"]
+    assert dark["dark"] == dark["frames"] - dark["dropped"] and dark["drawn"] == 0
+
+
 def test_rendered_run_of_default_scenario_smooths_to_centimetres() -> None:
     sc = load_scenario("warehouse_loop")
     markers = load_marker_map(sc.map)

@@ -110,7 +110,8 @@ class RenderedCamera:
             clock = time.perf_counter()
             fixes = self.frontend.process(float(stamps[i]), frame)
             self.timings["detect"] += time.perf_counter() - clock
-            self._score(fixes, err)
+            if not dark[i]:  # a marker in the dark is not there to be seen
+                self._score(fixes, err)
             for f in fixes:
                 if f.range is not None and f.range > err.max_range:
                     self.counts["beyond_max_range"] += 1

@@ -96,17 +96,18 @@ def _project(K: np.ndarray, pc: np.ndarray) -> np.ndarray:
 
 def _blocked(c: np.ndarray, pts: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     """Whether the 2D segment from c to each point (stopping 2 cm short) enters a footprint:
-    the slab test, all points against all boxes at once."""
+    the slab test, all points against all boxes at once (x and y slabs as separate arrays:
+    reductions over a length-2 axis cost more than the arithmetic)."""
     if len(boxes) == 0 or len(pts) == 0:
         return np.zeros(len(pts), dtype=bool)
-    d = pts - c
-    end = 1.0 - 0.02 / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
+    dx, dy = pts[:, 0:1] - c[0], pts[:, 1:2] - c[1]
+    end = 1.0 - 0.02 / np.maximum(np.sqrt(dx * dx + dy * dy), 1e-9)
     with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / d
-        t1 = (boxes[None, :, :2] - c) * inv[:, None, :]
-        t2 = (boxes[None, :, 2:] - c) * inv[:, None, :]
-    lo = np.fmax(np.fmin(t1, t2).max(axis=2), 0.0)
-    hi = np.fmin(np.fmax(t1, t2).min(axis=2), end[:, None])
+        ix, iy = 1.0 / dx, 1.0 / dy
+        x0, x1 = (boxes[:, 0] - c[0]) * ix, (boxes[:, 2] - c[0]) * ix
+        y0, y1 = (boxes[:, 1] - c[1]) * iy, (boxes[:, 3] - c[1]) * iy
+    lo = np.fmax(np.fmax(np.fmin(x0, x1), np.fmin(y0, y1)), 0.0)
+    hi = np.fmin(np.fmin(np.fmax(x0, x1), np.fmax(y0, y1)), end)
     return np.any(lo < hi, axis=1)
 
 
@@ -250,6 +251,11 @@ class FrameRenderer:
         self.post_grey = POST_GREY * illumination(*self.post_centre[:, :2].T, opts)
         self.face_normals = np.array([p.normal for p in self.scene.faces]).reshape(-1, 3)
         self.face_origins = np.array([p.origin for p in self.scene.faces]).reshape(-1, 3)
+        seg = self.scene.segments[: len(self.scene.faces)]
+        self.face_ends = seg.reshape(-1, 2)
+        self.face_start, self.face_dir = seg[:, :2], seg[:, 2:] - seg[:, :2]
+        self.face_len2 = np.sum(self.face_dir**2, axis=1)
+        self._rays = np.empty((2 * len(seg) + 1, 2))
         self.signal = np.empty((H, W), np.uint8)
         self.noise_index = np.empty((H, W), np.uint8)
         self.noise_table = _noise_table(opts.read_noise, opts.shot_noise)
@@ -258,6 +264,12 @@ class FrameRenderer:
         self.m_centre = np.array([[m.x, m.y, m.z] for m in specs]).reshape(-1, 3)
         self.m_R = np.array([rot_z(m.yaw) @ _R_MARKER_YAW0 for m in specs]).reshape(-1, 3, 3)
         self.m_extent = np.array([m.size * EXTENT / UNITS_PER_SIDE for m in specs])
+        # Per-frame marker culling in as few array operations as can be: a marker faces the
+        # camera when n·c > n·m, and is drawn only at depths where its side is 3 units or more.
+        self.m_normal = np.ascontiguousarray(self.m_R[:, :, 2])
+        self.m_facing_lim = np.einsum("ij,ij->i", self.m_normal, self.m_centre)
+        self.m_near = NEAR + self.m_extent
+        self.m_far = camera.K[0, 0] * self.m_extent * UNITS_PER_SIDE / (3.0 * EXTENT)
         # The light on each marker, and its textures: static scene like the shelves, built up front.
         light = illumination(self.m_centre[:, 0], self.m_centre[:, 1], opts).tolist()
         self.m_ink = [
@@ -343,12 +355,15 @@ class FrameRenderer:
         casting against them too changes no answer.
         """
         n_faces = len(self.scene.faces)
-        seg = self.scene.segments
-        ends = seg[:n_faces].reshape(-1, 2) - c[:2]
+        ends = self.face_ends - c[:2]
         ang = np.sort(np.arctan2(ends[:, 1], ends[:, 0]))
-        mid = ang + 0.5 * np.diff(ang, append=ang[:1] + 2 * np.pi)
-        d = np.vstack([R_wc[:2, 2], np.column_stack([np.cos(mid), np.sin(mid)])])
-        t = _ray_depths(c[:2], d, seg)
+        mid = np.empty_like(ang)
+        mid[:-1] = ang[:-1] + 0.5 * (ang[1:] - ang[:-1])
+        mid[-1:] = ang[-1:] + 0.5 * (ang[:1] + 2 * np.pi - ang[-1:])
+        d = self._rays
+        d[0] = R_wc[:2, 2]
+        d[1:, 0], d[1:, 1] = np.cos(mid), np.sin(mid)
+        t = _ray_depths(c[:2], d, self.scene.segments)
         first = np.argmin(t, axis=1)
         depth = t[np.arange(len(d)), first]
         hit = first[1:][np.isfinite(depth[1:])]
@@ -373,9 +388,8 @@ class FrameRenderer:
             seen = np.einsum("ij,ij->i", self.face_normals, c - self.face_origins) > 1e-9
             if c[2] < self.opts.shelf_height:
                 seen &= unhidden
-            seg = self.scene.segments[: len(faces)]
-            a, e = seg[:, :2], seg[:, 2:] - seg[:, :2]
-            f = np.clip(np.sum((c[:2] - a) * e, axis=1) / np.sum(e * e, axis=1), 0.0, 1.0)
+            a, e = self.face_start, self.face_dir
+            f = np.clip(np.sum((c[:2] - a) * e, axis=1) / self.face_len2, 0.0, 1.0)
             dist = np.hypot(*(a + f[:, None] * e - c[:2]).T)
             for k in np.flatnonzero(seen)[np.argsort(-dist[seen], kind="stable")]:
                 view = self._view(faces[k], R_cw, c)
@@ -499,18 +513,17 @@ class FrameRenderer:
             return []
         K, canvas = self.K, self.canvas
         H, W = canvas.shape
-        rel = self.m_centre - c
-        pc = rel @ R_cw.T
-        facing = np.einsum("ij,ij->i", self.m_R[:, :, 2], rel) < 0
+        pc = (self.m_centre - c) @ R_cw.T
         depth = pc[:, 2]
-        ok = facing & (depth > NEAR + self.m_extent)
-        side = K[0, 0] * self.m_extent / np.maximum(depth, NEAR)
-        ok &= side * UNITS_PER_SIDE / EXTENT >= 3.0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u = K[0, 0] * pc[:, 0] / depth + K[0, 2]
-            v = K[1, 1] * pc[:, 1] / depth + K[1, 2]
-        ok &= (u > -side) & (u < W + side) & (v > -side) & (v < H + side)
+        ok = (self.m_normal @ c > self.m_facing_lim) & (depth > self.m_near) & (depth <= self.m_far)
         idx = np.flatnonzero(ok)
+        if len(idx) == 0:
+            return []
+        pc_in, depth_in = pc[idx], depth[idx]
+        side = K[0, 0] * self.m_extent[idx] / depth_in
+        u = K[0, 0] * pc_in[:, 0] / depth_in + K[0, 2]
+        v = K[1, 1] * pc_in[:, 1] / depth_in + K[1, 2]
+        idx = idx[(u > -side) & (u < W + side) & (v > -side) & (v < H + side)]
         if len(idx) == 0:
             return []
         half = self.m_extent[idx, None] / 2
@@ -666,13 +679,16 @@ class FrameRenderer:
 
     # ------------------------------------------------------------------ blur and sensor
 
-    def _flow(self, point: np.ndarray, motion: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-        """Pixel displacement (dx, dy) of a world point over the exposure."""
+    def _flow(self, point: np.ndarray, motion: tuple[np.ndarray, np.ndarray]) -> tuple[int, int]:
+        """Pixel displacement of a world point over the exposure, in quarter pixels (dx4, dy4);
+        a 3-vector per pose, so in plain floats."""
+        (fx, _, cx), (_, fy, cy), _ = self.K.tolist()
         ends = []
         for T in motion:
-            pc = T[:3, :3].T @ (point - T[:3, 3])
-            ends.append(_project(self.K, pc[None, :])[0] if pc[2] > NEAR else np.zeros(2))
-        return ends[1] - ends[0]
+            x, y, z = ((point - T[:3, 3]) @ T[:3, :3]).tolist()
+            ends.append((fx * x / z + cx, fy * y / z + cy) if z > NEAR else (0.0, 0.0))
+        (u0, v0), (u1, v1) = ends
+        return round(4 * (u1 - u0)), round(4 * (v1 - v0))
 
     def _frame_blur(
         self, centre: np.ndarray, motion: tuple[np.ndarray, np.ndarray] | None
@@ -682,7 +698,7 @@ class FrameRenderer:
         sig = round(10 * self.opts.defocus_sigma)
         dx4 = dy4 = 0
         if motion is not None and self.opts.motion_blur:
-            dx4, dy4 = (int(v) for v in np.round(4 * self._flow(centre, motion)))
+            dx4, dy4 = self._flow(centre, motion)
         return None if dx4 == dy4 == sig == 0 else (dx4, dy4, sig)
 
     def _blur_background(self, blur: tuple[int, int, int] | None) -> None:
@@ -711,7 +727,7 @@ class FrameRenderer:
         for (x0, y0, x1, y1), point in patches:
             fx4, fy4 = blur[:2]
             if moving:
-                fx4, fy4 = (int(v) for v in np.round(4 * self._flow(point, motion)))
+                fx4, fy4 = self._flow(point, motion)
             if fx4 == fy4 == sig == 0:
                 continue
             r = _kernel(fx4, fy4, sig).shape[0] // 2

@@ -381,7 +381,7 @@ class FrameRenderer:
         bg.fill(CEILING_GREY)
         floor = self._view(self.scene.floor, R_cw, c)
         if floor is not None:
-            self._draw_plane(bg, self.scene.floor, R_cw, c, floor, under=CEILING_GREY)
+            self._draw_plane(self.scene.floor, R_cw, c, floor, under=CEILING_GREY)
         faces = self.scene.faces
         order: list[tuple[Plane, tuple[np.ndarray, np.ndarray]]] = []
         if faces:
@@ -403,7 +403,7 @@ class FrameRenderer:
                 self._fill(covered, px)
             walls = [(p, v) for p, v in walls if self._uncovered(v[1], covered)]
         for plane, view in walls + order:
-            self._draw_plane(bg, plane, R_cw, c, view)
+            self._draw_plane(plane, R_cw, c, view)
 
     @staticmethod
     def _fill(mask: np.ndarray, px: np.ndarray) -> None:
@@ -443,23 +443,24 @@ class FrameRenderer:
 
     def _draw_plane(
         self,
-        dst: np.ndarray,
         plane: Plane,
         R_cw: np.ndarray,
         c: np.ndarray,
         view: tuple[np.ndarray, np.ndarray],
         under: int | None = None,
         box: tuple[int, int, int, int] | None = None,
+        full: bool = False,
     ) -> None:
-        """Warp the plane's texture into `dst` over its `view` (the reduced canvas, or the full
-        one when `dst` is), only inside `box` (x0, y0, x1, y1) when given. `under`: the grey
-        `dst` is filled with, when nothing is drawn on it yet; the warp then writes it outside
-        the plane (a constant border, about half the cost of a transparent one)."""
+        """Warp the plane's texture over its `view` into the reduced canvas (`full`: the full
+        one, `view` then in its pixels), only inside `box` (x0, y0, x1, y1) when given. `under`:
+        the grey the canvas is filled with, when nothing is drawn on it yet; the warp then
+        writes it outside the plane (a constant border, about half the cost of a transparent
+        one)."""
         pc, px = view
         w, h = plane.width, plane.height
         basis = np.column_stack([plane.u, plane.v, plane.origin - c])
         ab = (pc @ R_cw - basis[:, 2]) @ basis[:, :2]
-        K = self.K if dst is self.canvas else self.K_bg
+        dst, K = (self.canvas, self.K) if full else (self.bg, self.K_bg)
         H, W = dst.shape
         bx0, by0, bx1, by1 = (0, 0, W, H) if box is None else box
         (u_lo, v_lo), (u_hi, v_hi) = px.min(axis=0).tolist(), px.max(axis=0).tolist()
@@ -610,7 +611,7 @@ class FrameRenderer:
         for f in np.flatnonzero((t < short[:, None]).any(axis=0)).tolist():
             view = self._view(faces[f], R_cw, c, full=True)
             if view is not None:
-                self._draw_plane(self.canvas, faces[f], R_cw, c, view, box=box)
+                self._draw_plane(faces[f], R_cw, c, view, box=box, full=True)
 
     # ------------------------------------------------------------------ occluders
 

@@ -8,7 +8,10 @@ are not in the map are counted and dropped here: without a map entry there is no
 
 from __future__ import annotations
 
+import math
 from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -17,6 +20,22 @@ from vitagloc.frontends.aruco import detect_markers
 from vitagloc.frontends.detection import Detection
 from vitagloc.frontends.pose import DEFAULT_PIXEL_SIGMA, fix_from_detection
 from vitagloc.messages import Fix
+
+
+@dataclass(frozen=True)
+class _Intrinsics:
+    """The camera's K and dist as ready float arrays (read-only), built once, not every frame."""
+
+    K: np.ndarray
+    dist: np.ndarray
+
+    @classmethod
+    def of(cls, camera: CameraConfig) -> _Intrinsics:
+        """The arrays of `camera`."""
+        K, dist = np.array(camera.K, dtype=float), np.array(camera.dist, dtype=float)
+        K.setflags(write=False)
+        dist.setflags(write=False)
+        return cls(K, dist)
 
 
 class CameraFrontend:
@@ -30,15 +49,20 @@ class CameraFrontend:
         self.pixel_sigma = pixel_sigma
         self.families = sorted({family for family, _ in markers.markers})
         self.counts: Counter[str] = Counter()
+        self._intrinsics = _Intrinsics.of(camera)
+        self._T_base_camera = np.array(camera.T_base_camera, dtype=float)
+        self._detect_vitags: Callable[..., list[Detection]] | None = None
+        if "vitag" in self.families:
+            from vitagloc.frontends.vitag.detector import detect_vitags
+
+            self._detect_vitags = detect_vitags
 
     def detect(self, gray: np.ndarray) -> list[Detection]:
         """Every marker of the map's families in the frame."""
         out: list[Detection] = []
         for family in self.families:
-            if family == "vitag":
-                from vitagloc.frontends.vitag.detector import detect_vitags
-
-                out += detect_vitags(gray, self.camera.K, np.asarray(self.camera.dist))
+            if family == "vitag" and self._detect_vitags is not None:
+                out += self._detect_vitags(gray, self._intrinsics.K, self._intrinsics.dist)
             else:
                 out += detect_markers(gray, family)
         return out
@@ -55,13 +79,13 @@ class CameraFrontend:
                 continue
             try:
                 pf = fix_from_detection(
-                    det, entry, self.camera, self.camera.T_base_camera, self.pixel_sigma
+                    det, entry, self._intrinsics, self._T_base_camera, self.pixel_sigma
                 )
             except (ValueError, np.linalg.LinAlgError):
                 self.counts["pose_failed"] += 1
                 continue
-            cov = 0.5 * (pf.cov + pf.cov.T)
-            if not np.all(np.isfinite(cov)) or np.any(np.linalg.eigvalsh(cov) <= 0):
+            cov = (0.5 * (pf.cov + pf.cov.T)).ravel().tolist()
+            if not _positive_definite(cov):
                 self.counts["pose_failed"] += 1
                 continue
             alt = (pf.alt["x"], pf.alt["y"], pf.alt["yaw"]) if pf.alt else None
@@ -71,7 +95,7 @@ class CameraFrontend:
                     float(pf.x),
                     float(pf.y),
                     float(pf.yaw),
-                    tuple(float(v) for v in cov.ravel()),
+                    tuple(cov),
                     det.id,
                     det.family,
                     round(float(pf.range_m), 4),
@@ -80,3 +104,22 @@ class CameraFrontend:
             )
             self.counts["fixes"] += 1
         return fixes
+
+
+def _positive_definite(cov: list[float]) -> bool:
+    """Whether a symmetric 3×3 matrix (9 floats, row-major) is finite and positive definite.
+
+    All pivots of its LDLᵀ (Cholesky) factorisation must be positive: the same test as "every
+    eigenvalue > 0" but for matrices singular to rounding, and in plain floats a fraction of
+    the cost of np.linalg.eigvalsh on a 3×3.
+    """
+    if not all(map(math.isfinite, cov)):
+        return False
+    a, b, c, _, d, e, _, _, f = cov
+    if not a > 0:
+        return False
+    d2 = d - b * b / a
+    if not d2 > 0:
+        return False
+    e2 = e - b * c / a
+    return f - c * c / a - e2 * e2 / d2 > 0

@@ -6,6 +6,7 @@ Every check that can reject a candidate does: a misread id is far worse than a m
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import cv2
 import numpy as np
@@ -16,6 +17,13 @@ RING_AREA = np.pi * (spec.RING_OUTER**2 - spec.RING_INNER**2)
 LOG_RADII = np.log(np.asarray(spec.DISC_RADII))
 CORNER_CELLS = ((0, 0), (0, 2), (2, 2), (2, 0))
 VIEW = (-1.0, 13.0)
+_CELL_CENTRES = spec.CELL_CENTRES.reshape(9, 2)  # row-major: cell (r, c) at 3 r + c
+
+
+@cache
+def _trits_to_id(trits: tuple[int, ...]) -> int | None:
+    """`spec.trits_to_id`, memoised: there are only 3⁸ trit tuples."""
+    return spec.trits_to_id(trits)
 
 
 @dataclass(frozen=True)
@@ -143,6 +151,8 @@ class TagReader:
         cells = np.arange(9).reshape(3, 3)
         self._rotations = [np.rot90(cells, k).ravel() for k in range(4)]
         self._data_cells = np.array([3 * r + c for r, c in spec.DATA_CELLS])
+        self._trit_rows = np.arange(len(self._data_cells))
+        self._binary_bool = self._binary.view(bool)
         self.last_reject = ""
         self.last_sizes = np.zeros((3, 3))
 
@@ -153,25 +163,27 @@ class TagReader:
         each check needs are compared as plain floats, which is cheaper than array operations.
         """
         lim = self.limits
-        samples = rect.reshape(-1)[self._view_idx].astype(np.float64)
-        view = np.add.reduceat(samples, self._view_starts) * self._view_scale
+        samples = rect.reshape(-1)[self._view_idx]
+        # sums of grey levels are whole numbers, exact in float64 however they are added
+        view = np.add.reduceat(samples, self._view_starts, dtype=np.float64) * self._view_scale
         white = view[:16]
         cw = self._white_pinv @ white
         sides = (self._strip_design @ cw - view[16:20]) / self._strip_norm
-        c0 = float(sides.sum()) / 4.0
         side = sides.tolist()
         s0, s1, s2, s3 = side
+        c0 = (s0 + s1 + s2 + s3) / 4.0  # float(sides.sum()) / 4.0, in plain floats
         if min(side) < lim.min_contrast:
             return self._reject("contrast")
         if abs(s0 + s2 - s1 - s3) > lim.max_contrast_mismatch * c0:
             return self._reject("contrast mismatch")
         if np.abs(white - self._white_design @ cw).max() > lim.max_white_residual * c0:
             return self._reject("white levels")
-        cc = np.array([c0, (s1 - s3) / 11.0, (s2 - s0) / 11.0])
+        gx, gy = (s1 - s3) / 11.0, (s2 - s0) / 11.0
+        cc = np.array([c0, gx, gy])
         band_ink = (self._band_design @ cw - view[20:22]) / (self._band_design @ cc)
         if band_ink.max() > lim.max_band_darkness:
             return self._reject("margin or quiet zone not white")
-        if c0 - 4.0 * (abs(cc[1]) + abs(cc[2])) < lim.min_contrast:
+        if c0 - 4.0 * (abs(gx) + abs(gy)) < lim.min_contrast:
             return self._reject("contrast")
         data = rect[self._data, self._data].astype(np.float32).reshape(-1)
         if not self._blobs_ok(data, cw, cc):
@@ -193,14 +205,15 @@ class TagReader:
         if abs(grid[0] / RING_AREA - 1.0) > lim.ring_area_tolerance:
             return self._reject("ring size")
         err = np.abs(0.5 * np.log(grid[self._data_cells] / np.pi)[:, None] - LOG_RADII[None, :])
-        trits = err.argmin(axis=1).tolist()
-        worst = float(err.min(axis=1).max())
+        nearest = err.argmin(axis=1)
+        worst = float(err[self._trit_rows, nearest].max())  # err.min(axis=1), as a cheaper gather
         if worst > lim.size_tolerance:
             return self._reject("disc size")
-        tag_id = spec.trits_to_id(trits)
+        trits = tuple(nearest.tolist())
+        tag_id = _trits_to_id(trits)
         if tag_id is None:
             return self._reject("check trit")
-        return Reading(tag_id, tuple(trits), ring, float(lim.size_tolerance - worst), float(c0))
+        return Reading(tag_id, trits, ring, float(lim.size_tolerance - worst), float(c0))
 
     def _reject(self, reason: str) -> None:
         self.last_reject = reason
@@ -214,7 +227,7 @@ class TagReader:
         threshold plane is built from one row and one column; 16-bit labels are the fast path
         of OpenCV's labelling.
         """
-        binary = self._binary.view(bool)
+        binary = self._binary_bool
         for level in self.limits.blob_levels:
             t = (cw - level * cc).astype(np.float32)
             plane = (t[0] + t[1] * self._data_cols) + t[2] * self._data_rows
@@ -222,16 +235,24 @@ class TagReader:
             n, _, _, centroids = cv2.connectedComponentsWithStats(
                 self._binary, connectivity=8, ltype=cv2.CV_16U
             )
-            if n != 10:
-                continue
-            pos = (centroids[1:] + 0.5) / self.s + self._data_origin
-            cell = np.round((pos - spec.DATA_AREA[0]) / spec.PITCH - 0.5).astype(int)
-            if cell.min() < 0 or cell.max() > 2 or len(set((cell @ [1, 3]).tolist())) != 9:
-                continue
-            nominal = spec.CELL_CENTRES[cell[:, 1], cell[:, 0]]
-            if np.hypot(*(pos - nominal).T).max() <= self.limits.max_blob_offset:
+            if n == 10 and self._one_blob_per_cell(centroids[1:]):
                 return True
         return False
+
+    def _one_blob_per_cell(self, centroids: np.ndarray) -> bool:
+        """Whether nine blob centroids (data-area pixels) lie one in each cell, near its centre.
+
+        The nine cell indices are checked as plain ints, cheaper than array operations.
+        """
+        pos = (centroids + 0.5) / self.s + self._data_origin
+        cols_rows = np.round((pos - spec.DATA_AREA[0]) / spec.PITCH - 0.5).tolist()
+        if not all(0 <= c <= 2 and 0 <= r <= 2 for c, r in cols_rows):
+            return False
+        cells = [int(c) + 3 * int(r) for c, r in cols_rows]
+        if len(set(cells)) != 9:
+            return False
+        offset = pos - _CELL_CENTRES[cells]
+        return bool(np.hypot(offset[:, 0], offset[:, 1]).max() <= self.limits.max_blob_offset)
 
     def _ring_cell(self, hole_ratio: list[float]) -> int | None:
         """Index (0..3, clockwise from top-left) of the one corner cell whose blob has a hole.
@@ -244,7 +265,9 @@ class TagReader:
         holes = [i for i, r in enumerate(hole_ratio) if r < lim.max_hole_ratio]
         if len(holes) != 1:
             return None
-        if any(r < lim.min_solid_ratio for i, r in enumerate(hole_ratio) if i != holes[0]):
+        hole = holes[0]
+        others = hole_ratio[:hole] + hole_ratio[hole + 1 :]
+        if any(r < lim.min_solid_ratio for r in others):
             return None
-        rc = divmod(holes[0], 3)
+        rc = divmod(hole, 3)
         return CORNER_CELLS.index(rc) if rc in CORNER_CELLS else None

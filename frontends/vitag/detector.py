@@ -8,6 +8,8 @@ tag is resampled into a rectified view and read by `TagReader`, which rejects an
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
@@ -20,6 +22,7 @@ _NEXT = np.array([1, 2, 3, 0])
 _PREV = np.array([3, 0, 1, 2])
 _TURN = np.array([[0.0, -1.0], [1.0, 0.0]])
 _CORNERS_TAG32 = spec.CORNERS_TAG.astype(np.float32)
+_ROTATED = [(np.arange(4) + r) % 4 for r in range(4)]  # corner order for each ring position
 
 
 def _distort(points: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
@@ -40,6 +43,17 @@ def _undistort(points: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarra
     return und.reshape(-1, 2)
 
 
+def _perimeter(quad: np.ndarray) -> float:
+    """Sum of the four side lengths of a quad (4, 2), in plain floats.
+
+    The same operations, in the same order, as the numpy expression it replaces (bit for bit),
+    at a fraction of its dispatch cost.
+    """
+    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = quad.tolist()
+    sides = [(x1 - x0, y1 - y0), (x2 - x1, y2 - y1), (x3 - x2, y3 - y2), (x0 - x3, y0 - y3)]
+    return sum(math.sqrt(dx * dx + dy * dy) for dx, dy in sides)
+
+
 def _fit_lines(
     px: np.ndarray, py: np.ndarray, valid: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -54,7 +68,7 @@ def _fit_lines(
     for _ in range(2):
         w = keep.astype(np.float64)
         cnt = np.add.reduce(w, 1)
-        if cnt.min() < need:
+        if min(cnt.tolist()) < need:
             return None
         cx = np.add.reduce(w * px, 1) / cnt
         cy = np.add.reduce(w * py, 1) / cnt
@@ -123,8 +137,10 @@ class VitagDetector:
         self._pyramid: list[np.ndarray] = []
         self._binary: dict[int, np.ndarray] = {}
         self._shapes: list[tuple[int, ...]] = []
-        self._far_edge = np.zeros(4)
-        self._coarse: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._layout: tuple[object, ...] = ()
+        self._far_edge = np.zeros((2, 1, 1, 1))  # last pixel x, y, shaped like sample positions
+        self._far_xy = (0.0, 0.0)
+        self._coarse: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         half = max(block_size // 2, 1) | 1
         self._half_block = (half, half)
         self._bright_kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (7, 7))
@@ -137,7 +153,7 @@ class VitagDetector:
             np.array([[s, 0, 0.5 * s - 0.5], [0, s, 0.5 * s - 0.5], [0, 0, 1]])
             for s in (0.5**level for level in range(max_levels))
         ]
-        self._fractions = {n: np.linspace(0.12, 0.88, n)[:, None] for n in range(8, 25)}
+        self._fractions = {n: np.linspace(0.12, 0.88, n) for n in range(8, 25)}
         self._rows = np.arange(4 * 24)
         self._cols = np.arange(512)[None, :]
 
@@ -148,34 +164,37 @@ class VitagDetector:
         border is about 3 to 15 px thick, so levels 0, 2, 4 cover every size at a third of
         the cost of searching each level.
         """
-        shapes = [gray.shape]
-        while len(shapes) < self.max_levels:
-            h, w = shapes[-1]
-            if min(h, w) // 2 < 48:
-                break
-            shapes.append((h // 2, w // 2))
-        if shapes != self._shapes:
-            self._shapes = shapes
-            h, w = gray.shape
-            self._far_edge = np.array([w - 1.0, w - 1.0, h - 1.0, h - 1.0])
-            self._pyramid = [np.empty(s, np.uint8) for s in shapes[1:]]
-            self._binary = {
-                k: np.empty(s, np.uint8) for k, s in enumerate(shapes) if k % self.search_step == 0
-            }
-            self._coarse = {
-                k: (
-                    np.empty(shapes[k + 1], np.uint8),
-                    np.empty(shapes[k + 1], np.uint8),
-                    np.empty(s, np.uint8),
-                )
-                for k, s in enumerate(shapes[:-1])
-                if k in self._binary
-            }
+        layout = (gray.shape, self.max_levels, self.search_step)
+        if layout != self._layout:
+            self._allocate(gray.shape)
+            self._layout = layout
         prev = gray
         for buf in self._pyramid:
             h, w = buf.shape
             cv2.resize(prev[: 2 * h, : 2 * w], (w, h), dst=buf, interpolation=cv2.INTER_AREA)
             prev = buf
+
+    def _allocate(self, shape: tuple[int, ...]) -> None:
+        """Level, binary and threshold buffers for frames of this shape (kept across frames)."""
+        shapes = [shape]
+        while len(shapes) < self.max_levels:
+            h, w = shapes[-1]
+            if min(h, w) // 2 < 48:
+                break
+            shapes.append((h // 2, w // 2))
+        self._shapes = shapes
+        h, w = shape
+        self._far_edge = np.array([w - 1.0, h - 1.0]).reshape(2, 1, 1, 1)
+        self._far_xy = (w - 1.0, h - 1.0)
+        self._pyramid = [np.empty(s, np.uint8) for s in shapes[1:]]
+        self._binary = {
+            k: np.empty(s, np.uint8) for k, s in enumerate(shapes) if k % self.search_step == 0
+        }
+        self._coarse = {
+            k: (np.empty(shapes[k + 1], np.uint8), np.empty(shapes[k + 1], np.uint8))
+            for k in range(len(shapes) - 1)
+            if k in self._binary
+        }
 
     def _level(self, k: int, gray: np.ndarray) -> np.ndarray:
         return gray if k == 0 else self._pyramid[k - 1]
@@ -200,7 +219,7 @@ class VitagDetector:
                 dst=binary,
             )
             return
-        mean, bright, limit = self._coarse[k]
+        mean, bright = self._coarse[k]
         coarse = self._pyramid[k]
         # p <= mean - offset  <=>  p < mean - (offset - 1) for integer grey levels
         cv2.blur(coarse, self._half_block, dst=mean, borderType=cv2.BORDER_REPLICATE)
@@ -210,8 +229,10 @@ class VitagDetector:
             cv2.convertScaleAbs(bright, dst=bright, alpha=1.0 - self.min_contrast)
             cv2.min(mean, bright, dst=mean)
         h, w = image.shape
-        cv2.pyrUp(mean, dst=limit, dstsize=(w, h))
-        cv2.compare(image, limit, cv2.CMP_LT, dst=binary)
+        # the full-size limit is built in `binary` and compared in place: one large buffer less
+        # for the caches to hold
+        cv2.pyrUp(mean, dst=binary, dstsize=(w, h))
+        cv2.compare(image, binary, cv2.CMP_LT, dst=binary)
 
     def _candidates(self, k: int, image: np.ndarray, binary: np.ndarray) -> list[np.ndarray]:
         """Quads (4, 2) in this level's pixels: outer border contours whose hole holds blobs.
@@ -227,7 +248,7 @@ class VitagDetector:
         children = np.bincount(parent + 1, minlength=len(parent) + 1)[1:]
         quads = []
         min_area = self.min_side_px**2
-        for j in np.flatnonzero(children >= 6).tolist():
+        for j in (children >= 6).nonzero()[0].tolist():
             p = int(parent[j])
             if p < 0 or children[j] > 40:
                 continue
@@ -278,51 +299,50 @@ class VitagDetector:
         border's black and the quiet zone's white (unbiased under symmetric blur); with a
         calibration the points are undistorted before the lines are fitted. The four sides are
         sampled by one remap and handled as one array, in as few small array operations as can
-        be (their dispatch, not the arithmetic, is what a candidate costs).
+        be (their dispatch, not the arithmetic, is what a candidate costs): positions are laid
+        out x/y first, (2, side, point[, sample]), so both coordinates share each operation.
         """
         delta = quad[_NEXT] - quad
         sides = np.sqrt(np.add.reduce(delta * delta, 1))
-        shortest = float(sides.min())
+        lengths = sides.tolist()
+        shortest = min(lengths)
         if shortest < 0.5 * self.min_side_px:
             return None
-        unit = float(sides.sum()) / (4.0 * spec.UNITS_PER_SIDE)
+        perimeter = lengths[0] + lengths[1] + lengths[2] + lengths[3]  # as sides.sum() adds them
+        unit = perimeter / (4.0 * spec.UNITS_PER_SIDE)
         step = max(min(max(unit / 8.0, 0.25), 1.0), unit / 250.0)
         offsets = np.arange(-0.7 * unit, 1.1 * unit + step, step, dtype=np.float32)
         n = int(min(max(shortest / 3.0, 8), 24))
         m = len(offsets)
-        normal = (delta / sides[:, None]) @ _TURN
-        base = quad[:, None, :] + self._fractions[n] * delta[:, None, :]
-        bx, by = base[:, :, 0:1], base[:, :, 1:2]
-        nx, ny = normal[:, 0:1, None], normal[:, 1:2, None]
-        mx = bx + nx * offsets
-        my = by + ny * offsets
-        ends = np.concatenate([mx[:, :, :: m - 1], my[:, :, :: m - 1]], axis=2)
-        inside = (ends >= 0.0) & (ends <= self._far_edge)
-        inside = inside.reshape(4 * n, 4).all(axis=1)
+        normal = ((delta / sides[:, None]) @ _TURN).T
+        base = quad.T[:, :, None] + self._fractions[n] * delta.T[:, :, None]
+        samples = base[:, :, :, None] + normal[:, :, None, None] * offsets
+        inside = None if self._well_inside(quad, offsets) else self._profiles_inside(samples)
+        maps = samples.astype(np.float32).reshape(2, 4 * n, m)
         prof = cv2.remap(
-            gray,
-            mx.astype(np.float32).reshape(4 * n, m),
-            my.astype(np.float32).reshape(4 * n, m),
-            cv2.INTER_LINEAR,
-            borderMode=cv2.BORDER_REPLICATE,
+            gray, maps[0], maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
         ).astype(np.float32)
+        rows = self._rows[: 4 * n]
         lo_i = prof.argmin(axis=1)
-        lo = np.minimum.reduce(prof, 1)
-        hi = np.maximum.reduce(prof, 1)
+        lo = prof[rows, lo_i]  # a gather is much cheaper than a min/max reduction of short rows
+        hi = prof[rows, prof.argmax(axis=1)]
         mid = 0.5 * (lo + hi)
         above = prof >= mid[:, None]
         above &= self._cols[:, :m] > lo_i[:, None]
         j = np.maximum(above.argmax(axis=1), 1)
-        at = self._rows[: 4 * n] * m + j
-        valid = inside & above.ravel()[at] & (hi - lo >= 10.0)
+        at = rows * m + j
+        valid = above.ravel()[at] & (hi - lo >= 10.0)
+        if inside is not None:
+            valid &= inside
         flat = prof.ravel()
         p0, p1 = flat[at - 1], flat[at]
         t = np.minimum(np.maximum((mid - p0) / np.maximum(p1 - p0, 1e-6), 0.0), 1.0)
-        dpos = (offsets[j - 1] + t * step).reshape(4, n, 1)
-        edge = base + dpos * normal[:, None, :]
+        dpos = (offsets[j - 1] + t * step).reshape(4, n)
+        edge = base + dpos * normal[:, :, None]
         if dist is not None:
-            edge = _undistort(edge.reshape(-1, 2), K, dist).reshape(4, n, 2)
-        lines = _fit_lines(edge[:, :, 0], edge[:, :, 1], valid.reshape(4, n))
+            flat_xy = _undistort(edge.reshape(2, -1).T, K, dist)
+            edge = np.ascontiguousarray(flat_xy.T).reshape(2, 4, n)
+        lines = _fit_lines(edge[0], edge[1], valid.reshape(4, n))
         if lines is None:
             return None
         corners = _intersections(*lines)
@@ -331,6 +351,29 @@ class VitagDetector:
         if dist is not None:
             corners = _distort(corners, K, dist)
         return corners, unit
+
+    def _well_inside(self, quad: np.ndarray, offsets: np.ndarray) -> bool:
+        """Whether every profile across the sides of `quad` surely lies inside the image.
+
+        Profiles start on the sides and reach at most max |offset| beyond them; with a pixel of
+        margin for rounding, the quad's bounding box alone decides, without an array test.
+        """
+        reach = max(-float(offsets[0]), float(offsets[-1])) + 1.0
+        xs, ys = quad.T.tolist()
+        far_x, far_y = self._far_xy
+        return (
+            min(xs) >= reach
+            and max(xs) <= far_x - reach
+            and min(ys) >= reach
+            and max(ys) <= far_y - reach
+        )
+
+    def _profiles_inside(self, samples: np.ndarray) -> np.ndarray:
+        """Per profile (4 n), whether both its end samples (2, 4, n, m) lie inside the image."""
+        ends = samples[:, :, :, :: samples.shape[3] - 1]
+        inside = (ends >= 0.0) & (ends <= self._far_edge)
+        inside = inside[0] & inside[1]  # x and y ...
+        return (inside[..., 0] & inside[..., 1]).reshape(-1)  # ... at both ends of a profile
 
     def _rectify(
         self, gray: np.ndarray, corners: np.ndarray, K: np.ndarray | None, dist: np.ndarray | None
@@ -341,8 +384,7 @@ class VitagDetector:
         """
         und = corners if K is None or dist is None else _undistort(corners, K, dist)
         H = cv2.getPerspectiveTransform(_CORNERS_TAG32, und.astype(np.float32))
-        delta = corners[_NEXT] - corners
-        unit = float(np.sqrt(np.add.reduce(delta * delta, 1)).sum()) / (4.0 * spec.UNITS_PER_SIDE)
+        unit = _perimeter(corners) / (4.0 * spec.UNITS_PER_SIDE)
         level = 0
         while level < len(self._pyramid) and unit / 2 ** (level + 1) >= 0.75 * self.reader.s:
             level += 1
@@ -374,19 +416,23 @@ class VitagDetector:
         gray = np.ascontiguousarray(gray)
         K = None if camera_matrix is None else np.asarray(camera_matrix, dtype=np.float64)
         dist = None
-        if K is not None and dist_coeffs is not None and np.any(np.asarray(dist_coeffs) != 0):
+        if K is not None and dist_coeffs is not None and np.count_nonzero(dist_coeffs):
             dist = np.asarray(dist_coeffs, dtype=np.float64).ravel()
         self._build_pyramid(gray)
         found: list[Detection] = []
-        for k, binary in self._binary.items():
+        outlines: list[np.ndarray] = []  # float32 corners of `found`, as pointPolygonTest takes
+        # Every level is searched before any candidate is decoded (the same candidates, in the
+        # same order): decoding then follows the short level-2 search rather than the long
+        # level-0 contour tracing, and runs measurably faster (warmer caches and vector units).
+        levels = [
+            (k, self._candidates(k, self._level(k, gray), b)) for k, b in self._binary.items()
+        ]
+        for k, quads in levels:
             scale = 2.0**k
-            for quad in self._candidates(k, self._level(k, gray), binary):
-                quad = scale * (quad + 0.5) - 0.5
-                centre = quad.mean(axis=0)
-                if any(
-                    cv2.pointPolygonTest(d.corners.astype(np.float32), centre, False) >= 0
-                    for d in found
-                ):
+            for quad in quads:
+                if k:  # at level 0 the mapping is the identity (whole-pixel corners)
+                    quad = scale * (quad + 0.5) - 0.5
+                if outlines and self._inside_any(quad, outlines):
                     continue
                 corners = self._refine(gray, quad, K, dist)
                 if corners is None:
@@ -394,7 +440,8 @@ class VitagDetector:
                 reading = self.reader.read(self._rectify(gray, corners, K, dist))
                 if reading is None:
                     continue
-                ordered = corners[(np.arange(4) + reading.rotation) % 4]
+                ordered = corners[_ROTATED[reading.rotation]]
+                outlines.append(ordered.astype(np.float32))
                 found.append(
                     Detection(
                         reading.id,
@@ -409,6 +456,12 @@ class VitagDetector:
                     )
                 )
         return found
+
+    @staticmethod
+    def _inside_any(quad: np.ndarray, outlines: list[np.ndarray]) -> bool:
+        """Whether the centre of `quad` lies in (or on) one of the outlines already found."""
+        centre = np.add.reduce(quad, 0) / 4.0  # quad.mean(axis=0), without its overhead
+        return any(cv2.pointPolygonTest(outline, centre, False) >= 0 for outline in outlines)
 
 
 _DEFAULT: VitagDetector | None = None

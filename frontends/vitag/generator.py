@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -14,14 +15,37 @@ EXTENT = spec.UNITS_PER_SIDE + 2 * spec.QUIET_ZONE
 PAGES_MM = {"A4": (210.0, 297.0), "A3": (297.0, 420.0), "A2": (420.0, 594.0)}
 
 
-def _data_ink(x: np.ndarray, y: np.ndarray, tag_id: int) -> np.ndarray:
-    """True where the ring or a disc of tag `tag_id` is black (each point tests its own cell)."""
+def _cells(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For points of the data area: their cell (flat index 0..8), distance to its centre, and
+    the inner radius of the ink there (the ring's hole in the ring cell, else -1)."""
     d0 = spec.DATA_AREA[0]
     col = np.clip(np.floor((x - d0) / spec.PITCH), 0, 2).astype(np.intp)
     row = np.clip(np.floor((y - d0) / spec.PITCH), 0, 2).astype(np.intp)
     rho = np.hypot(x - spec.CELL_CENTRES[row, col, 0], y - spec.CELL_CENTRES[row, col, 1])
     inner = np.where((row == 0) & (col == 0), spec.RING_INNER, -1.0)
-    return (rho <= spec.cell_radii(tag_id)[row, col]) & (rho >= inner)
+    return 3 * row + col, rho, inner
+
+
+def _cell_ink(cells: tuple[np.ndarray, np.ndarray, np.ndarray], tag_id: int) -> np.ndarray:
+    """True where the ring or a disc of tag `tag_id` is black, at points given by `_cells`."""
+    cell, rho, inner = cells
+    return (rho <= spec.cell_radii(tag_id).ravel()[cell]) & (rho >= inner)
+
+
+@lru_cache(maxsize=8)
+def _image_cells(n: int, ss: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`_cells` of the supersampled data-area points of an n-pixel tag image: the same for
+    every id, so a set of tags pays for the geometry once."""
+    d0, d1 = _data_rows(n)
+    sub = -spec.QUIET_ZONE + EXTENT / (n * ss) * (np.arange(d0 * ss, d1 * ss) + 0.5)
+    return _cells(sub[None, :], sub[:, None])
+
+
+def _data_rows(n: int) -> tuple[int, int]:
+    """First and past-last pixel row (and column) of an n-pixel tag image the data area touches."""
+    d0 = int(np.floor((spec.DATA_AREA[0] + spec.QUIET_ZONE) * n / EXTENT))
+    d1 = int(np.ceil((spec.DATA_AREA[1] + spec.QUIET_ZONE) * n / EXTENT))
+    return d0, d1
 
 
 def ink(x: np.ndarray, y: np.ndarray, tag_id: int) -> np.ndarray:
@@ -32,7 +56,7 @@ def ink(x: np.ndarray, y: np.ndarray, tag_id: int) -> np.ndarray:
     ilo, ihi = spec.BORDER_INNER
     border = (x >= lo) & (x <= hi) & (y >= lo) & (y <= hi)
     border &= ~((x > ilo) & (x < ihi) & (y > ilo) & (y < ihi))
-    return border | _data_ink(x, y, tag_id)
+    return border | _cell_ink(_cells(x, y), tag_id)
 
 
 def tag_image(tag_id: int, px_per_unit: float = 16.0, supersample: int = 4) -> np.ndarray:
@@ -54,11 +78,9 @@ def tag_image(tag_id: int, px_per_unit: float = 16.0, supersample: int = 4) -> n
     outer = coverage((axis >= spec.BORDER[0]) & (axis <= spec.BORDER[1]))
     inner = coverage((axis > spec.BORDER_INNER[0]) & (axis < spec.BORDER_INNER[1]))
     cover = np.outer(outer, outer) - np.outer(inner, inner)
-    d0 = int(np.floor((spec.DATA_AREA[0] + spec.QUIET_ZONE) * n / EXTENT))
-    d1 = int(np.ceil((spec.DATA_AREA[1] + spec.QUIET_ZONE) * n / EXTENT))
-    sub = axis[d0 * ss : d1 * ss]
-    black = _data_ink(sub[None, :], sub[:, None], tag_id)
-    cover[d0:d1, d0:d1] += black.reshape(d1 - d0, ss, d1 - d0, ss).mean(axis=(1, 3))
+    d0, d1 = _data_rows(n)
+    black = _cell_ink(_image_cells(n, ss), tag_id).reshape(d1 - d0, ss, d1 - d0, ss)
+    cover[d0:d1, d0:d1] += np.add.reduce(black, axis=(1, 3), dtype=np.uint8) / (ss * ss)
     return np.round(255.0 * (1.0 - cover)).astype(np.uint8)
 
 

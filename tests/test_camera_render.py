@@ -202,6 +202,28 @@ def test_sensor_noise_from_codes_matches_read_and_shot_noise() -> None:
         assert np.array_equal(renderer._sensor(flat, renderer.vignette, 0 * normal), flat)
 
 
+def test_sights_worked_out_for_many_frames_equal_those_of_each_frame_alone() -> None:
+    scenario = load_scenario("warehouse_loop")
+    renderer = FrameRenderer(ROBOT.camera, load_marker_map(scenario.map))
+    rng = np.random.default_rng(5)
+    boxes = renderer.scene.boxes
+    lo, hi = boxes[:, :2].min(axis=0) - 3.0, boxes[:, 2:].max(axis=0) + 3.0
+    poses = np.array(
+        [
+            camera_pose(
+                *rng.uniform(lo, hi), rng.uniform(-math.pi, math.pi), ROBOT.camera.T_base_camera
+            )
+            for _ in range(60)
+        ]
+    )
+    together = renderer.sights(poses, chunk=7)
+    alone = [renderer.sights(T[None])[0] for T in poses]
+    assert sum(len(s.posts) for s in alone) > 20 and sum(s.unhidden.sum() for s in alone) > 60
+    for a, b in zip(together, alone, strict=True):
+        assert a.depth == b.depth
+        assert np.array_equal(a.unhidden, b.unhidden) and np.array_equal(a.posts, b.posts)
+
+
 def test_walls_hidden_by_racks_are_skipped_without_changing_the_picture() -> None:
     """Culling walls behind the racks gives the same background as drawing every wall in view,
     from poses all over the default warehouse looking every way: some see a wall, some don't."""
@@ -223,7 +245,7 @@ def test_walls_hidden_by_racks_are_skipped_without_changing_the_picture() -> Non
         R_cw, c = T[:3, :3].T, T[:3, 3]
         pictures = []
         for renderer in (culled, always, no_walls):
-            renderer._background(R_cw, c, renderer._cast(T[:3, :3], c)[1])
+            renderer._background(R_cw, c, renderer.sights(T[None])[0].unhidden)
             pictures.append(renderer.bg.copy())
         assert np.array_equal(pictures[0], pictures[1])
         wall_seen.append(not np.array_equal(pictures[1], pictures[2]))

@@ -89,6 +89,11 @@ class RenderedCamera:
         bank = rng.integers(0, NOISE_CODES, 3 * size, dtype=np.uint8)  # noise_codes of normals
         offsets = rng.integers(0, 2 * size, n)
         others = [np.stack(t.at(times)[:2], axis=1) for t in occluders]
+        clock = time.perf_counter()
+        poses = [camera_pose(x[i], y[i], yaw[i], T_bc) for i in range(n)]
+        kept = np.flatnonzero(~dropped)
+        sights = dict(zip(kept.tolist(), self.renderer.sights(np.array(poses)[kept]), strict=True))
+        self.timings["visibility"] += time.perf_counter() - clock
         out: list[tuple[float, Fix]] = []
         for i in range(n):
             self.counts["frames"] += 1
@@ -96,7 +101,7 @@ class RenderedCamera:
                 self.counts["dropped"] += 1
                 continue
             t = float(times[i])
-            T = camera_pose(x[i], y[i], yaw[i], T_bc)
+            T = poses[i]
             motion = (
                 camera_pose(xs[i], ys[i], yaws[i], T_bc),
                 camera_pose(xe[i], ye[i], yawe[i], T_bc),
@@ -106,7 +111,7 @@ class RenderedCamera:
             ]
             self.counts["dark"] += bool(dark[i])
             noise = bank[offsets[i] : offsets[i] + size].reshape(cam.height, cam.width)
-            frame = self.renderer.render(T, noise, motion, boards, bool(dark[i]))
+            frame = self.renderer.render(T, noise, motion, boards, bool(dark[i]), sights[i])
             clock = time.perf_counter()
             fixes = self.frontend.process(float(stamps[i]), frame)
             self.timings["detect"] += time.perf_counter() - clock

@@ -19,6 +19,7 @@ from collections import defaultdict
 from collections.abc import Sequence
 from functools import lru_cache
 from statistics import NormalDist
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -96,33 +97,48 @@ def _project(K: np.ndarray, pc: np.ndarray) -> np.ndarray:
 
 def _blocked(c: np.ndarray, pts: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     """Whether the 2D segment from c to each point (stopping 2 cm short) enters a footprint:
-    the slab test, all points against all boxes at once (x and y slabs as separate arrays:
-    reductions over a length-2 axis cost more than the arithmetic)."""
+    the slab test, all points against all boxes at once. `c` is one position (2,) or one per
+    point (N, 2); x and y slabs are separate arrays (reductions over a length-2 axis cost more
+    than the arithmetic)."""
     if len(boxes) == 0 or len(pts) == 0:
         return np.zeros(len(pts), dtype=bool)
-    dx, dy = pts[:, 0:1] - c[0], pts[:, 1:2] - c[1]
+    cx, cy = (c[0], c[1]) if c.ndim == 1 else (c[:, 0:1], c[:, 1:2])
+    dx, dy = pts[:, 0:1] - cx, pts[:, 1:2] - cy
     end = 1.0 - 0.02 / np.maximum(np.sqrt(dx * dx + dy * dy), 1e-9)
     with np.errstate(divide="ignore", invalid="ignore"):
         ix, iy = 1.0 / dx, 1.0 / dy
-        x0, x1 = (boxes[:, 0] - c[0]) * ix, (boxes[:, 2] - c[0]) * ix
-        y0, y1 = (boxes[:, 1] - c[1]) * iy, (boxes[:, 3] - c[1]) * iy
+        x0, x1 = (boxes[:, 0] - cx) * ix, (boxes[:, 2] - cx) * ix
+        y0, y1 = (boxes[:, 1] - cy) * iy, (boxes[:, 3] - cy) * iy
     lo = np.fmax(np.fmax(np.fmin(x0, x1), np.fmin(y0, y1)), 0.0)
     hi = np.fmin(np.fmin(np.fmax(x0, x1), np.fmax(y0, y1)), end)
     return np.any(lo < hi, axis=1)
 
 
 def _ray_depths(c: np.ndarray, d: np.ndarray, seg: np.ndarray) -> np.ndarray:
-    """Ray parameter (R, S) at which each 2D ray c + t·d meets each segment; inf when it misses.
-    With w = a − c and e the segment's direction: t = (w × e) / (d × e), u = (w × d) / (d × e);
-    a parallel ray gives inf or nan, which no comparison below admits."""
+    """Ray parameter (..., R, S) at which each 2D ray c + t·d meets each segment; inf when it
+    misses. c (..., 2) and d (..., R, 2) may carry leading frame axes. With w = a − c and e the
+    segment's direction: t = (w × e) / (d × e), u = (w × d) / (d × e); a parallel ray gives inf
+    or nan, which no comparison below admits."""
     a, e = seg[:, :2], seg[:, 2:] - seg[:, :2]
-    w = a - c
-    dx, dy = d[:, :1], d[:, 1:]
+    w = a - c[..., None, :]
+    wx, wy = w[..., None, :, 0], w[..., None, :, 1]
+    dx, dy = d[..., :1], d[..., 1:]
     denom = dx * e[:, 1] - dy * e[:, 0]
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = (w[:, 0] * e[:, 1] - w[:, 1] * e[:, 0]) / denom
-        u = (w[:, 0] * dy - w[:, 1] * dx) / denom
+        t = (wx * e[:, 1] - wy * e[:, 0]) / denom
+        u = (wx * dy - wy * dx) / denom
     return np.where((t > NEAR) & (u >= 0) & (u <= 1), t, np.inf)
+
+
+class Sight(NamedTuple):
+    """What a camera pose sees of the static scene: how far along the optical axis the first
+    vertical face is, which shelf faces some horizontal ray from the camera meets first, and
+    which uprights are not hidden behind a rack. `FrameRenderer.sights` works it out for many
+    frames at once, in large array operations instead of dozens of small ones per frame."""
+
+    depth: float
+    unhidden: np.ndarray
+    posts: np.ndarray
 
 
 _CODE_EDGES = np.array([NormalDist().inv_cdf(k / NOISE_CODES) for k in range(1, NOISE_CODES)])
@@ -298,17 +314,20 @@ class FrameRenderer:
         motion: tuple[np.ndarray, np.ndarray] | None = None,
         billboards: Sequence[Billboard] = (),
         dark: bool = False,
+        sight: Sight | None = None,
     ) -> np.ndarray:
         """The grey uint8 frame a camera at `T_map_cam` takes; `noise` is a standard-normal
         field of the sensor's shape or its `noise_codes`, `motion` the camera's poses at the
         start and end of the exposure, `billboards` upright flat shapes (people, other robots)
-        facing the camera."""
+        facing the camera; `sight` what `sights` gave for this pose (worked out here if None)."""
         R_cw, c = T_map_cam[:3, :3].T, T_map_cam[:3, 3]
         clock = time.perf_counter()
-        depth, unhidden = self._cast(T_map_cam[:3, :3], c)
-        self._background(R_cw, c, unhidden)
+        if sight is None:
+            sight = self.sights(T_map_cam[None])[0]
+        depth = sight.depth
+        self._background(R_cw, c, sight.unhidden)
         clock = self._lap("background", clock)
-        shapes = self._occluders(R_cw, c, billboards)
+        shapes = self._occluders(R_cw, c, billboards, sight.posts)
         for pts, grey in shapes:
             self._paint(self.bg, pts / self.scale + self.bg_offset, grey)
         clock = self._lap("occluders", clock)
@@ -344,10 +363,19 @@ class FrameRenderer:
         self.timings[stage] += now - since
         return now
 
-    def _cast(self, R_wc: np.ndarray, c: np.ndarray) -> tuple[float, np.ndarray]:
-        """One 2D ray cast for two questions: how far along the optical axis the first vertical
-        face is (10 m if none), and which shelf faces are the first thing some horizontal ray
-        from c meets.
+    def sights(self, T_map_cams: np.ndarray, chunk: int = 256) -> list[Sight]:
+        """The `Sight` of each camera pose (F, 4, 4), `chunk` frames per array operation."""
+        out: list[Sight] = []
+        for k in range(0, len(T_map_cams), chunk):
+            T = T_map_cams[k : k + chunk]
+            depth, unhidden = self._cast(T[:, :3, :3], T[:, :3, 3])
+            out += map(Sight, depth.tolist(), unhidden, self._unhidden_posts(T))
+        return out
+
+    def _cast(self, R_wc: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One 2D ray cast per frame (F, 3, 3), (F, 3) for two questions: how far along the
+        optical axis the first vertical face is (10 m if none), and which shelf faces are the
+        first thing some horizontal ray from c meets (F, faces).
 
         Racks stand on the floor and are taller than the camera, so a face hidden in the top
         view is hidden in the image. Between consecutive face-end directions the first face met
@@ -355,21 +383,47 @@ class FrameRenderer:
         casting against them too changes no answer.
         """
         n_faces = len(self.scene.faces)
-        ends = self.face_ends - c[:2]
-        ang = np.sort(np.arctan2(ends[:, 1], ends[:, 0]))
+        frames = len(c)
+        c2 = c[:, :2]
+        ends = self.face_ends - c2[:, None, :]
+        ang = np.sort(np.arctan2(ends[..., 1], ends[..., 0]), axis=1)
         mid = np.empty_like(ang)
-        mid[:-1] = ang[:-1] + 0.5 * (ang[1:] - ang[:-1])
-        mid[-1:] = ang[-1:] + 0.5 * (ang[:1] + 2 * np.pi - ang[-1:])
-        d = self._rays
-        d[0] = R_wc[:2, 2]
-        d[1:, 0], d[1:, 1] = np.cos(mid), np.sin(mid)
-        t = _ray_depths(c[:2], d, self.scene.segments)
-        first = np.argmin(t, axis=1)
-        depth = t[np.arange(len(d)), first]
-        hit = first[1:][np.isfinite(depth[1:])]
-        seen = np.zeros(n_faces, dtype=bool)
-        seen[hit[hit < n_faces]] = True
-        return float(depth[0]) if np.isfinite(depth[0]) else 10.0, seen
+        mid[:, :-1] = ang[:, :-1] + 0.5 * (ang[:, 1:] - ang[:, :-1])
+        mid[:, -1:] = ang[:, -1:] + 0.5 * (ang[:, :1] + 2 * np.pi - ang[:, -1:])
+        d = np.empty((frames, mid.shape[1] + 1, 2))
+        d[:, 0] = R_wc[:, :2, 2]
+        d[:, 1:, 0], d[:, 1:, 1] = np.cos(mid), np.sin(mid)
+        t = _ray_depths(c2, d, self.scene.segments)
+        first = np.argmin(t, axis=2)
+        depth = np.take_along_axis(t, first[..., None], axis=2)[..., 0]
+        hit = np.isfinite(depth[:, 1:]) & (first[:, 1:] < n_faces)
+        seen = np.zeros((frames, n_faces), dtype=bool)
+        rows, rays = np.nonzero(hit)
+        seen[rows, first[:, 1:][rows, rays]] = True
+        axis = depth[:, 0]
+        return np.where(np.isfinite(axis), axis, 10.0), seen
+
+    def _unhidden_posts(self, T: np.ndarray) -> list[np.ndarray]:
+        """Per frame, the uprights in front of the camera, near the view and within 25 m whose
+        two floor corners are not both hidden behind a rack (indices into scene.posts)."""
+        frames = len(T)
+        posts = self.scene.posts
+        if len(posts) == 0:
+            return [np.zeros(0, dtype=np.intp)] * frames
+        c = T[:, :3, 3]
+        rel = self.post_centre[None, :, :] - np.column_stack([c[:, :2], np.zeros(frames)])[:, None]
+        depth = np.einsum("fpk,fk->fp", rel, T[:, :3, 2])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = self.K[0, 0] * np.einsum("fpk,fk->fp", rel, T[:, :3, 0]) / depth + self.K[0, 2]
+        margin = self.K[0, 0] * self.opts.post_width / np.maximum(depth, NEAR)
+        W = self.canvas.shape[1]
+        near = (depth > NEAR) & (u > -margin) & (u < W + margin) & (depth < 25.0)
+        frame, post = np.nonzero(near)
+        cams = np.repeat(c[frame, :2], 2, axis=0)
+        hidden = _blocked(cams, self.post_base[post].reshape(-1, 2), self.scene.boxes)
+        shown = ~hidden.reshape(-1, 2).all(axis=1)
+        counts = np.bincount(frame[shown], minlength=frames)
+        return np.split(post[shown], np.cumsum(counts)[:-1])
 
     # ------------------------------------------------------------------ background
 
@@ -636,26 +690,13 @@ class FrameRenderer:
         cv2.fillConvexPoly(dst, fixed, int(grey), lineType=cv2.LINE_AA, shift=4)
 
     def _occluders(
-        self, R_cw: np.ndarray, c: np.ndarray, billboards: Sequence[Billboard]
+        self, R_cw: np.ndarray, c: np.ndarray, billboards: Sequence[Billboard], posts: np.ndarray
     ) -> list[tuple[np.ndarray, float]]:
-        """Canvas outlines and greys of the rack uprights, then billboards far to near: drawn
-        in this order over everything else."""
+        """Canvas outlines and greys of the rack uprights `posts` (the unhidden ones, from
+        `sights`), then billboards far to near: drawn in this order over everything else."""
         shapes = []
-        posts = self.scene.posts
-        if len(posts):
-            base = self.post_base
-            rel = self.post_centre - (c[0], c[1], 0.0)  # at the camera's height
-            depth = rel @ R_cw[2]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                u = self.K[0, 0] * (rel @ R_cw[0]) / depth + self.K[0, 2]
-            margin = self.K[0, 0] * self.opts.post_width / np.maximum(depth, NEAR)
-            W = self.canvas.shape[1]
-            near = (depth > NEAR) & (u > -margin) & (u < W + margin) & (depth < 25.0)
-            cand = np.flatnonzero(near)
-            if len(cand):
-                hidden = _blocked(c[:2], base[cand].reshape(-1, 2), self.scene.boxes)
-                for k in cand[~hidden.reshape(-1, 2).all(axis=1)]:
-                    shapes.append((self._outline(R_cw, c, posts[k]), float(self.post_grey[k])))
+        for k in posts.tolist():
+            shapes.append((self._outline(R_cw, c, self.scene.posts[k]), float(self.post_grey[k])))
         if billboards:
             bb = np.array(billboards, dtype=np.float64).reshape(-1, 5)
             d = bb[:, :2] - c[:2]

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,6 +18,7 @@ from vitagloc.config.loader import CameraConfig, MarkerMap
 from vitagloc.frontends.aruco import detect_markers
 from vitagloc.frontends.detection import Detection
 from vitagloc.frontends.pose import DEFAULT_PIXEL_SIGMA, fix_from_detection
+from vitagloc.frontends.vitag.detector import detect_vitags
 from vitagloc.messages import Fix
 
 
@@ -51,18 +51,13 @@ class CameraFrontend:
         self.counts: Counter[str] = Counter()
         self._intrinsics = _Intrinsics.of(camera)
         self._T_base_camera = np.array(camera.T_base_camera, dtype=float)
-        self._detect_vitags: Callable[..., list[Detection]] | None = None
-        if "vitag" in self.families:
-            from vitagloc.frontends.vitag.detector import detect_vitags
-
-            self._detect_vitags = detect_vitags
 
     def detect(self, gray: np.ndarray) -> list[Detection]:
         """Every marker of the map's families in the frame."""
         out: list[Detection] = []
         for family in self.families:
-            if family == "vitag" and self._detect_vitags is not None:
-                out += self._detect_vitags(gray, self._intrinsics.K, self._intrinsics.dist)
+            if family == "vitag":
+                out += detect_vitags(gray, self._intrinsics.K, self._intrinsics.dist)
             else:
                 out += detect_markers(gray, family)
         return out

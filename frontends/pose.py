@@ -178,15 +178,6 @@ def estimate_marker_pose(
     return MarkerPose(poses, cov, float(size), float(pixel_sigma))
 
 
-def pose_covariance(
-    solution: PoseSolution, size: float, intrinsics: Pinhole, pixel_sigma: float
-) -> np.ndarray:
-    """Σ = σ²(JᵀJ)⁻¹ over (rvec, tvec), J the 8×6 Jacobian of the projected corners."""
-    K, dist = _camera_arrays(intrinsics)
-    _, jac = cv2.projectPoints(_object_points(float(size)), solution.rvec, solution.tvec, K, dist)
-    return _covariance(jac, pixel_sigma)
-
-
 def _covariance(jacobian: np.ndarray, pixel_sigma: float) -> np.ndarray:
     """Σ = σ²(JᵀJ)⁻¹ from the (8, ≥6) Jacobian `cv2.projectPoints` returns (rvec, tvec first)."""
     J = jacobian[:, :6]
@@ -280,13 +271,6 @@ def _camera_from_base(T_base_camera: bytes) -> np.ndarray:
     return T
 
 
-def robot_pose_in_map(
-    T_cam_marker: np.ndarray, T_map_mk: np.ndarray, T_base_camera: np.ndarray
-) -> np.ndarray:
-    """T_map_base = T_map_marker · T_cam_marker⁻¹ · T_base_camera⁻¹ (all 4×4)."""
-    return T_map_mk @ rigid_inverse(T_cam_marker) @ rigid_inverse(T_base_camera)
-
-
 def rigid_inverse(T: np.ndarray) -> np.ndarray:
     """Inverse of a 4×4 rigid transform, (Rᵀ, −Rᵀt): exact and cheaper than a general inverse."""
     inv = np.eye(4)
@@ -294,11 +278,6 @@ def rigid_inverse(T: np.ndarray) -> np.ndarray:
     inv[:3, :3] = R.T
     inv[:3, 3] = -R.T @ T[:3, 3]
     return inv
-
-
-def planar_pose(T: np.ndarray) -> np.ndarray:
-    """(x, y, yaw) of a 4×4 pose: its translation and the heading of its x axis in the plane."""
-    return np.array([T[0, 3], T[1, 3], math.atan2(T[1, 0], T[0, 0])])
 
 
 def robot_fix_from_marker(

@@ -271,7 +271,6 @@ class FrameRenderer:
         self.face_ends = seg.reshape(-1, 2)
         self.face_start, self.face_dir = seg[:, :2], seg[:, 2:] - seg[:, :2]
         self.face_len2 = np.sum(self.face_dir**2, axis=1)
-        self._rays = np.empty((2 * len(seg) + 1, 2))
         self.signal = np.empty((H, W), np.uint8)
         self.noise_index = np.empty((H, W), np.uint8)
         self.noise_table = _noise_table(opts.read_noise, opts.shot_noise)

@@ -16,7 +16,7 @@ from vitagloc.config.loader import MarkerMap, RobotConfig
 from vitagloc.config.render_options import RenderOptions
 from vitagloc.config.scenario import CameraErrors
 from vitagloc.drivers.sim.frame_render import NOISE_CODES, Billboard, FrameRenderer, camera_pose
-from vitagloc.drivers.sim.sensors import in_blind
+from vitagloc.drivers.sim.sensors import camera_in_map, in_blind
 from vitagloc.drivers.sim.trajectory import Trajectory
 from vitagloc.drivers.sim.warehouse_scene import Walker, spawn_walkers
 from vitagloc.frontends.fix_frontend import CameraFrontend
@@ -70,14 +70,8 @@ class RenderedCamera:
         half = 0.5 * o.exposure
         xs, ys, yaws = traj.at(times - half)
         xe, ye, yawe = traj.at(times + half)
-        axis = T_bc[:3, 2]
-        heading = yaw + math.atan2(axis[1], axis[0])
-        cam_xy = np.column_stack(
-            [
-                x + np.cos(yaw) * T_bc[0, 3] - np.sin(yaw) * T_bc[1, 3],
-                y + np.sin(yaw) * T_bc[0, 3] + np.cos(yaw) * T_bc[1, 3],
-            ]
-        )
+        cx, cy, heading = camera_in_map(self.robot, x, y, yaw)
+        cam_xy = np.column_stack([cx, cy])
         half_fov = math.atan2(0.5 * cam.width, cam.fx)
         walkers = spawn_walkers(
             times, cam_xy, heading, half_fov, o.passing_rate, self.renderer.scene.boxes, rng

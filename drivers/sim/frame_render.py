@@ -27,12 +27,14 @@ import numpy as np
 from vitagloc.config.loader import CameraConfig, MarkerMap
 from vitagloc.config.render_options import RenderOptions
 from vitagloc.drivers.sim.marker_textures import TAG_LEVELS, ink_pyramid
+from vitagloc.drivers.sim.sensors import segments_hit_boxes
 from vitagloc.drivers.sim.warehouse_scene import Plane, Scene, build_scene, illumination
 from vitagloc.frontends.vitag.generator import EXTENT
 from vitagloc.frontends.vitag.spec import UNITS_PER_SIDE
 from vitagloc.geometry import rot_z
 
 NEAR = 0.05  # m, near clipping distance
+SIGHT_SHORT = 0.02  # m: a line of sight to a point on a rack stops this short of it
 CEILING_GREY = 70
 POST_GREY = 75
 SUPERSAMPLE_FULL_BELOW = 40.0  # px: markers whose shortest side is shorter get full supersampling
@@ -93,25 +95,6 @@ def _frustum(K: np.ndarray, width: int, height: int, margin: float = 1.0) -> np.
 def _project(K: np.ndarray, pc: np.ndarray) -> np.ndarray:
     h = pc @ K.T
     return h[:, :2] / h[:, 2:3]
-
-
-def _blocked(c: np.ndarray, pts: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """Whether the 2D segment from c to each point (stopping 2 cm short) enters a footprint:
-    the slab test, all points against all boxes at once. `c` is one position (2,) or one per
-    point (N, 2); x and y slabs are separate arrays (reductions over a length-2 axis cost more
-    than the arithmetic)."""
-    if len(boxes) == 0 or len(pts) == 0:
-        return np.zeros(len(pts), dtype=bool)
-    cx, cy = (c[0], c[1]) if c.ndim == 1 else (c[:, 0:1], c[:, 1:2])
-    dx, dy = pts[:, 0:1] - cx, pts[:, 1:2] - cy
-    end = 1.0 - 0.02 / np.maximum(np.sqrt(dx * dx + dy * dy), 1e-9)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ix, iy = 1.0 / dx, 1.0 / dy
-        x0, x1 = (boxes[:, 0] - cx) * ix, (boxes[:, 2] - cx) * ix
-        y0, y1 = (boxes[:, 1] - cy) * iy, (boxes[:, 3] - cy) * iy
-    lo = np.fmax(np.fmax(np.fmin(x0, x1), np.fmin(y0, y1)), 0.0)
-    hi = np.fmin(np.fmin(np.fmax(x0, x1), np.fmax(y0, y1)), end)
-    return np.any(lo < hi, axis=1)
 
 
 def _ray_depths(c: np.ndarray, d: np.ndarray, seg: np.ndarray) -> np.ndarray:
@@ -419,7 +402,9 @@ class FrameRenderer:
         near = (depth > NEAR) & (u > -margin) & (u < W + margin) & (depth < 25.0)
         frame, post = np.nonzero(near)
         cams = np.repeat(c[frame, :2], 2, axis=0)
-        hidden = _blocked(cams, self.post_base[post].reshape(-1, 2), self.scene.boxes)
+        hidden = segments_hit_boxes(
+            cams, self.post_base[post].reshape(-1, 2), self.scene.boxes, SIGHT_SHORT
+        )
         shown = ~hidden.reshape(-1, 2).all(axis=1)
         counts = np.bincount(frame[shown], minlength=frames)
         return np.split(post[shown], np.cumsum(counts)[:-1])
@@ -586,7 +571,9 @@ class FrameRenderer:
             self.m_centre[idx, None, :]
             + np.einsum("mij,kj->mki", self.m_R[idx, :, :2], sq) * half[:, :, None]
         )
-        blocked = _blocked(c[:2], corners[:, :2, :2].reshape(-1, 2), self.scene.boxes)
+        blocked = segments_hit_boxes(
+            c[:2], corners[:, :2, :2].reshape(-1, 2), self.scene.boxes, SIGHT_SHORT
+        )
         blocked = blocked.reshape(-1, 2)
         partly = blocked.any(axis=1) & ~blocked.all(axis=1)
         visible = ~blocked.all(axis=1)
@@ -700,7 +687,7 @@ class FrameRenderer:
             bb = np.array(billboards, dtype=np.float64).reshape(-1, 5)
             d = bb[:, :2] - c[:2]
             dist = np.hypot(d[:, 0], d[:, 1])
-            hidden = _blocked(c[:2], bb[:, :2], self.scene.boxes)
+            hidden = segments_hit_boxes(c[:2], bb[:, :2], self.scene.boxes, SIGHT_SHORT)
             for k in np.argsort(-dist):
                 if hidden[k] or dist[k] < 1e-6:
                     continue

@@ -15,8 +15,6 @@ import numpy as np
 from vitagloc.config.loader import Shelf
 from vitagloc.config.scenario import ImuErrors
 from vitagloc.drivers.sim.trajectory import Trajectory
-from vitagloc.geometry import wrap
-from vitagloc.messages import ImuYaw
 
 GRAVITY = 9.81
 
@@ -88,17 +86,3 @@ def chip_yaw(
     if err.resolution > 0:
         out = np.round(out / err.resolution) * err.resolution
     return out
-
-
-def imu_heading(
-    traj: Trajectory,
-    times: np.ndarray,
-    err: ImuErrors,
-    rng: np.random.Generator,
-    stamps: np.ndarray | None = None,
-    shelves: tuple[Shelf, ...] = (),
-) -> list[ImuYaw]:
-    """ImuYaw records of the chip's yaw, sampled at `times`, stamped at `stamps` (or `times`)."""
-    yaw = chip_yaw(traj, times, err, rng, shelves)
-    stamps = times if stamps is None else stamps
-    return [ImuYaw(t, wrap(m)) for t, m in zip(stamps.tolist(), yaw.tolist(), strict=True)]

@@ -97,16 +97,3 @@ def publish_runs(
     for p in [*(q for d in pubs.values() for q in d.values()), *status.values()]:
         p.undeclare()
     return sum(sent.values())
-
-
-def publish_run(
-    session: Any,
-    run: SimRun,
-    robot: str,
-    rate: float = 1.0,
-    truth: bool = True,
-    wait: float = 10.0,
-    progress: Callable[[float], None] | None = None,
-) -> int:
-    """Publish one robot's run on vitagloc/<robot>/…; return the number of messages sent."""
-    return publish_runs(session, [(robot, run)], rate, truth, wait, progress)

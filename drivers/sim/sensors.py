@@ -94,6 +94,16 @@ def _planar_camera(robot: RobotConfig) -> tuple[tuple[float, float, float], floa
     return (float(T[0, 3]), float(T[1, 3]), math.atan2(axis[1], axis[0])), float(T[2, 3])
 
 
+def camera_in_map(
+    robot: RobotConfig, x: np.ndarray, y: np.ndarray, yaw: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The camera's optical centre (x, y) and axis heading in the map, for robot poses."""
+    (bx, by, byaw), _ = _planar_camera(robot)
+    cx = x + np.cos(yaw) * bx - np.sin(yaw) * by
+    cy = y + np.sin(yaw) * bx + np.cos(yaw) * by
+    return cx, cy, yaw + byaw
+
+
 def fix_from_observation(
     marker: tuple[float, float, float],
     rel: tuple[float, float, float],
@@ -131,14 +141,18 @@ def fixes_from_observations(
     return pose.T, jac
 
 
-def _segments_hit_boxes(c: np.ndarray, m: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """Whether each segment c→m (stopping 5 cm short of m, the marker's own face) passes
-    through the open interior of any axis-aligned box (x0, y0, x1, y1): slab test."""
+def segments_hit_boxes(
+    c: np.ndarray, m: np.ndarray, boxes: np.ndarray, short: float = 0.05
+) -> np.ndarray:
+    """Whether each segment c→m (m N×2, c N×2 or one point) stopping `short` m before m (e.g.
+    the marker's own face) passes through the open interior of any axis-aligned box (x0, y0,
+    x1, y1): slab test, every segment against every box at once."""
+    c = np.broadcast_to(c, m.shape)
     if len(boxes) == 0 or len(c) == 0:
         return np.zeros(len(c), dtype=bool)
     d = m - c
     length = np.hypot(d[:, 0], d[:, 1])
-    u_end = np.maximum(0.0, 1.0 - 0.05 / np.maximum(length, 1e-9))
+    u_end = np.maximum(0.0, 1.0 - short / np.maximum(length, 1e-9))
     lo = np.zeros((len(c), len(boxes)))
     hi = np.broadcast_to(u_end[:, None], lo.shape).copy()
     for axis in (0, 1):
@@ -217,9 +231,7 @@ def camera_fixes(
     shelves = np.array([[s.x0, s.y0, s.x1, s.y1] for s in world.shelves]).reshape(-1, 4)
     cos_view_max = math.cos(math.radians(err.max_view_deg))
     x, y, yaw = traj.at(times)
-    cyaw = yaw + cam_in_base[2]
-    cx = x + np.cos(yaw) * cam_in_base[0] - np.sin(yaw) * cam_in_base[1]
-    cy = y + np.sin(yaw) * cam_in_base[0] + np.cos(yaw) * cam_in_base[1]
+    cx, cy, cyaw = camera_in_map(robot, x, y, yaw)
     # Candidate (frame, marker) pairs within range, in frame-major order.
     fi_parts, mi_parts = [], []
     for k0 in range(0, len(times), 1024):
@@ -244,10 +256,10 @@ def camera_fixes(
         & (cos_view > cos_view_max)
         & (cam.fx * msize[mi] * cos_view.clip(0) / fc >= err.min_px)
     )
-    ok &= ~in_blind(err.blind, times[fi], x[fi], y[fi])
+    ok &= ~in_blind(err.blind, times, x, y)[fi]
     idx = np.flatnonzero(ok)
     cam_xy = np.stack([cx[fi[idx]], cy[fi[idx]]], axis=1)
-    blocked = _segments_hit_boxes(cam_xy, mp[mi[idx]], shelves)
+    blocked = segments_hit_boxes(cam_xy, mp[mi[idx]], shelves)
     if occluders:
         centres = np.stack([np.stack(o.at(times[fi[idx]])[:2], axis=1) for o in occluders], 1)
         blocked |= _segments_hit_discs(cam_xy, mp[mi[idx]], centres, robot_radius)

@@ -162,10 +162,7 @@ def simulate_fleet(
     fleet = scenario.fleet()
     if len(robots) != len(fleet):
         raise ValueError(f"{scenario.name} has {len(fleet)} robots, got {len(robots)} configs")
-    duration = scenario.duration if duration is None else duration
-    seed = scenario.seed if seed is None else seed
-    trajs = trajectories(scenario, duration)
-    world = world_markers(markers, scenario.moved_markers, scenario.source)
+    duration, seed, trajs, world = _setting(scenario, markers, duration, seed)
     return [
         _robot_run(scenario, k, trajs, markers, world, robot, duration, seed, camera)
         for k, robot in enumerate(robots)
@@ -185,8 +182,16 @@ def simulate(
     With several robots in the scenario this is the first one's run (the others still drive,
     and hide markers from it); `simulate_fleet` gives every robot's.
     """
+    duration, seed, trajs, world = _setting(scenario, markers, duration, seed)
+    return _robot_run(scenario, 0, trajs, markers, world, robot, duration, seed, camera)
+
+
+def _setting(
+    scenario: Scenario, markers: MarkerMap, duration: float | None, seed: int | None
+) -> tuple[float, int, list[Trajectory], MarkerMap]:
+    """A run's duration and seed (the scenario's unless given), every robot's trajectory, and
+    the world the camera sees (the map with the scenario's moved markers)."""
     duration = scenario.duration if duration is None else duration
     seed = scenario.seed if seed is None else seed
     trajs = trajectories(scenario, duration)
-    world = world_markers(markers, scenario.moved_markers, scenario.source)
-    return _robot_run(scenario, 0, trajs, markers, world, robot, duration, seed, camera)
+    return duration, seed, trajs, world_markers(markers, scenario.moved_markers, scenario.source)

@@ -162,12 +162,10 @@ def _still(x: float, y: float, yaw: float, t: float) -> tuple[float, float, floa
     return 0.0, 0.0, 0.0
 
 
-def follow_path(
-    path: PathSpec, start: tuple[float, float, float], duration: float, rate: float | None = None
-) -> Trajectory:
+def follow_path(path: PathSpec, start: tuple[float, float, float], duration: float) -> Trajectory:
     """Drive a unicycle by `path`'s controller from `start` for `duration` s, with limited
-    acceleration and yaw acceleration; `rate` overrides the path's control rate."""
-    rate = rate or path.control_rate
+    acceleration and yaw acceleration, at the path's control rate."""
+    rate = path.control_rate
     dt = 1.0 / rate
     n = math.floor(duration * rate) + 2
     command = {"follow": _pursuit, "rotate": _rotation}.get(path.mode, lambda _: _still)(path)

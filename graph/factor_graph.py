@@ -69,6 +69,8 @@ class FactorGraphEstimator(Estimator):
         ):
             self._last_heading_t = step.t1
             self._add_heading(key, step.imu_yaw1, guess[2])
+        if self._offset_ready:  # the offset never leaves a fixed-lag window, however short
+            self.new_times[OFFSET_KEY] = self.key_times[key]
 
     def _add_heading(self, key: int, imu_yaw: float, yaw_guess: float) -> None:
         """Absolute-heading mode (on top of the increments): yaw_key - offset = IMU yaw, with
@@ -78,7 +80,6 @@ class FactorGraphEstimator(Estimator):
             self.values.insert(OFFSET_KEY, gtsam.Pose2(0.0, 0.0, offset))
             self.graph.add(offset_anchor_factor(OFFSET_KEY, offset))
             self._offset_ready = True
-        self.new_times[OFFSET_KEY] = self.key_times[key]  # never leaves a fixed-lag window
         self.graph.add(imu_heading_factor(OFFSET_KEY, key, imu_yaw, self.robot.imu_noise.absolute))
 
     def _add_fix(self, placed: PlacedFix) -> bool:

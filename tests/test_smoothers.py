@@ -108,6 +108,14 @@ def test_absolute_heading_mode(sim60: SimRun) -> None:
     assert r.metrics["online_ate_rmse_m"] <= 0.05
 
 
+def test_absolute_heading_mode_keeps_its_offset_with_a_lag_shorter_than_a_heading_period(
+    sim60: SimRun,
+) -> None:
+    opts = EstimatorOptions(covariance=False, imu_mode="absolute", lag=0.5)
+    r = run_estimator("fixed-lag", _ms(sim60), ROBOT, sim60.initial, opts)
+    assert r.metrics["online_ate_rmse_m"] <= 0.05
+
+
 def straight(est, n: int, t0: float = 0.0, imu: bool = False) -> list:
     """Drive east at 1 m/s for n steps of 10 ms."""
     out = []

@@ -1,14 +1,16 @@
-"""The estimator flags shared by `replay` and `serve`, and the options they make."""
+"""The estimator flags shared by `replay`, `compare` and `serve`, the options they make, and
+the robot a log is replayed with."""
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
 
-from vitagloc.config.loader import load_marker_map
+from vitagloc.config.loader import RobotConfig, load_marker_map, load_robot
 from vitagloc.errors import UserError
 from vitagloc.graph.estimator import EstimatorOptions
 from vitagloc.graph.methods import METHODS
+from vitagloc.logfile import LogHeader
 
 DEFAULTS = EstimatorOptions()
 
@@ -85,3 +87,9 @@ def options_from_args(args: argparse.Namespace, **overrides: object) -> Estimato
         known_markers=known,
     )
     return dataclasses.replace(opts, **overrides)  # type: ignore[arg-type]
+
+
+def robot_for_log(args: argparse.Namespace, header: LogHeader) -> RobotConfig:
+    """The robot of a log: --robot-config, else the header's robot_config, else 'default'."""
+    named = header.extra.get("robot_config")
+    return load_robot(args.robot_config or (named if isinstance(named, str) else "default"))

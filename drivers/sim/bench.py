@@ -97,18 +97,18 @@ def run(args: argparse.Namespace) -> dict:
     """`vitagloc bench sim` from parsed arguments."""
     from vitagloc.errors import UserError
 
-    if not args.duration > 0 or args.repeat < 1:
-        raise UserError("--duration must be positive and --repeat at least 1")
+    if not args.duration > 0 or not args.render_duration > 0 or args.repeat < 1:
+        raise UserError("--duration and --render-duration must be positive, --repeat at least 1")
     out: dict = {}
     if args.camera in ("model", "both"):
         out["model"] = bench_sim(args.duration, args.seed, args.repeat, args.scenario)
     if args.camera in ("render", "both"):
         from vitagloc.drivers.sim.bench_render import bench_render
 
-        r = bench_render(args.render_duration, args.seed)
+        r = bench_render(args.render_duration, args.seed, args.scenario)
         stages = ", ".join(f"{k} {v:.2f}" for k, v in r["stage_ms"].items())
         print(
-            f"sim warehouse_loop, camera render, {args.render_duration:g} s simulated, one thread"
+            f"sim {r['scenario']}, camera render, {args.render_duration:g} s simulated, one thread"
         )
         print(
             f"  frames           {r['frames_rendered']:8d}   ({r['frames_per_s']:.0f} frames/s, "

@@ -19,6 +19,7 @@ from vitagloc.config.loader import MarkerMap, RobotConfig, load_marker_map, load
 from vitagloc.config.scenario import Scenario, load_scenario
 from vitagloc.drivers.sim.camera_render import RenderedCamera
 from vitagloc.drivers.sim.simulator import SimRun, simulate
+from vitagloc.geometry import wrap
 from vitagloc.messages import Fix
 
 
@@ -32,18 +33,19 @@ def simulate_rendered(
     return run, run.camera, run.frames[0]
 
 
-def fix_errors(run: SimRun, stamps: np.ndarray, true_times: np.ndarray) -> dict[str, float]:
+def fix_errors(run: SimRun) -> dict[str, float]:
     """Position error (RMS, 95th percentile, largest) and NEES (x, y, yaw; 3 when honest) of the
     run's fixes against the truth at the instant each frame was taken. One flipped IPPE solution
     of a far marker moves the RMS; the percentile shows the rest."""
     fixes = [m for _, m in run.events if isinstance(m, Fix)]
-    if not fixes:
+    if not fixes or run.frames is None:
         keys = ("fix_rmse_m", "fix_error_p95_m", "fix_error_max_m", "fix_nees_mean")
         return {k: math.nan for k in (*keys, "fix_nees_median")}
+    true_times, stamps = run.frames
     t = np.interp([f.t for f in fixes], stamps, true_times)
     x, y, yaw = run.trajectory.at(t)
     err = np.array([[f.x, f.y, f.yaw] for f in fixes]) - np.column_stack([x, y, yaw])
-    err[:, 2] = (err[:, 2] + math.pi) % (2 * math.pi) - math.pi
+    err[:, 2] = wrap(err[:, 2])
     nees = np.array(
         [e @ np.linalg.solve(f.cov_matrix(), e) for e, f in zip(err, fixes, strict=True)]
     )
@@ -57,17 +59,17 @@ def fix_errors(run: SimRun, stamps: np.ndarray, true_times: np.ndarray) -> dict[
     }
 
 
-def bench_render(duration: float, seed: int) -> dict:
-    """Rendered frames per second of the default scenario on one core (OpenCV single-threaded),
+def bench_render(duration: float, seed: int, scenario_name: str = "warehouse_loop") -> dict:
+    """Rendered frames per second of a scenario (name or file) on one core (OpenCV single-threaded),
     × real time at the camera's rate (frames drawn and read by the front end; drawn only; the
     whole run's wall clock, setup included), per-stage cost and what the front end made of it."""
-    scenario = load_scenario("warehouse_loop")
+    scenario = load_scenario(scenario_name)
     markers, robot = load_marker_map(scenario.map), load_robot(scenario.robot)
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:
         wall0 = time.perf_counter()
-        run, camera, true_times = simulate_rendered(scenario, markers, robot, duration, seed)
+        run, camera, _ = simulate_rendered(scenario, markers, robot, duration, seed)
         wall = time.perf_counter() - wall0
     finally:
         cv2.setNumThreads(threads)
@@ -76,8 +78,8 @@ def bench_render(duration: float, seed: int) -> dict:
     render_s = frame_s - camera.timings.get("detect", 0.0)
     rate = scenario.rates["camera"]
     counts = dict(camera.counts)
-    stamps = run.frames[1]
     return {
+        "scenario": scenario.name,
         "duration_s": duration,
         "frames_rendered": rendered,
         "frames_per_s": rendered / frame_s,
@@ -89,7 +91,7 @@ def bench_render(duration: float, seed: int) -> dict:
         "run_wall_s": wall,
         "detection_rate": counts.get("detected", 0) / max(counts.get("drawn", 0), 1),
         "counts": counts,
-        **fix_errors(run, stamps, true_times),
+        **fix_errors(run),
     }
 
 

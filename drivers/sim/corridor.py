@@ -17,9 +17,6 @@ SPACING = 2.0
 MARKER_Z = 0.40
 MARKER_SIZE = 0.15
 
-# Out along the centre line and back, turning at each end.
-WAYPOINTS: list[tuple[float, float]] = [(2.0, 0.0), (LENGTH - 2.0, 0.0)]
-
 
 def corridor_markers() -> list[tuple[float, float, float]]:
     """(x, y, yaw) of every marker: north wall facing -y, south wall facing +y, the end walls."""

@@ -9,7 +9,7 @@ bits (`cv2.aruco.generateImageMarker`), one black cell of border, on white.
 from __future__ import annotations
 
 import math
-from functools import lru_cache
+from functools import cache
 
 import cv2
 import numpy as np
@@ -35,7 +35,7 @@ def _dictionary_marker(family: str, marker_id: int, px_per_unit: int) -> np.ndar
     return cv2.copyMakeBorder(marker, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=255)
 
 
-@lru_cache(maxsize=256)
+@cache  # bounded by the ids of the maps in use
 def tag_pyramid(family: str, marker_id: int) -> tuple[np.ndarray, ...]:
     """The marker with its quiet zone at each of TAG_LEVELS px per unit: the finest rendered
     (it is magnified for markers close to the camera, by under a pixel per texel at any
@@ -52,7 +52,6 @@ def tag_pyramid(family: str, marker_id: int) -> tuple[np.ndarray, ...]:
     return tuple(reversed(levels))
 
 
-@lru_cache(maxsize=4096)
 def ink_pyramid(family: str, marker_id: int, black: float, white: float) -> tuple[np.ndarray, ...]:
     """`tag_pyramid` as printed ink, grey black..white (as lit: saturating at 255)."""
     scale = (white - black) / 255.0

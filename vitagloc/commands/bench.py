@@ -7,7 +7,6 @@ dispatcher handles `--json OUT` for every target. Add a target by adding an entr
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -18,6 +17,7 @@ import numpy as np
 
 from vitagloc.drivers.sim import bench as sim_bench
 from vitagloc.errors import UserError
+from vitagloc.json_out import write_json
 
 
 @dataclass(frozen=True)
@@ -223,8 +223,5 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"cannot write '{args.json}': no such directory '{out.parent}'")
     result = TARGETS[args.target].run(args)
     if out is not None:
-        try:
-            out.write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
-        except OSError as exc:
-            raise UserError(f"cannot write '{args.json}': {exc.strerror or exc}") from exc
+        write_json(out, result)
     return 0

@@ -3,16 +3,16 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
 
-from vitagloc.config.loader import load_marker_map, load_robot
+from vitagloc.config.loader import load_marker_map
 from vitagloc.errors import UserError
-from vitagloc.estimator_args import add_estimator_arguments, options_from_args
+from vitagloc.estimator_args import add_estimator_arguments, options_from_args, robot_for_log
 from vitagloc.graph.methods import METHODS
 from vitagloc.graph.replay import run_estimator
+from vitagloc.json_out import write_json
 from vitagloc.logfile import read_log
 from vitagloc.messages import Truth
 
@@ -68,8 +68,7 @@ def run(args: argparse.Namespace) -> int:
             f"(known: {', '.join(METHODS)})"
         )
     header, items, reader = read_log(args.log)
-    named = header.extra.get("robot_config")
-    robot = load_robot(args.robot_config or (named if isinstance(named, str) else "default"))
+    robot = robot_for_log(args, header)
     opts = options_from_args(args, covariance=True, covariance_every=10)
     results = {}
     for method in methods:
@@ -87,14 +86,7 @@ def run(args: argparse.Namespace) -> int:
         f"(ATE on/sm: online/smoothed RMSE, m; lines rejected in the log: {len(reader.problems)})"
     )
     if args.json:
-        try:
-            Path(args.json).write_text(
-                json.dumps({m: r.metrics for m, r in results.items()}, indent=2, default=float)
-                + "\n",
-                encoding="utf-8",
-            )
-        except OSError as exc:
-            raise UserError(f"cannot write {args.json}: {exc.strerror}") from None
+        write_json(args.json, {m: r.metrics for m, r in results.items()})
     if args.plot:
         from vitagloc.plot import plot_trajectories
 

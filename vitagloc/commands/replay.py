@@ -3,15 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
-from pathlib import Path
 
-from vitagloc.config.loader import load_robot
 from vitagloc.errors import UserError
-from vitagloc.estimator_args import add_estimator_arguments, options_from_args
+from vitagloc.estimator_args import add_estimator_arguments, options_from_args, robot_for_log
 from vitagloc.graph.replay import run_estimator
+from vitagloc.json_out import write_json
 from vitagloc.logfile import LogReader
 from vitagloc.tum import write_tum
 
@@ -51,8 +49,7 @@ def _fmt(v: object) -> str:
 
 def run(args: argparse.Namespace) -> int:
     reader = LogReader(args.log)
-    named = reader.header.extra.get("robot_config")
-    robot = load_robot(args.robot_config or (named if isinstance(named, str) else "default"))
+    robot = robot_for_log(args, reader.header)
     opts = options_from_args(
         args,
         use_imu=not args.no_imu,
@@ -79,12 +76,7 @@ def run(args: argparse.Namespace) -> int:
     if args.smoothed_out:
         write_tum(args.smoothed_out, result.smoothed)
     if args.json:
-        try:
-            Path(args.json).write_text(
-                json.dumps(m, indent=2, default=float) + "\n", encoding="utf-8"
-            )
-        except OSError as exc:
-            raise UserError(f"cannot write {args.json}: {exc.strerror}") from None
+        write_json(args.json, m)
     keys = (
         "method",
         "n_poses",

@@ -264,9 +264,7 @@ def _parse_imu(i: Node) -> ImuErrors:
     vals: dict[str, float] = {k: i.number(k, getattr(d, k), minimum=0.0) for k in nonneg}
     vals.update({k: i.number(k, getattr(d, k)) for k in signed})
     vals.update({k: i.number(k, getattr(d, k), positive=True) for k in positive})
-    dip = i.number("dip_deg", d.dip_deg, minimum=-85.0)
-    if dip > 85.0:
-        i.fail("dip_deg", "an inclination within ±85°", dip)
+    dip = i.number("dip_deg", d.dip_deg, minimum=-85.0, maximum=85.0)
     return ImuErrors(dip_deg=dip, **vals)
 
 
@@ -298,10 +296,6 @@ def _parse_camera(c: Node) -> CameraErrors:
         if spec == Blind():
             b.fail("", "at least one of t, x, y", entry)
         blind.append(spec)
-    rate_ok = {"outlier_rate", "flip_rate"}
-    for k in rate_ok:
-        if c.number(k, 0.0, minimum=0.0) > 1.0:
-            c.fail(k, "a probability in [0, 1]", c.data[k])
     return CameraErrors(
         max_range=c.number("max_range", d.max_range, positive=True),
         max_view_deg=c.number("max_view_deg", d.max_view_deg, positive=True),
@@ -310,14 +304,19 @@ def _parse_camera(c: Node) -> CameraErrors:
         range_sigma=_pair(c, "range_sigma", d.range_sigma),
         bearing_sigma=c.number("bearing_sigma", d.bearing_sigma, minimum=0.0),
         orient_sigma=_pair(c, "orient_sigma", d.orient_sigma),
-        outlier_rate=c.number("outlier_rate", 0.0),
+        outlier_rate=c.number("outlier_rate", d.outlier_rate, minimum=0.0, maximum=1.0),
         ambiguity_deg=c.number("ambiguity_deg", d.ambiguity_deg, minimum=0.0),
-        flip_rate=c.number("flip_rate", 0.0),
+        flip_rate=c.number("flip_rate", d.flip_rate, minimum=0.0, maximum=1.0),
         blind=tuple(blind),
     )
 
 
-_RENDER_AT_MOST = {"drop_rate": 1.0, "jpeg_quality": 100, "vignetting": 1.0, "dark_gain": 1.0}
+_RENDER_AT_MOST: dict[str, Any] = {
+    "drop_rate": 1.0,
+    "jpeg_quality": 100,
+    "vignetting": 1.0,
+    "dark_gain": 1.0,
+}
 _RENDER_AT_LEAST = {"supersample": 1, "background_scale": 1}
 
 
@@ -330,14 +329,14 @@ def _parse_render(n: Node) -> RenderOptions:
     values: dict[str, Any] = {}
     for name in names:
         default = getattr(d, name)
+        most = _RENDER_AT_MOST.get(name)
         if isinstance(default, bool):
             values[name] = n.boolean(name, default)
         elif isinstance(default, int):
-            values[name] = n.integer(name, default, minimum=_RENDER_AT_LEAST.get(name, 0))
+            least = _RENDER_AT_LEAST.get(name, 0)
+            values[name] = n.integer(name, default, minimum=least, maximum=most)
         else:
-            values[name] = n.number(name, default, minimum=0.0)
-        if name in _RENDER_AT_MOST and values[name] > _RENDER_AT_MOST[name]:
-            n.fail(name, f"a number ≤ {_RENDER_AT_MOST[name]}", values[name])
+            values[name] = n.number(name, default, minimum=0.0, maximum=most)
     return RenderOptions(**values)
 
 

@@ -102,8 +102,9 @@ class Node:
         *,
         positive: bool = False,
         minimum: float | None = None,
+        maximum: float | None = None,
     ) -> float:
-        """A finite number (optionally > 0 or ≥ minimum)."""
+        """A finite number (optionally > 0, ≥ minimum, ≤ maximum)."""
         if name not in self.data or self.data[name] is None:
             if default is None:
                 raise ConfigError(f"{self.source}: {self.key(name)}: missing (expected a number)")
@@ -115,10 +116,19 @@ class Node:
             self.fail(name, "a positive number", v)
         if minimum is not None and v < minimum:
             self.fail(name, f"a number ≥ {minimum}", v)
+        if maximum is not None and v > maximum:
+            self.fail(name, f"a number ≤ {maximum}", v)
         return float(v)
 
-    def integer(self, name: str, default: int | None = None, *, minimum: int | None = None) -> int:
-        """An integer (optionally ≥ minimum)."""
+    def integer(
+        self,
+        name: str,
+        default: int | None = None,
+        *,
+        minimum: int | None = None,
+        maximum: int | None = None,
+    ) -> int:
+        """An integer (optionally ≥ minimum, ≤ maximum)."""
         if name not in self.data or self.data[name] is None:
             if default is None:
                 raise ConfigError(f"{self.source}: {self.key(name)}: missing (expected an integer)")
@@ -128,6 +138,8 @@ class Node:
             self.fail(name, "an integer", v)
         if minimum is not None and v < minimum:
             self.fail(name, f"an integer ≥ {minimum}", v)
+        if maximum is not None and v > maximum:
+            self.fail(name, f"an integer ≤ {maximum}", v)
         return int(v)
 
     def numbers(

@@ -24,6 +24,15 @@ class AteResult:
     times: np.ndarray
 
 
+def _in_time_order(
+    estimate: Sequence[PoseEstimate],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Times, x, y and yaw of the estimates, sorted by time (stable for equal times)."""
+    track = np.array([(p.t, p.x, p.y, p.yaw) for p in estimate], dtype=np.float64)
+    track = track[np.argsort(track[:, 0], kind="stable")]
+    return track[:, 0], track[:, 1], track[:, 2], track[:, 3]
+
+
 def ate(estimate: Sequence[PoseEstimate], truth: Sequence[Truth]) -> AteResult:
     """Position error at each truth time inside the estimate's span, the estimate interpolated.
 
@@ -31,11 +40,7 @@ def ate(estimate: Sequence[PoseEstimate], truth: Sequence[Truth]) -> AteResult:
     """
     if len(estimate) < 2 or not truth:
         return AteResult(math.nan, math.nan, math.nan, 0, np.zeros(0), np.zeros(0))
-    et = np.array([p.t for p in estimate])
-    order = np.argsort(et, kind="stable")
-    et = et[order]
-    ex = np.array([estimate[i].x for i in order])
-    ey = np.array([estimate[i].y for i in order])
+    et, ex, ey, _ = _in_time_order(estimate)
     tt = np.array([m.t for m in truth])
     inside = (tt >= et[0]) & (tt <= et[-1])
     tt = tt[inside]
@@ -73,12 +78,8 @@ def rpe(estimate: Sequence[PoseEstimate], truth: Sequence[Truth], delta: float =
     tr = [m for m in truth if m.yaw is not None]
     if len(estimate) < 2 or len(tr) < 2:
         return math.nan
-    et = np.array([p.t for p in estimate])
-    order = np.argsort(et, kind="stable")
-    et = et[order]
-    ex = np.array([estimate[i].x for i in order])
-    ey = np.array([estimate[i].y for i in order])
-    eyaw = np.unwrap(np.array([estimate[i].yaw for i in order]))
+    et, ex, ey, eyaw = _in_time_order(estimate)
+    eyaw = np.unwrap(eyaw)
     tt = np.array([m.t for m in tr])
     keep = (tt >= et[0]) & (tt <= et[-1])
     tt = tt[keep]

@@ -437,16 +437,14 @@ def parse_scenario(data: Any, source: str) -> Scenario:
         raise ConfigError(f"{source}: path: missing (required)")
     r = root.child("rates")
     r.check_unknown(set(SENSORS))
-    rates = {
-        k: r.number(k, 100.0 if k != "camera" else 10.0, minimum=0.0)
-        for k in ("odom", "imu", "camera")
-    }
+    d = Scenario(name="", map="")  # the defaults, written once in the dataclass
+    rates = {k: r.number(k, d.rates[k], minimum=0.0) for k in SENSORS}
     if rates["odom"] <= 0:
         r.fail("odom", "a positive rate in Hz", rates["odom"])
-    start_l = root.numbers("start", 3, [0.0, 0.0, 0.0])
+    start_l = root.numbers("start", 3, list(d.start))
     start = (start_l[0], start_l[1], start_l[2])
-    robot = root.string("robot", "default")
-    known = root.boolean("initial_known", True)
+    robot = root.string("robot", d.robot)
+    known = root.boolean("initial_known", d.initial_known)
     robots = _parse_robots(root, robot, start, path, known)
     if path is None:
         path = robots[0].path
@@ -454,9 +452,9 @@ def parse_scenario(data: Any, source: str) -> Scenario:
         name=root.string("name", Path(source).stem),
         map=root.string("map"),
         robot=robot,
-        description=root.string("description", ""),
-        duration=root.number("duration", 300.0, positive=True),
-        seed=root.integer("seed", 1, minimum=0),
+        description=root.string("description", d.description),
+        duration=root.number("duration", d.duration, positive=True),
+        seed=root.integer("seed", d.seed, minimum=0),
         start=start,
         initial_known=known,
         rates=rates,
@@ -469,7 +467,7 @@ def parse_scenario(data: Any, source: str) -> Scenario:
         clocks=_parse_clocks(root, rates),
         moved_markers=_parse_moved(root),
         robots=robots,
-        robot_radius=root.number("robot_radius", 0.35, minimum=0.0),
+        robot_radius=root.number("robot_radius", d.robot_radius, minimum=0.0),
     )
 
 

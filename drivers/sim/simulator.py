@@ -85,7 +85,7 @@ def _robot_run(
         yaw = chip_yaw(traj, ti.true, scenario.imu, rng("imu"), world.shelves)
         imu = (ti.true, yaw)
         pub.append(ti.true)
-        ms += [ImuYaw(t, wrap(v)) for t, v in zip(ti.stamp.tolist(), yaw.tolist(), strict=True)]
+        ms += [ImuYaw(t, v) for t, v in zip(ti.stamp.tolist(), wrap(yaw).tolist(), strict=True)]
     elif robot.kinematics.model == "dead_wheels":
         raise ConfigError(f"{scenario.source}: rates.imu: dead-wheel odometry needs the IMU's yaw")
     if robot.kinematics.model == "dead_wheels" and imu is not None:
@@ -137,9 +137,9 @@ def _robot_run(
     tx, ty, tyaw = traj.at(to.stamp)
     pub.append(to.true)
     ms += [
-        Truth(t, a, b, wrap(c))
+        Truth(t, a, b, c)
         for t, a, b, c in zip(
-            to.stamp.tolist(), tx.tolist(), ty.tolist(), tyaw.tolist(), strict=True
+            to.stamp.tolist(), tx.tolist(), ty.tolist(), wrap(tyaw).tolist(), strict=True
         )
     ]
     times = np.concatenate(pub)

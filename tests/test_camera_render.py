@@ -219,9 +219,12 @@ def test_sights_worked_out_for_many_frames_equal_those_of_each_frame_alone() -> 
     together = renderer.sights(poses, chunk=7)
     alone = [renderer.sights(T[None])[0] for T in poses]
     assert sum(len(s.posts) for s in alone) > 20 and sum(s.unhidden.sum() for s in alone) > 60
+    assert sum(len(s.markers) for s in alone) > 20
     for a, b in zip(together, alone, strict=True):
         assert a.depth == b.depth
         assert np.array_equal(a.unhidden, b.unhidden) and np.array_equal(a.posts, b.posts)
+        assert np.array_equal(a.markers, b.markers)
+        assert np.array_equal(a.marker_blocked, b.marker_blocked)
 
 
 def test_walls_hidden_by_racks_are_skipped_without_changing_the_picture() -> None:

@@ -115,13 +115,17 @@ def _ray_depths(c: np.ndarray, d: np.ndarray, seg: np.ndarray) -> np.ndarray:
 
 class Sight(NamedTuple):
     """What a camera pose sees of the static scene: how far along the optical axis the first
-    vertical face is, which shelf faces some horizontal ray from the camera meets first, and
-    which uprights are not hidden behind a rack. `FrameRenderer.sights` works it out for many
-    frames at once, in large array operations instead of dozens of small ones per frame."""
+    vertical face is, which shelf faces some horizontal ray from the camera meets first, which
+    uprights are not hidden behind a rack, and the markers facing the camera near the view with,
+    for each, whether a rack hides its left and its right edge. `FrameRenderer.sights` works it
+    out for many frames at once, in large array operations instead of dozens of small ones per
+    frame."""
 
     depth: float
     unhidden: np.ndarray
     posts: np.ndarray
+    markers: np.ndarray
+    marker_blocked: np.ndarray
 
 
 _CODE_EDGES = np.array([NormalDist().inv_cdf(k / NOISE_CODES) for k in range(1, NOISE_CODES)])
@@ -268,6 +272,10 @@ class FrameRenderer:
         self.m_facing_lim = np.einsum("ij,ij->i", self.m_normal, self.m_centre)
         self.m_near = NEAR + self.m_extent
         self.m_far = camera.K[0, 0] * self.m_extent * UNITS_PER_SIDE / (3.0 * EXTENT)
+        square = np.array([[-1.0, 1.0], [1.0, 1.0], [1.0, -1.0], [-1.0, -1.0]])
+        self.m_corners = self.m_centre[:, None, :] + np.einsum(
+            "mij,kj->mki", self.m_R[:, :, :2], square
+        ) * (self.m_extent[:, None, None] / 2)  # (M, 4, 3) world corners, quiet zone included
         # The light on each marker, and its textures: static scene like the shelves, built up front.
         light = illumination(self.m_centre[:, 0], self.m_centre[:, 1], opts).tolist()
         self.m_ink = [
@@ -319,7 +327,7 @@ class FrameRenderer:
         clock = self._lap("blur", clock)
         self._upscale()
         clock = self._lap("background", clock)
-        patches = self._markers(R_cw, c)
+        patches = self._markers(R_cw, c, sight)
         clock = self._lap("markers", clock)
         for box, _ in patches:
             for pts, grey in shapes:
@@ -351,7 +359,14 @@ class FrameRenderer:
         for k in range(0, len(T_map_cams), chunk):
             T = T_map_cams[k : k + chunk]
             depth, unhidden = self._cast(T[:, :3, :3], T[:, :3, 3])
-            out += map(Sight, depth.tolist(), unhidden, self._unhidden_posts(T))
+            markers = self._markers_in_view(T)
+            posts = self._unhidden_posts(T)
+            out += [
+                Sight(d, u, p, idx, blocked)
+                for d, u, p, (idx, blocked) in zip(
+                    depth.tolist(), unhidden, posts, markers, strict=True
+                )
+            ]
         return out
 
     def _cast(self, R_wc: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -384,6 +399,32 @@ class FrameRenderer:
         seen[rows, first[:, 1:][rows, rays]] = True
         axis = depth[:, 0]
         return np.where(np.isfinite(axis), axis, 10.0), seen
+
+    def _markers_in_view(self, T: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per frame, the markers facing the camera, near enough and far enough to draw, and
+        within a marker's size of the view (indices), with whether a rack hides each one's
+        left and right edge (n, 2)."""
+        frames = len(T)
+        none = (np.zeros(0, dtype=np.intp), np.zeros((0, 2), dtype=bool))
+        if len(self.marker_specs) == 0:
+            return [none] * frames
+        c = T[:, :3, 3]
+        pc = (self.m_centre[None, :, :] - c[:, None, :]) @ T[:, :3, :3]
+        depth = pc[..., 2]
+        facing = np.einsum("mk,fk->fm", self.m_normal, c) > self.m_facing_lim
+        frame, idx = np.nonzero(facing & (depth > self.m_near) & (depth <= self.m_far))
+        K, (H, W) = self.K, self.canvas.shape
+        near, d = pc[frame, idx], depth[frame, idx]
+        side = K[0, 0] * self.m_extent[idx] / d
+        u = K[0, 0] * near[:, 0] / d + K[0, 2]
+        v = K[1, 1] * near[:, 1] / d + K[1, 2]
+        seen = (u > -side) & (u < W + side) & (v > -side) & (v < H + side)
+        frame, idx = frame[seen], idx[seen]
+        ends = self.m_corners[idx, :2, :2].reshape(-1, 2)  # the marker's two top corners
+        cams = np.repeat(c[frame, :2], 2, axis=0)
+        blocked = segments_hit_boxes(cams, ends, self.scene.boxes, SIGHT_SHORT).reshape(-1, 2)
+        cuts = np.cumsum(np.bincount(frame, minlength=frames))[:-1]
+        return list(zip(np.split(idx, cuts), np.split(blocked, cuts), strict=True))
 
     def _unhidden_posts(self, T: np.ndarray) -> list[np.ndarray]:
         """Per frame, the uprights in front of the camera, near the view and within 25 m whose
@@ -543,38 +584,22 @@ class FrameRenderer:
 
     # ------------------------------------------------------------------ markers
 
-    def _markers(self, R_cw: np.ndarray, c: np.ndarray) -> list[tuple[tuple[int, ...], np.ndarray]]:
-        """Composite every visible marker into the canvas as a supersampled patch (the canvas
-        under it replicated `supersample`× , the tag warped over it, box-averaged back); return
-        each patch's box (x0, y0, x1, y1) and the marker centre (for its own motion blur)."""
+    def _markers(
+        self, R_cw: np.ndarray, c: np.ndarray, sight: Sight
+    ) -> list[tuple[tuple[int, ...], np.ndarray]]:
+        """Composite every visible marker of `sight` into the canvas as a supersampled patch
+        (the canvas under it replicated `supersample`× , the tag warped over it, box-averaged
+        back); return each patch's box (x0, y0, x1, y1) and the marker centre (for its own
+        motion blur)."""
         self.drawn, self.partly_hidden = [], []
         if len(self.marker_specs) == 0:
             return []
         K, canvas = self.K, self.canvas
         H, W = canvas.shape
-        pc = (self.m_centre - c) @ R_cw.T
-        depth = pc[:, 2]
-        ok = (self.m_normal @ c > self.m_facing_lim) & (depth > self.m_near) & (depth <= self.m_far)
-        idx = np.flatnonzero(ok)
+        idx, blocked = sight.markers, sight.marker_blocked
         if len(idx) == 0:
             return []
-        pc_in, depth_in = pc[idx], depth[idx]
-        side = K[0, 0] * self.m_extent[idx] / depth_in
-        u = K[0, 0] * pc_in[:, 0] / depth_in + K[0, 2]
-        v = K[1, 1] * pc_in[:, 1] / depth_in + K[1, 2]
-        idx = idx[(u > -side) & (u < W + side) & (v > -side) & (v < H + side)]
-        if len(idx) == 0:
-            return []
-        half = self.m_extent[idx, None] / 2
-        sq = np.array([[-1.0, 1.0], [1.0, 1.0], [1.0, -1.0], [-1.0, -1.0]])
-        corners = (
-            self.m_centre[idx, None, :]
-            + np.einsum("mij,kj->mki", self.m_R[idx, :, :2], sq) * half[:, :, None]
-        )
-        blocked = segments_hit_boxes(
-            c[:2], corners[:, :2, :2].reshape(-1, 2), self.scene.boxes, SIGHT_SHORT
-        )
-        blocked = blocked.reshape(-1, 2)
+        corners = self.m_corners[idx]
         partly = blocked.any(axis=1) & ~blocked.all(axis=1)
         visible = ~blocked.all(axis=1)
         patches = []
@@ -592,7 +617,7 @@ class FrameRenderer:
         edges = np.sqrt(np.einsum("mki,mki->mk", step, step))
         # Marker plane (x, y, 1) → canvas pixels: K · [r_x  r_y  centre] in the camera frame.
         plane = R_cw @ self.m_R[idx[shown]]
-        plane[:, :, 2] = pc[idx[shown]]
+        plane[:, :, 2] = (self.m_centre[idx[shown]] - c) @ R_cw.T
         for k, m, KP, (x0, y0), (x1, y1), e_min, e_max in zip(
             shown.tolist(),
             idx[shown].tolist(),

@@ -8,9 +8,9 @@ JOBS   ?= auto
 
 .PHONY: install test test-fast lint format demo clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[server,dev]'
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt -e '.[server,dev]'
 	@touch $(STAMP)
 
 install: $(STAMP)  ## create .venv and install vitagloc with the server extras and the dev tools

@@ -18,7 +18,8 @@ Angle = TypeVar("Angle", float, np.ndarray)
 
 def wrap(angle: Angle) -> Angle:
     """Angle wrapped into [-pi, pi) (a float, or every element of an array)."""
-    return (angle + math.pi) % TWO_PI - math.pi
+    wrapped: Angle = (angle + math.pi) % TWO_PI - math.pi
+    return wrapped
 
 
 def rot_z(yaw: float) -> np.ndarray:

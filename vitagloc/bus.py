@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 
 from vitagloc.choices import ZenohMode
 from vitagloc.errors import UserError
+from vitagloc.secure_profile import SecureSettings, apply_secure
 
 if TYPE_CHECKING:  # imported where a session is opened: the CLI's help does not load Zenoh
     import zenoh
@@ -28,6 +29,7 @@ class ZenohSettings:
     connect: tuple[str, ...] = ()
     multicast_scouting: bool = False
     config_file: str | None = None
+    secure: SecureSettings | None = None  # the secure profile (--secure DIR): mTLS, access rules
 
 
 def zenoh_config(settings: ZenohSettings, rendezvous: bool) -> zenoh.Config:
@@ -53,6 +55,8 @@ def zenoh_config(settings: ZenohSettings, rendezvous: bool) -> zenoh.Config:
     cfg.insert_json5("scouting/multicast/enabled", json.dumps(settings.multicast_scouting))
     cfg.insert_json5("listen/endpoints", json.dumps(listen))
     cfg.insert_json5("connect/endpoints", json.dumps(connect))
+    if settings.secure is not None:
+        apply_secure(cfg, settings.secure)
     return cfg
 
 

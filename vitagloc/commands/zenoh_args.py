@@ -10,8 +10,9 @@ from vitagloc.config.zenoh_profile import load_zenoh
 from vitagloc.errors import UserError
 
 
-def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
-    """The flags every command that uses Zenoh takes."""
+def add_zenoh_arguments(parser: argparse.ArgumentParser, secure_help: str | None = None) -> None:
+    """The flags every command that uses Zenoh takes (`secure_help`: what --secure means for a
+    command that is not one node)."""
     g = parser.add_argument_group("Zenoh")
     g.add_argument(
         "--listen",
@@ -33,11 +34,25 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="a native Zenoh JSON5 config to start from (the flags above still apply)",
     )
+    g.add_argument(
+        "--secure",
+        metavar="DIR",
+        default=None,
+        help=secure_help
+        or "the secure profile: mutual TLS and the fleet's access rules; DIR holds this node's "
+        "certificate, key, the CA and the roster, as `vitagloc certs` writes them "
+        "(docs/security.md)",
+    )
 
 
 def settings_from_args(args: argparse.Namespace, profile: str = "default") -> ZenohSettings:
-    """Zenoh settings from the profile file and the command-line flags."""
-    base = load_zenoh(profile)
+    """Zenoh settings from the profile file (the secure one with --secure) and the flags."""
+    if args.secure is not None:
+        from vitagloc.config.zenoh_secure import load_secure  # cryptography: only when asked
+
+        base = load_secure(args.secure)
+    else:
+        base = load_zenoh(profile)
     if args.zenoh_config is not None and not Path(args.zenoh_config).is_file():
         raise UserError(f"--zenoh-config {args.zenoh_config}: file not found")
     return ZenohSettings(
@@ -47,4 +62,5 @@ def settings_from_args(args: argparse.Namespace, profile: str = "default") -> Ze
         connect=tuple(args.connect or base.connect),
         multicast_scouting=base.multicast_scouting,
         config_file=args.zenoh_config,
+        secure=base.secure,
     )

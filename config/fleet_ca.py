@@ -40,6 +40,7 @@ class Issued:
     directory: Path
     common_name: str
     not_after: dt.datetime
+    joined: bool  # new in the roster: nodes issued before it do not accept its writes yet
 
 
 def _private_dir(path: Path) -> None:
@@ -83,7 +84,8 @@ def issue_node(
         raise UserError(f"{ca_dir}: no fleet CA here (make one with `vitagloc certs init`)")
     ca_key = load_private_key(ca_dir / CA_KEY)
     ca_cert = load_certificate(ca_dir / CA_CERT)
-    roster = load_roster(ca_dir / ROSTER).with_member(role, name)
+    before = load_roster(ca_dir / ROSTER)
+    roster = before.with_member(role, name)
     cn = common_name(role, name)
     if out.resolve() == ca_dir.resolve():
         raise UserError(f"--out {out}: give a node its own directory, not the CA's")
@@ -94,4 +96,4 @@ def issue_node(
     shutil.copyfile(ca_dir / CA_CERT, out / CA_CERT)
     _write_roster(ca_dir / ROSTER, roster)
     shutil.copyfile(ca_dir / ROSTER, out / ROSTER)
-    return Issued(out, cn, cert.not_valid_after_utc)
+    return Issued(out, cn, cert.not_valid_after_utc, roster != before)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import socket
 import subprocess
 import sys
@@ -18,6 +19,7 @@ from typing import Any
 
 from vitagloc.bus import ZenohSettings, open_session
 from vitagloc.choices import Method
+from vitagloc.config.fleet_ca import ROSTER, issue_node
 from vitagloc.config.marker_map import MarkerMap, load_marker_map
 from vitagloc.config.robot import RobotConfig, load_robot
 from vitagloc.errors import UserError
@@ -28,6 +30,7 @@ from vitagloc.graph.estimator_options import EstimatorOptions
 from vitagloc.logfile import LogHeader, read_log
 from vitagloc.messages import MessageError, PoseEstimate, Truth
 from vitagloc.nodes.recorder import Recorder
+from vitagloc.secure_profile import as_tls
 from vitagloc.sim.scenario_file import load_scenario
 from vitagloc.tum import write_tum
 from vitagloc.wire import decode_measurement, decode_pose, decode_status, key
@@ -176,6 +179,30 @@ def _follow(sim: subprocess.Popen[bytes], recorder: Recorder, view: LiveView, wa
         time.sleep(0.02)
 
 
+def demo_certificates(ca_dir: Path, out_dir: Path, robot: str) -> dict[str, Path]:
+    """Issue the demo's nodes from a fleet CA into `out_dir`: the service, the simulator of
+    `robot` and the demo's own viewer (a client), each with the roster that lists all three."""
+    dirs = {"serve": out_dir / "service", "sim": out_dir / "sim", "view": out_dir / "view"}
+    issue_node(ca_dir, dirs["serve"], "service", days=2)
+    issue_node(ca_dir, dirs["sim"], "sim", robot, days=2)
+    issue_node(ca_dir, dirs["view"], "client", "demo", days=2)
+    for d in dirs.values():
+        shutil.copyfile(ca_dir / ROSTER, d / ROSTER)
+    return dirs
+
+
+def _view_settings(endpoint: str, zenoh_config: str | None, view_dir: Path | None) -> ZenohSettings:
+    """The demo's own session: plain, or the viewer's certificate under the secure profile."""
+    if view_dir is None:
+        return ZenohSettings(connect=(endpoint,), config_file=zenoh_config)
+    from vitagloc.config.zenoh_secure import load_secure
+
+    secure = load_secure(view_dir)
+    return ZenohSettings(
+        connect=(endpoint,), config_file=zenoh_config, secure=secure.secure, mode=secure.mode
+    )
+
+
 def run_demo(
     out_dir: Path,
     duration: float = 60.0,
@@ -184,32 +211,44 @@ def run_demo(
     robot: str = "r1",
     endpoint: str | None = None,
     zenoh_config: str | None = None,
+    secure_ca: Path | None = None,
 ) -> dict[str, Any]:
-    """Run the whole demo; return the table rows. Prints one status line per simulated second."""
+    """Run the whole demo; return the table rows. Prints one status line per simulated second.
+    With `secure_ca` (a fleet CA's directory) every node runs under the secure profile."""
     out_dir.mkdir(parents=True, exist_ok=True)
     scenario = load_scenario(scenario_name)
     markers = load_marker_map(scenario.map)
     robot_cfg = load_robot(scenario.robot)
     endpoint = endpoint or f"tcp/127.0.0.1:{free_port()}"
     extra = ["--zenoh-config", zenoh_config] if zenoh_config else []
+    certs = demo_certificates(secure_ca, out_dir / "certs", robot) if secure_ca else None
+    if certs is not None:
+        endpoint = as_tls(endpoint)
     print(
         f"demo: service and simulator on Zenoh at {endpoint}; {duration:g} s of simulated time "
-        f"at {rate:g}× real time; output in {out_dir}/",
+        f"at {rate:g}× real time; output in {out_dir}/"
+        + (f"; secure profile, certificates in {out_dir / 'certs'}/" if certs else ""),
         flush=True,
     )
+
+    def secure(node: str) -> list[str]:
+        return ["--secure", str(certs[node])] if certs else []
+
     log_path = out_dir / "recorded.jsonl"
     serve = vitagloc_process(
-        ["serve", "--robot", robot, "--listen", endpoint, *extra], out_dir / "serve.log"
+        ["serve", "--robot", robot, "--listen", endpoint, *extra, *secure("serve")],
+        out_dir / "serve.log",
     )
     procs = [serve]
     try:
         wait_for_line(out_dir / "serve.log", "ready", serve, 60.0)
-        session = open_session(ZenohSettings(connect=(endpoint,), config_file=zenoh_config))
+        view_dir = certs["view"] if certs else None
+        session = open_session(_view_settings(endpoint, zenoh_config, view_dir))
         header = LogHeader(robot=robot, map=markers.source)
         recorder = Recorder(session, robot, str(log_path), header)
         view, subs = _subscribe_view(session, robot)
         sim_args = _sim_args(scenario_name, duration, rate, robot, endpoint)
-        sim = vitagloc_process([*sim_args, *extra], out_dir / "sim.log")
+        sim = vitagloc_process([*sim_args, *extra, *secure("sim")], out_dir / "sim.log")
         procs.append(sim)
         _follow(sim, recorder, view, duration / rate + 120.0)
         if sim.returncode not in (0, None):

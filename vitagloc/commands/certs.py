@@ -104,7 +104,11 @@ def run_issue(args: argparse.Namespace) -> int:
     )
     print(
         f"{issued.common_name}: {issued.directory}/ (cert.pem, key.pem, ca.pem, fleet.yaml), "
-        f"valid until {issued.not_after:%Y-%m-%d}. Nodes issued before this one accept its "
-        f"writes once they have {args.ca}/fleet.yaml"
+        f"valid until {issued.not_after:%Y-%m-%d}"
     )
+    if issued.joined:
+        print(
+            f"{issued.common_name} is new in {args.ca}/fleet.yaml: nodes issued before it accept "
+            "its writes once they have that file (copy it and restart them)"
+        )
     return 0

@@ -48,7 +48,12 @@ def register(sub: Subparsers) -> None:
         metavar="DIR",
         help="where logs and the plot go (default: %(default)s)",
     )
-    add_zenoh_arguments(p)
+    add_zenoh_arguments(
+        p,
+        secure_help="run every node under the secure profile: DIR is a fleet CA's directory "
+        "(`vitagloc certs init --out DIR`); the demo issues its service, simulator and viewer "
+        "certificates from it into OUT-DIR/certs (docs/security.md)",
+    )
     p.set_defaults(func=run)
 
 
@@ -64,5 +69,6 @@ def run(args: argparse.Namespace) -> int:
         args.scenario,
         endpoint=(args.listen or [None])[0],
         zenoh_config=args.zenoh_config,
+        secure_ca=Path(args.secure) if args.secure else None,
     )
     return 0

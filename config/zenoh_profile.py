@@ -16,7 +16,8 @@ DEFAULTS = ZenohSettings()
 def parse_zenoh(data: Any, source: str) -> ZenohSettings:
     """Validate a Zenoh profile."""
     root = Node(data, source)
-    root.check_unknown({"mode", "endpoint", "listen", "connect", "multicast_scouting"})
+    # `secure`: the secure profile's section, read by config/zenoh_secure.py (--secure DIR)
+    root.check_unknown({"mode", "endpoint", "listen", "connect", "multicast_scouting", "secure"})
     return ZenohSettings(
         mode=root.choice("mode", ZenohMode, DEFAULTS.mode),
         endpoint=root.string("endpoint", DEFAULTS.endpoint),

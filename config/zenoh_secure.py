@@ -149,7 +149,7 @@ def load_secure(directory: str | Path, profile: str | Path = SECURE_PROFILE) -> 
         raise UserError(f"--secure {d}: not a directory (make one with `vitagloc certs`)")
     p = resolve(profile, "zenoh")
     root = Node(load_yaml(p), str(p))
-    base = parse_zenoh({k: v for k, v in root.data.items() if k != "secure"}, str(p))
+    base = parse_zenoh(root.data, str(p))
     sec = parse_secure(root.child("secure", required=True))
     files = NodeFiles(d / sec.certificate, d / sec.private_key, d / sec.root_ca)
     check_node_files(files)

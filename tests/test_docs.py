@@ -11,10 +11,12 @@ from typing import Any
 import pytest
 
 from vitagloc.config import yamlio
+from vitagloc.config.fleet_roster import parse_roster
 from vitagloc.config.marker_map import load_marker_map, parse_marker_map
-from vitagloc.config.paths import available
+from vitagloc.config.paths import CONFIG_DIR, available
 from vitagloc.config.robot import load_robot, parse_robot
 from vitagloc.config.zenoh_profile import load_zenoh, parse_zenoh
+from vitagloc.config.zenoh_secure import parse_secure
 from vitagloc.messages import PARSERS
 from vitagloc.sim.scenario_file import load_scenario, parse_scenario
 
@@ -85,6 +87,9 @@ def _accepted_keys(monkeypatch: pytest.MonkeyPatch) -> set[tuple[str, str]]:
     parse_marker_map(EXTRA_MAP, "extra-map.yaml")
     parse_scenario(EXTRA_SCENARIO, "extra-scenario.yaml")
     parse_zenoh({"listen": ["tcp/127.0.0.1:0"], "connect": []}, "extra-zenoh.yaml")
+    secure = yamlio.Node(yamlio.load_yaml(CONFIG_DIR / "zenoh" / "secure.yaml"), "secure.yaml")
+    parse_secure(secure.child("secure"))
+    parse_roster({"service": True, "robots": ["r1"]}, "fleet.yaml")
     return seen
 
 

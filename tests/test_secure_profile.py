@@ -27,7 +27,7 @@ from vitagloc.cli import build_parser, main
 from vitagloc.config.fleet_roster import Roster
 from vitagloc.config.paths import CONFIG_DIR
 from vitagloc.config.yamlio import Node, load_yaml
-from vitagloc.config.zenoh_secure import access_control, load_secure, parse_secure
+from vitagloc.config.zenoh_secure import SecureProfile, access_control, load_secure, parse_secure
 from vitagloc.errors import UserError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -121,7 +121,7 @@ def test_a_command_with_a_bad_directory_says_so_in_one_line(
     assert len(err.splitlines()) == 1 and "key.pem: private key readable by others" in err
 
 
-def _profile() -> object:
+def _profile() -> SecureProfile:
     return parse_secure(
         Node(load_yaml(CONFIG_DIR / "zenoh" / "secure.yaml"), "secure.yaml").child("secure")
     )
@@ -145,7 +145,7 @@ def _allowed(acl: dict, cn: str, message: str) -> set[str]:
 
 def test_one_rule_set_per_role() -> None:
     roster = Roster(service=True, robots=("r1", "r2"), simulators=("r1",), clients=("view",))
-    acl = access_control(_profile(), roster)  # type: ignore[arg-type]
+    acl = access_control(_profile(), roster)
     assert acl["enabled"] and acl["default_permission"] == "deny"
     robot = {
         "vitagloc/r1/odom",
@@ -164,7 +164,11 @@ def test_one_rule_set_per_role() -> None:
         "vitagloc/map",
     }
     assert _allowed(acl, "service", "liveliness_token") == {"vitagloc/alive/serve/*"}
-    assert _allowed(acl, "robot.r1", "liveliness_token") == {"vitagloc/alive/*/r1"}
+    robot_tokens = _allowed(acl, "robot.r1", "liveliness_token")
+    assert robot_tokens == {
+        f"vitagloc/alive/{n}/r1" for n in ("imu", "encoders", "capture", "camera")
+    }
+    assert _allowed(acl, "sim.r1", "liveliness_token") == robot_tokens | {"vitagloc/alive/sim/r1"}
     for cn in ("client.view", "client.unknown", "robot.r3"):  # read only; r3 is not in the roster
         for message in ("put", "delete", "declare_queryable", "reply", "liveliness_token"):
             assert _allowed(acl, cn, message) == set(), (cn, message)
@@ -189,7 +193,7 @@ def test_every_node_takes_secure() -> None:
     parser = build_parser()
     sub = next(a for a in parser._actions if a.dest == "command")
     with_zenoh = []
-    for name, p in sub.choices.items():  # type: ignore[union-attr]
+    for name, p in sub.choices.items():  # type: ignore[union-attr]  # the subparsers' action
         options = {o for a in p._actions for o in a.option_strings}
         if "--listen" in options:
             with_zenoh.append(name)
@@ -200,5 +204,5 @@ def test_every_node_takes_secure() -> None:
 def test_the_readme_says_the_plain_profile_lets_anyone_write() -> None:
     text = " ".join((ROOT / "README.md").read_text(encoding="utf-8").split())
     assert "anyone who can reach the network can publish" in text
-    sec = " ".join((ROOT / "docs" / "security.md").read_text(encoding="utf-8").split())
+    sec = " ".join((ROOT / "docs" / "security.md").read_text(encoding="utf-8").split()).lower()
     assert "a payload carries no proof of its sender" in sec

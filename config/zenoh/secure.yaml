@@ -25,7 +25,13 @@ secure:
         - vitagloc/{robot}/fix
         - vitagloc/{robot}/camera/**
         - vitagloc/{robot}/status
-      liveliness: ["vitagloc/alive/*/{robot}"]
+      # Its own nodes' tokens only: never vitagloc/alive/serve/R, which tells a standby
+      # service that R is served.
+      liveliness:
+        - vitagloc/alive/imu/{robot}
+        - vitagloc/alive/encoders/{robot}
+        - vitagloc/alive/capture/{robot}
+        - vitagloc/alive/camera/{robot}
     sim:  # what a robot may, and the truth
       put:
         - vitagloc/{robot}/odom
@@ -34,7 +40,12 @@ secure:
         - vitagloc/{robot}/camera/**
         - vitagloc/{robot}/status
         - vitagloc/{robot}/sim/truth
-      liveliness: ["vitagloc/alive/*/{robot}"]
+      liveliness:
+        - vitagloc/alive/imu/{robot}
+        - vitagloc/alive/encoders/{robot}
+        - vitagloc/alive/capture/{robot}
+        - vitagloc/alive/camera/{robot}
+        - vitagloc/alive/sim/{robot}
     service:
       put: ["vitagloc/*/pose", "vitagloc/*/status"]
       liveliness: ["vitagloc/alive/serve/*"]

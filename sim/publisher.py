@@ -1,7 +1,8 @@
 """Publish simulated runs on Zenoh exactly as the robots' drivers would, paced by the sim clock.
 
-Each robot publishes on its own keys, vitagloc/<name>/…; several robots' events are merged in
-publish order so that they share one clock.
+Each robot publishes on its own keys, vitagloc/<name>/…, and holds the liveliness token
+vitagloc/alive/sim/<name> while it does; several robots' events are merged in publish order so
+that they share one clock.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from typing import Any
 
 from vitagloc.messages import Measurement
 from vitagloc.sim.simulator import SimRun
-from vitagloc.wire import STREAM_OF_KIND, encode_measurement, encode_status, key
+from vitagloc.wire import STREAM_OF_KIND, alive_key, encode_measurement, encode_status, key
 
 
 def wait_for_subscribers(publisher: Any, timeout: float) -> bool:
@@ -55,6 +56,7 @@ def publish_runs(
         for name, _ in runs
     }
     status = {name: session.declare_publisher(key(name, "status")) for name, _ in runs}
+    tokens = [session.liveliness().declare_token(alive_key("sim", name)) for name, _ in runs]
     deadline = time.monotonic() + wait
     for name, _ in runs:
         if not wait_for_subscribers(pubs[name]["odom"], max(deadline - time.monotonic(), 0.0)):
@@ -94,6 +96,6 @@ def publish_runs(
             )
         )
     time.sleep(0.2)  # let the last messages leave before the session closes
-    for p in [*(q for d in pubs.values() for q in d.values()), *status.values()]:
+    for p in [*(q for d in pubs.values() for q in d.values()), *status.values(), *tokens]:
         p.undeclare()
     return sum(sent.values())

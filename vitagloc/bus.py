@@ -31,7 +31,12 @@ class ZenohSettings:
 
 
 def zenoh_config(settings: ZenohSettings, rendezvous: bool) -> zenoh.Config:
-    """A zenoh.Config: the rendezvous node listens on the endpoint, the others connect to it."""
+    """A zenoh.Config: the rendezvous node listens on the endpoint, the others connect to it.
+
+    A native file (`config_file`) is used as written for the mode, the endpoints and
+    multicast scouting it sets; `listen`/`connect` (the flags) replace its endpoints; what it
+    leaves out gets vitagloc's defaults (peer, multicast off, the rendezvous endpoint).
+    """
     import zenoh
 
     try:
@@ -40,20 +45,36 @@ def zenoh_config(settings: ZenohSettings, rendezvous: bool) -> zenoh.Config:
         )
     except Exception as exc:  # zenoh raises its own error type for a bad file
         raise UserError(f"--zenoh-config {settings.config_file}: {exc}") from None
-    listen = list(settings.listen)
-    connect = list(settings.connect)
+    if _unset(cfg, "mode"):
+        cfg.insert_json5("mode", json.dumps(settings.mode))
+    if _unset(cfg, "scouting/multicast/enabled"):
+        cfg.insert_json5("scouting/multicast/enabled", json.dumps(settings.multicast_scouting))
+    mode = json.loads(cfg.get_json("mode"))
+    listen, connect = list(settings.listen), list(settings.connect)
     if not listen and not connect:
-        if rendezvous:
+        if _endpoints(cfg, "listen") or _endpoints(cfg, "connect"):
+            return cfg  # the file says where to meet
+        if rendezvous and mode != ZenohMode.CLIENT:
             listen = [settings.endpoint]
         else:
             connect = [settings.endpoint]
-    if not listen:
+    if not listen and mode != ZenohMode.CLIENT:
         listen = ["tcp/127.0.0.1:0"]  # stay on loopback; the port is the OS's choice
-    cfg.insert_json5("mode", json.dumps(settings.mode))
-    cfg.insert_json5("scouting/multicast/enabled", json.dumps(settings.multicast_scouting))
     cfg.insert_json5("listen/endpoints", json.dumps(listen))
     cfg.insert_json5("connect/endpoints", json.dumps(connect))
     return cfg
+
+
+def _unset(cfg: zenoh.Config, path: str) -> bool:
+    """Whether a config leaves `path` to Zenoh (it reads as null)."""
+    return json.loads(cfg.get_json(path)) is None
+
+
+def _endpoints(cfg: zenoh.Config, which: str) -> list[str]:
+    """The endpoints a config lists under `which` (listen, connect); Zenoh's own default, a
+    table per mode, counts as none."""
+    value = json.loads(cfg.get_json(f"{which}/endpoints"))
+    return [str(e) for e in value] if isinstance(value, list) else []
 
 
 def open_session(settings: ZenohSettings, rendezvous: bool = False) -> zenoh.Session:

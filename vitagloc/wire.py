@@ -25,11 +25,17 @@ WIRE_VERSION = 1
 STREAM_OF_KIND = {"odom": "odom", "imu_yaw": "imu", "fix": "fix", "truth": "sim/truth"}
 KIND_OF_STREAM = {v: k for k, v in STREAM_OF_KIND.items()}
 INPUT_STREAMS = ("odom", "imu", "fix")
+ALIVE = "vitagloc/alive"  # liveliness tokens: vitagloc/alive/<node>/<robot>
 
 
 def key(robot: str, stream: str) -> str:
     """The key expression of one stream of one robot."""
     return f"vitagloc/{robot}/{stream}"
+
+
+def alive_key(node: str, robot: str) -> str:
+    """The liveliness token of one node (serve, sim, imu, encoders, …) for one robot."""
+    return f"{ALIVE}/{node}/{robot}"
 
 
 def _dumps(d: dict[str, Any]) -> bytes:

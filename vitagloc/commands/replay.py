@@ -16,7 +16,9 @@ from vitagloc.commands.estimator_args import (
 from vitagloc.errors import UserError
 from vitagloc.json_out import write_json
 from vitagloc.logfile import LogReader
+from vitagloc.messages import PoseEstimate
 from vitagloc.tum import write_tum
+from vitagloc.wire import encode_pose
 
 
 def register(sub: Subparsers) -> None:
@@ -27,7 +29,10 @@ def register(sub: Subparsers) -> None:
             "Feed a measurement log (v1, docs/log-format.md) to one estimation method in file "
             "order, write the online estimate (what a live consumer saw after each step) as "
             "TUM, and score it against the log's truth lines: ATE (position error, estimate "
-            "interpolated at truth times, no alignment)."
+            "interpolated at truth times, no alignment). A log that `vitagloc serve --record` "
+            "wrote is fed through the service's own pipeline (stamp guard, restarts), one "
+            "message at a time: with the service's --method and --map it gives the live pose "
+            "stream again."
         ),
     )
     p.add_argument("log", metavar="LOG", help="measurement log (.jsonl)")
@@ -36,6 +41,13 @@ def register(sub: Subparsers) -> None:
         "--smoothed-out", default=None, metavar="EST.tum", help="final smoothed trajectory, TUM"
     )
     p.add_argument("--json", default=None, metavar="METRICS.json", help="write metrics as JSON")
+    p.add_argument(
+        "--poses-out",
+        default=None,
+        metavar="POSES.jsonl",
+        help="the online poses as pose-stream messages, one JSON line each, full precision "
+        "(what a subscriber to vitagloc/<robot>/pose received)",
+    )
     p.add_argument("--no-imu", action="store_true", help="ignore imu_yaw lines (encoder-only)")
     p.add_argument("--no-fixes", action="store_true", help="ignore fix lines")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -48,28 +60,49 @@ def register(sub: Subparsers) -> None:
     p.set_defaults(func=run)
 
 
+def write_poses(path: str, poses: list[PoseEstimate]) -> None:
+    """Poses as pose-stream messages (docs/wire.md), one per line."""
+    try:
+        with open(path, "wb") as fh:
+            for p in poses:
+                fh.write(encode_pose(p) + b"\n")
+    except OSError as exc:
+        raise UserError(f"cannot write {path}: {exc.strerror}") from None
+
+
 def _fmt(v: object) -> str:
     return f"{v:.4f}" if isinstance(v, float) and math.isfinite(v) else str(v)
 
 
 def run(args: argparse.Namespace) -> int:
     from vitagloc.eval.replay import run_estimator
+    from vitagloc.nodes.run_recorder import RECORDED_BY
 
     reader = LogReader(args.log)
     robot = robot_for_log(args, reader.header)
+    served = reader.header.extra.get("recorded_by") == RECORDED_BY
     opts = options_from_args(
         args,
         use_imu=not args.no_imu,
         use_fixes=not args.no_fixes,
         covariance=not args.no_nees,
-        covariance_every=10,
+        covariance_every=1 if served else 10,  # a served log: every pose's, as the service
     )
+    recorded = reader.header.extra.get("method")
+    if served and recorded != args.method and not args.quiet:
+        print(
+            f"vitagloc replay: the service ran --method {recorded}; this replay runs "
+            f"{args.method} (the pose stream is reproduced with the same method)",
+            file=sys.stderr,
+        )
     progress = (
         None
         if args.quiet
         else (lambda t: print(f"vitagloc replay: t={t:7.1f} s", file=sys.stderr, flush=True))
     )
-    result = run_estimator(args.method, reader, robot, reader.header.initial, opts, progress)
+    result = run_estimator(
+        args.method, reader, robot, reader.header.initial, opts, progress, served=served
+    )
     m = result.metrics
     m["log"] = str(args.log)
     m["lines_rejected"] = len(reader.problems)
@@ -80,6 +113,8 @@ def run(args: argparse.Namespace) -> int:
             "the log has no 'initial' and no fix)"
         )
     write_tum(args.out, result.online)
+    if args.poses_out:
+        write_poses(args.poses_out, result.online)
     if args.smoothed_out:
         write_tum(args.smoothed_out, result.smoothed)
     if args.json:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import math
 import signal
 import time
@@ -16,6 +17,10 @@ from vitagloc.commands.estimator_args import add_estimator_arguments, options_fr
 from vitagloc.commands.zenoh_args import add_zenoh_arguments, settings_from_args
 from vitagloc.errors import UserError
 from vitagloc.messages import InitialPose
+
+# Seconds Zenoh's close may take at exit; past that every thread's stack is dumped to stderr
+# and the process exits (a hang at exit must say where, and must not keep the port).
+CLOSE_TIMEOUT = 30.0
 
 
 def register(sub: Subparsers) -> None:
@@ -176,9 +181,11 @@ def run(args: argparse.Namespace) -> int:
     def make_robot(name: str) -> RobotSmoother:
         src = configs.for_robot(name)
         record = None
+        record_start = None
         if recorder is not None:
-            recorder.open(name, initial, src.source)
+            recorder.open(name, initial, src.source, str(method))
             record = lambda m: recorder.write(name, m)  # noqa: E731
+            record_start = lambda i: recorder.begin(name, i)  # noqa: E731
         smoother = RobotSmoother(
             name,
             lambda init: make_estimator(method, src.robot, init, options),
@@ -186,6 +193,7 @@ def run(args: argparse.Namespace) -> int:
             limits,
             warn=service._warn if service is not None else None,
             record=record,
+            record_start=record_start,
         )
         smoother.info = {"config": src.source, "config_default": src.default}
         return smoother
@@ -200,6 +208,7 @@ def run(args: argparse.Namespace) -> int:
     service = SmoothingService(session, make_robot, settings, _map_document(args.map))
     if args.robot is not None:
         service.add_robot(args.robot)
+    # stop() only sets a flag: a handler runs on the thread it interrupts, which may hold a lock
     signal.signal(signal.SIGTERM, lambda *_: service.stop())
     signal.signal(signal.SIGINT, lambda *_: service.stop())
     who = f"robot '{args.robot}'" if args.robot else f"robots '{args.robots}'"
@@ -214,8 +223,12 @@ def run(args: argparse.Namespace) -> int:
             for n, s in service.robots.items()
             if s.smoother is not None
         }
-        service.close()
-        session.close()
+        faulthandler.dump_traceback_later(CLOSE_TIMEOUT, exit=True)
+        try:
+            service.close()
+            session.close()
+        finally:
+            faulthandler.cancel_dump_traceback_later()
         if recorder is not None:
             recorder.close()
     print(

@@ -14,6 +14,7 @@ from vitagloc.eval.metrics import ate, nees, rpe
 from vitagloc.graph.estimator_options import EstimatorOptions
 from vitagloc.graph.methods import make_estimator
 from vitagloc.messages import InitialPose, Measurement, PoseEstimate, Truth
+from vitagloc.nodes.robot_smoother import RobotSmoother
 
 
 @dataclass
@@ -33,9 +34,18 @@ def run_estimator(
     initial: InitialPose | None,
     options: EstimatorOptions | None = None,
     progress: Callable[[float], None] | None = None,
+    served: bool = False,
 ) -> ReplayResult:
-    """Feed measurements in order to a fresh estimator; time each update; score against truth."""
-    est = make_estimator(method, robot, initial, options)
+    """Feed measurements in order to a fresh estimator; time each update; score against truth.
+
+    `served`: through the service's own pipeline (its stamp guard, its restarts from the last
+    pose), one message at a time, as for a log `vitagloc serve --record` wrote: the same
+    messages in the same order then give the same poses as the live stream.
+    """
+    pipeline = RobotSmoother(
+        "replay", lambda init: make_estimator(method, robot, init, options), initial
+    )
+    est = pipeline.estimator
     online: list[PoseEstimate] = []
     truth: list[Truth] = []
     update_ms: list[float] = []
@@ -46,7 +56,8 @@ def run_estimator(
             truth.append(m)
             continue
         t0 = time.perf_counter()
-        out = est.feed(m)
+        out = pipeline.feed([m]) if served else est.feed(m)
+        est = pipeline.estimator
         if out:
             update_ms.append((time.perf_counter() - t0) * 1e3)
             for pose in out:  # a late fix refreshes the newest key: keep one pose per time
@@ -65,6 +76,8 @@ def run_estimator(
     a_on, a_sm = ate(online, truth), ate(smoothed, truth)
     nees_mean, nees_n = nees(online, truth)
     stats = est.stats()
+    if served:
+        stats = {**pipeline.counts, **pipeline.guard.counts, **stats}
     ms = np.array(update_ms) if update_ms else np.zeros(1)
     metrics: dict[str, Any] = {
         "method": method,

@@ -1,5 +1,6 @@
 """What every vitagloc node on Zenoh shares: one robot's keys, a status message published at a
-period, a rate-limited log, a stop flag, and the publishers and subscribers it must undeclare.
+period, a liveliness token `vitagloc/alive/<kind>/<robot>` while it runs, a rate-limited log, a
+stop flag, and the publishers and subscribers it must undeclare.
 
 A node says what its status holds (`status`) and runs its own loop; the loop calls
 `publish_status_if_due` and ends when `stopped`. `close` undeclares everything the node
@@ -14,7 +15,7 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from vitagloc.wire import encode_status, key
+from vitagloc.wire import alive_key, encode_status, key
 
 if TYPE_CHECKING:
     import zenoh
@@ -46,6 +47,7 @@ class Node:
         self._last_status = 0.0
         self._last_warn: dict[str, float] = {}
         self._status_pub = self._declare(session.declare_publisher(key(robot, "status")))
+        self._declare(session.liveliness().declare_token(alive_key(self.kind, robot)))
 
     def _declare(self, entity: Any) -> Any:
         self._declared.append(entity)

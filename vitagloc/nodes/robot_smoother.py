@@ -31,6 +31,7 @@ from vitagloc.wire import decode_measurement
 # may have moved while it was down, and the next fixes decide.
 RESTART_SIGMA_FLOOR = (0.25, 0.25, 0.1)
 RESTART_SIGMA_SCALE = 2.0
+TAKEOVER_SIGMA_FLOOR = (1e-4, 1e-4, 1e-5)
 LATENCY_WINDOW = 2000  # update costs kept for the status percentiles
 
 
@@ -45,17 +46,26 @@ class ServiceLimits:
     standby_buffer: float = 5.0  # robot seconds a standby keeps to take over from
 
 
-def restart_pose(p: PoseEstimate) -> InitialPose:
+def restart_pose(
+    p: PoseEstimate,
+    scale: float = RESTART_SIGMA_SCALE,
+    floor: tuple[float, float, float] = RESTART_SIGMA_FLOOR,
+) -> InitialPose:
     """The start pose of a fresh estimator from a last published pose: its covariance's
     standard deviations, widened (a pose without covariance gets the floor)."""
     sd: tuple[float, ...] = (0.0, 0.0, 0.0)
     if p.cov is not None:
         d = np.diag(np.asarray(p.cov, dtype=float).reshape(3, 3))
         sd = tuple(math.sqrt(max(float(v), 0.0)) for v in d)
-    sigma = tuple(
-        max(RESTART_SIGMA_SCALE * s, f) for s, f in zip(sd, RESTART_SIGMA_FLOOR, strict=True)
-    )
+    sigma = tuple(max(scale * s, f) for s, f in zip(sd, floor, strict=True))
     return InitialPose(p.x, p.y, p.yaw, (sigma[0], sigma[1], sigma[2]))
+
+
+def takeover_pose(p: PoseEstimate) -> InitialPose:
+    """The start pose of a standby taking over from `p`, the other service's last pose: its
+    covariance carried as it is (the robot did not move unseen: the standby holds every
+    message since), only kept above a floor that GTSAM can invert."""
+    return restart_pose(p, 1.0, TAKEOVER_SIGMA_FLOOR)
 
 
 @dataclass
@@ -80,12 +90,14 @@ class RobotSmoother:
         warn: Callable[[str, str, int], None] | None = None,
         record: Callable[[Measurement], None] | None = None,
         clock: Callable[[], float] = time.monotonic,
+        record_start: Callable[[InitialPose], None] | None = None,
     ) -> None:
         self.name = name
         self.make = make
         self.limits = limits or ServiceLimits()
         self.warn = warn or (lambda what, message, count: None)
-        self.record = record
+        self.record = record  # every message fed, in order (serve --record)
+        self.record_start = record_start  # a start pose that is not in the input (take_over)
         self.clock = clock
         self.estimator = make(initial)
         self.guard = StampGuard(self.limits.stamps)
@@ -207,9 +219,10 @@ class RobotSmoother:
         self.counts["took_over"] += 1
         if last is not None:
             self.last_pose = last
-            self.estimator = self.make(
-                InitialPose(last.x, last.y, last.yaw, restart_pose(last).sigma)
-            )
+            origin = takeover_pose(last)
+            self.estimator = self.make(origin)
+            if self.record_start is not None:
+                self.record_start(origin)
         kept = list(self._buffer)
         self._buffer.clear()
         if last is not None:

@@ -30,18 +30,19 @@ from typing import TYPE_CHECKING, Any
 from vitagloc.messages import MessageError, PoseEstimate
 from vitagloc.nodes.inbox import Inbox
 from vitagloc.nodes.robot_smoother import RobotSmoother
-from vitagloc.wire import INPUT_STREAMS, decode_pose, encode_pose, encode_status, key
+from vitagloc.wire import (
+    INPUT_STREAMS,
+    alive_key,
+    decode_pose,
+    encode_pose,
+    encode_status,
+    key,
+)
 
 if TYPE_CHECKING:
     import zenoh
 
 ROBOT_NAME = re.compile(r"[A-Za-z0-9_-]{1,64}\Z")  # one key chunk
-ALIVE = "vitagloc/alive"
-
-
-def alive_key(node: str, robot: str) -> str:
-    """The liveliness token of one node serving or driving one robot."""
-    return f"{ALIVE}/{node}/{robot}"
 
 
 @dataclass(frozen=True)
@@ -52,7 +53,7 @@ class FleetSettings:
     max_robots: int = 1000  # more names than this are refused (a hostile peer's invention)
     forget_after: float = 600.0  # wall seconds of silence before a robot's smoother is freed
     standby: bool = False
-    takeover_grace: float = 1.0  # a standby waits this long at start to learn who is alive
+    takeover_grace: float = 1.0  # a standby holds each robot this long after first seeing it
     status_period: float = 1.0
 
 
@@ -74,7 +75,7 @@ class _Served:
         self.token: Any = None
         self.last_status: bytes | None = None
         self.last_status_wall = -math.inf
-        self.last_seen = time.monotonic()
+        self.last_seen = self.first_seen = time.monotonic()
 
 
 class SmoothingService:
@@ -100,13 +101,14 @@ class SmoothingService:
         self.other_robots: set[str] = set()
         self._lock = threading.Lock()
         self._work = threading.Event()
-        self._stop = threading.Event()
+        # A plain flag, not an Event: `stop` runs in signal handlers, which run on the thread
+        # they interrupt, maybe inside `_work.wait()` holding its lock (a deadlock with Event).
+        self._stop_requested = False
         self._queries: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=1000)
         self._events: queue.Queue[tuple[str, str]] = queue.Queue()
         self._alive_elsewhere: set[str] = set()
         self._poses_elsewhere: dict[str, PoseEstimate] = {}
         self._last_warn: dict[str, float] = {}
-        self._started = time.monotonic()
         self._declared: list[Any] = []
         for stream in INPUT_STREAMS:
             self._declared.append(
@@ -155,11 +157,12 @@ class SmoothingService:
             if not fnmatch.fnmatchcase(name, self.settings.robots):
                 if name not in self.other_robots and len(self.other_robots) < 1000:
                     self.other_robots.add(name)
-                    self.log(
-                        f"vitagloc serve: messages for robot '{name}' arrive, but this service "
-                        f"serves '{self.settings.robots}' (--robot/--robots, or `name` in its "
-                        "robot file); they are ignored"
-                    )
+                    if not _is_glob(self.settings.robots):  # a fleet split by globs is normal
+                        self.log(
+                            f"vitagloc serve: messages for robot '{name}' arrive, but this "
+                            f"service serves '{self.settings.robots}' (--robot/--robots, or "
+                            "`name` in its robot file); they are ignored"
+                        )
                 return None
             if len(self.robots) >= self.settings.max_robots:
                 self.counts["robots_refused"] += 1
@@ -215,12 +218,12 @@ class SmoothingService:
     @property
     def stopped(self) -> bool:
         """Whether `stop` was called."""
-        return self._stop.is_set()
+        return self._stop_requested
 
     def stop(self) -> None:
-        """Ask `run` to end (thread-safe)."""
-        self._stop.set()
-        self._work.set()
+        """Ask `run` to end (thread-safe and safe in a signal handler: it takes no lock; the
+        loop sees it within its poll interval)."""
+        self._stop_requested = True
 
     def run(self, idle_exit: float | None = None) -> None:
         """Serve until stopped (or `idle_exit` seconds without any message)."""
@@ -272,14 +275,13 @@ class SmoothingService:
             self.log(f"vitagloc serve: robot '{name}' not served: {exc}")
             self._publish_status(served, time.monotonic())
             return
+        # DROP: each pose supersedes the last, and a subscriber that cannot keep up must lose
+        # poses, not stall this thread and with it every robot (docs/wire.md, Delivery).
         served.pose_pub = self.session.declare_publisher(
-            key(name, "pose"), congestion_control=zenoh.CongestionControl.BLOCK
+            key(name, "pose"), congestion_control=zenoh.CongestionControl.DROP
         )
-        if self.settings.standby and (
-            name in self._alive_elsewhere
-            or time.monotonic() - self._started < self.settings.takeover_grace
-        ):
-            served.smoother.active = False
+        if self.settings.standby:
+            served.smoother.active = False  # held until the grace has passed (_handle_events)
             return
         served.token = self.session.liveliness().declare_token(alive_key("serve", name))
         self.log(f"vitagloc serve: serving robot '{name}'")
@@ -297,13 +299,19 @@ class SmoothingService:
             served = self.robots.get(name)
             if served is not None and served.smoother is not None and not served.smoother.active:
                 self._take_over(served)
-        if (
-            self.settings.standby
-            and time.monotonic() - self._started >= self.settings.takeover_grace
-        ):
+        if self.settings.standby:
+            # Each robot is held for the grace after its first message reached us: its first
+            # message may have reached the active service at the same moment, and its token
+            # takes a while to arrive here.
+            now = time.monotonic()
             for served in list(self.robots.values()):
                 s = served.smoother
-                if s is not None and not s.active and served.name not in self._alive_elsewhere:
+                if (
+                    s is not None
+                    and not s.active
+                    and served.name not in self._alive_elsewhere
+                    and now - served.first_seen >= self.settings.takeover_grace
+                ):
                     self._take_over(served)
 
     def _take_over(self, served: _Served) -> None:
@@ -333,31 +341,43 @@ class SmoothingService:
                 query.drop()
 
     def _answer(self, what: str, query: zenoh.Query) -> None:
-        k = str(query.key_expr)
         if what == "map":
             if self.map_document is None:
                 query.reply_err(b"vitagloc serve: no marker map in use (serve --map)")
             else:
                 query.reply("vitagloc/map", json.dumps({"v": 1, "map": self.map_document}))
             return
-        name = self._robot_of(k)
-        served = self.robots.get(name) if name is not None else None
-        if served is None:
-            return  # another service may serve it: no reply is the answer
-        if what == "status":
-            if served.last_status is not None:
-                query.reply(key(served.name, "status"), served.last_status)
-            return
-        if served.smoother is None or not served.smoother.active:
-            return
-        t0, t1 = _time_range(query)
-        poses = served.smoother.trajectory_between(t0, t1)
-        body = {
-            "v": 1,
-            "robot": served.name,
-            "poses": [[p.t, p.x, p.y, p.yaw] for p in poses],
-        }
-        query.reply(key(served.name, "trajectory"), json.dumps(body, separators=(",", ":")))
+        t0, t1 = _time_range(query) if what == "trajectory" else (-math.inf, math.inf)
+        # One reply per robot served here whose key the query names (`vitagloc/*/status`: all
+        # of them); another service may serve the others: no reply is the answer.
+        for served in self._asked(query, what):
+            if what == "status":
+                if served.last_status is not None:
+                    query.reply(key(served.name, "status"), served.last_status)
+                continue
+            if served.smoother is None or not served.smoother.active:
+                continue
+            poses = served.smoother.trajectory_between(t0, t1)
+            body = {
+                "v": 1,
+                "robot": served.name,
+                "poses": [[p.t, p.x, p.y, p.yaw] for p in poses],
+            }
+            query.reply(key(served.name, "trajectory"), json.dumps(body, separators=(",", ":")))
+
+    def _asked(self, query: zenoh.Query, what: str) -> list[_Served]:
+        """The robots served here whose `what` key the query's key expression names."""
+        import zenoh
+
+        name = self._robot_of(str(query.key_expr))
+        if name is not None and ROBOT_NAME.match(name):
+            served = self.robots.get(name)
+            return [served] if served is not None else []
+        return [
+            s
+            for n, s in list(self.robots.items())
+            if query.key_expr.intersects(zenoh.KeyExpr(key(n, what)))
+        ]
 
     def _publish_statuses(self, now: float) -> None:
         for served in list(self.robots.values()):
@@ -420,6 +440,11 @@ class SmoothingService:
         for entity in reversed(self._declared):
             entity.undeclare()
         self._declared.clear()
+
+
+def _is_glob(pattern: str) -> bool:
+    """Whether `pattern` (--robots) names more than one robot."""
+    return any(c in pattern for c in "*?[")
 
 
 def _time_range(query: zenoh.Query) -> tuple[float, float]:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import random
 import signal
 import subprocess
 import sys
@@ -15,6 +16,7 @@ import threading
 import time
 from collections import defaultdict
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +30,7 @@ from vitagloc.config.paths import resolve
 from vitagloc.config.robot import load_robot
 from vitagloc.config.yamlio import load_yaml
 from vitagloc.demo import free_port, vitagloc_process
-from vitagloc.messages import Measurement, PoseEstimate, Truth
+from vitagloc.messages import Fix, ImuYaw, Measurement, Odom, PoseEstimate, Truth
 from vitagloc.sim.scenario_file import load_scenario
 from vitagloc.sim.simulator import simulate
 from vitagloc.wire import (
@@ -413,34 +415,26 @@ def test_a_standby_takes_over_from_the_last_pose_and_its_recording_replays(
 
     # the standby's recording starts at the pose it took over from and replays to its poses
     initial = json.loads((record / "r1.jsonl").read_text().splitlines()[0])["initial"]
+    start = (initial["x"], initial["y"], initial["yaw"])
+    assert any((p.x, p.y, p.yaw) == start for p in watch.pose_list("r1"))  # the active's last
+    replayed = replay_poses(record / "r1.jsonl", tmp_path)
     with watch.lock:
-        by_active = [p for w, p in watch.poses["r1"] if w <= killed_at]
-    assert any((p.x, p.y, p.yaw) == (initial["x"], initial["y"], initial["yaw"]) for p in by_active)
-    poses_out = tmp_path / "replayed.jsonl"
+        published = distinct([p for w, p in watch.poses["r1"] if w > killed_at])
+    assert_same_stream(published, replayed)
+
+
+def replay_poses(log: Path, tmp: Path) -> dict[float, PoseEstimate]:
+    """`vitagloc replay LOG --poses-out` (a process of its own): the poses, full precision."""
+    out = tmp / "replayed.jsonl"
+    args = ["replay", str(log), "--method", "fixed-lag", "--out", str(tmp / "replayed.tum")]
     replay = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "vitagloc",
-            "replay",
-            str(record / "r1.jsonl"),
-            "--method",
-            "fixed-lag",
-            "--out",
-            str(tmp_path / "r.tum"),
-            "--poses-out",
-            str(poses_out),
-            "--quiet",
-        ],
+        [sys.executable, "-m", "vitagloc", *args, "--poses-out", str(out), "--quiet"],
         capture_output=True,
         text=True,
         timeout=600,
     )
     assert replay.returncode == 0, replay.stderr
-    replayed = distinct([decode_pose(line.encode()) for line in poses_out.read_text().split()])
-    with watch.lock:
-        published = distinct([p for w, p in watch.poses["r1"] if w > killed_at])
-    assert_same_stream(published, replayed)
+    return distinct([decode_pose(line.encode()) for line in out.read_text().split()])
 
 
 def assert_same_stream(
@@ -488,3 +482,179 @@ def test_a_standby_holds_a_new_robot_for_its_grace(
     stop(standby, standby_log)
     stop(active, active_log)
     assert "took over" not in text(standby_log) and "serving robot" not in text(standby_log)
+
+
+# ------------------------------------------------------------------ 4. record and replay
+
+
+@pytest.mark.slow
+def test_a_recording_replays_to_the_live_pose_stream(
+    procs: list[Process], tmp_path: Path, endpoint: str, watch_at: Any
+) -> None:
+    """`serve --record DIR` then `vitagloc replay DIR/r1.jsonl --poses-out`: every live pose
+    again, at full precision (the TUM file's six decimals would hide a difference)."""
+    record = tmp_path / "rec"
+    proc, log = serve(procs, tmp_path / "serve.log", "--record", str(record), "--listen", endpoint)
+    watch = watch_at(endpoint)
+    sim(procs, tmp_path / "sim.log", endpoint, "--robot", "r1", "--duration", "20", "--rate", "3")
+    reaches(watch, "r1", 20.0)
+    stop(proc, log)
+    replayed = replay_poses(record / "r1.jsonl", tmp_path)
+    live = distinct(watch.pose_list("r1"))
+    assert len(live) > 1000
+    assert_same_stream(live, replayed)
+
+
+# ------------------------------------------------------------------ 5-7. hostile robots
+
+
+@pytest.mark.slow
+def test_a_flood_of_fixes_neither_floods_the_log_nor_stops_the_stream(
+    procs: list[Process], tmp_path: Path, endpoint: str, watch_at: Any
+) -> None:
+    """3 s of 1000 fixes a second (copies of a real one, fixes metres off, garbage): the
+    service's output stays short, it keeps publishing, and the stream reaches the last step."""
+    events, _ = simulated(16.0)
+    fix = next(m for t, m in events if isinstance(m, Fix) and t > 5.0)
+    rng = random.Random(3)
+    flood: list[tuple[float, Measurement | str]] = []
+    for k in range(3000):
+        at = 5.0 + k / 1000.0
+        kind = k % 3
+        if kind == 0:
+            flood.append((at, replace(fix, t=at)))
+        elif kind == 1:
+            flood.append((at, replace(fix, t=at, x=fix.x + rng.uniform(-20, 20))))
+        else:
+            flood.append((at, '{"v": 1, "t": "soon"}'))
+    lines = lines_of(events, "r1")
+    lines += [
+        (at, key("r1", "fix"), m if isinstance(m, str) else encode_measurement(m).decode())
+        for at, m in flood
+    ]
+    lines.sort(key=lambda line: line[0])
+    proc, log = serve(procs, tmp_path / "serve.log", "--listen", endpoint)
+    watch = watch_at(endpoint)
+    pub, pub_log = publish(procs, tmp_path, lines, endpoint, rate=1.0)
+    last_odom = max(m.t for _, m in events if isinstance(m, Odom))
+    reaches(watch, "r1", last_odom)
+    wait_line(pub_log, "done", pub)
+    wait_until(lambda: watch.status("r1").get("counts", {}).get("rx_fix", 0) >= 3000)
+    stop(proc, log)
+    counts = watch.status("r1")["counts"]
+    print(f"flood: {text(log).count(chr(10))} lines of output; counts {counts}")
+    assert text(log).count("\n") < 60, text(log)
+    assert counts["rejected_fix"] >= 900
+
+
+@pytest.mark.slow
+def test_a_silent_imu_is_flagged_in_the_status(
+    procs: list[Process], tmp_path: Path, endpoint: str, watch_at: Any
+) -> None:
+    """The IMU stops at t = 6 s while the odometry goes on: the status names it silent, the
+    odometry not, and the pose stream still reaches the last step."""
+    events, _ = simulated(16.0)
+    events = [(t, m) for t, m in events if not (isinstance(m, ImuYaw) and t > 6.0)]
+    proc, log = serve(procs, tmp_path / "serve.log", "--listen", endpoint)
+    watch = watch_at(endpoint)
+    publish(procs, tmp_path, lines_of(events, "r1"), endpoint, rate=1.0)
+    seen: list[dict[str, Any]] = []
+
+    def imu_flagged() -> bool:
+        st = watch.status("r1")
+        if st.get("silent") == ["imu"]:
+            seen.append(st)
+        return bool(seen)
+
+    wait_until(imu_flagged, 120.0, "a status that flags the IMU, and only the IMU, silent")
+    sensors = seen[0]["sensors"]
+    assert sensors["imu"]["silent"] and sensors["imu"]["age"] > 2.0
+    assert not sensors["odom"]["silent"] and sensors["odom"]["rate"] > 0
+    # each step waits for the IMU at most 0.2 s of robot time: all but the last 0.2 s come out
+    last_odom = max(m.t for _, m in events if isinstance(m, Odom))
+    reaches(watch, "r1", last_odom - 0.2)
+    assert watch.status("r1")["counts"]["steps_without_imu"] > 500
+    stop(proc, log)
+
+
+@pytest.mark.slow
+def test_a_driver_restart_and_a_stamp_from_the_future_are_recovered(
+    procs: list[Process], tmp_path: Path, endpoint: str, watch_at: Any
+) -> None:
+    """One IMU sample stamped 10⁶ s ahead at t = 4 s, then at t = 8 s every driver starts its
+    clock again from 0: the pose stream goes on, on the new clock within a second of its good
+    data, still on the truth, and the status says what happened."""
+    events, truth = simulated(18.0)
+    i = next(i for i, (t, m) in enumerate(events) if isinstance(m, ImuYaw) and t > 4.0)
+    future = (events[i][0], replace(events[i][1], t=events[i][1].t + 1e6))
+    events = [*events[:i], future, *events[i + 1 :]]
+    restart = 8.0
+    events = [(t, m if m.t < restart else replace(m, t=m.t - restart)) for t, m in events]
+    proc, log = serve(procs, tmp_path / "serve.log", "--listen", endpoint)
+    watch = watch_at(endpoint)
+    publish(procs, tmp_path, lines_of(events, "r1"), endpoint, rate=1.0)
+    last_odom = 18.0 - restart
+    wait_until(
+        lambda: (
+            any(p.t < 1.0 for p in watch.pose_list("r1")[10:])
+            and watch.last_t("r1") >= last_odom - 0.02
+        ),
+        180.0,
+        "the pose stream on the new clock, to its last step",
+    )
+    poses = watch.pose_list("r1")
+    back = next(k for k in range(1, len(poses)) if poses[k].t < poses[k - 1].t - 1.0)
+    before, after = poses[:back], poses[back:]
+    print(f"restart: last pose on the old clock t={before[-1].t:.2f}, first on the new "
+          f"t={after[0].t:.2f}")  # fmt: skip
+    assert before[-1].t > restart - 1.0  # the future stamp did not stall it
+    assert after[0].t <= 1.0  # the new clock's first second is in the stream
+    errors = [
+        math.hypot(p.x - truth_at(truth, p.t + restart).x, p.y - truth_at(truth, p.t + restart).y)
+        for p in after
+    ]
+    assert max(errors) < 0.3, max(errors)
+    wait_until(
+        lambda: watch.status("r1").get("counts", {}).get("clock_restarts", 0) >= 1,
+        what="a status counting the restart",
+    )
+    counts = watch.status("r1")["counts"]
+    assert counts["stamps_ahead_dropped"] == 1 and counts["estimator_restarts"] == 1
+    stop(proc, log)
+
+
+# ------------------------------------------------------------------ a subscriber that blocks
+
+
+@pytest.mark.slow
+def test_a_subscriber_that_blocks_stalls_no_other_robot(
+    procs: list[Process], tmp_path: Path, endpoint: str, watch_at: Any
+) -> None:
+    """A subscriber process to r1's poses whose callback blocks for ever: r2's pose stream and
+    the statuses go on. The service's Zenoh file makes a blocked link wait an hour before Zenoh
+    closes it, and its send buffer small, so that a publisher that blocks would show at once."""
+    zenoh_file = tmp_path / "serve.json5"
+    zenoh_file.write_text(
+        "{transport: {link: {tcp: {so_sndbuf: 16384}, tx: {queue: {congestion_control: "
+        "{block: {wait_before_close: 3600000000}}}}}}}"
+    )
+    proc, log = serve(
+        procs, tmp_path / "serve.log", "--zenoh-config", str(zenoh_file), "--listen", endpoint
+    )
+    slow_log = tmp_path / "slow.log"
+    slow = script("slow_subscriber.py", ["vitagloc/r1/pose", "--connect", endpoint], slow_log)
+    procs.append(slow)
+    wait_line(slow_log, "subscribed", slow)
+    watch = watch_at(endpoint)
+    sim(procs, tmp_path / "sim.log", endpoint, "--scenario", "two_robots", "--duration", "30",
+        "--rate", "2")  # fmt: skip
+    wait_line(slow_log, "blocked", slow)
+    with watch.lock:
+        statuses_then = len(watch.statuses["r2"])
+    reaches(watch, "r2", 30.0)
+    reaches(watch, "r1", 30.0)  # the other subscribers of r1 get every pose too
+    with watch.lock:
+        assert len(watch.statuses["r2"]) >= statuses_then + 3
+    assert slow.poll() is None  # it is still there, blocked
+    slow.kill()
+    stop(proc, log)

@@ -4,7 +4,9 @@ service's own pipeline (a robot that restarted included)."""
 
 from __future__ import annotations
 
+import io
 import json
+import logging
 import threading
 from collections.abc import Iterator
 from dataclasses import replace
@@ -21,6 +23,7 @@ from vitagloc.eval.replay import run_estimator
 from vitagloc.graph.methods import make_estimator
 from vitagloc.logfile import read_log
 from vitagloc.messages import InitialPose, Measurement, PoseEstimate, Truth
+from vitagloc.nodes.log_limit import RateLimitedHandler
 from vitagloc.nodes.robot_smoother import RobotSmoother, takeover_pose
 from vitagloc.nodes.run_recorder import RunRecorder
 from vitagloc.nodes.smoothing_service import SmoothingService
@@ -143,3 +146,28 @@ def test_a_served_replay_gives_the_service_poses_for_a_robot_that_restarted(
     assert {p.t: p for p in replayed} == {t: p for t, p in sorted(live.items())}
     raw = run_estimator("fixed-lag", recorded, ROBOT, None).online  # the estimator alone
     assert len(raw) < len(replayed)  # cannot follow the restart
+
+
+def test_library_log_records_are_one_line_a_second_per_kind() -> None:
+    """graph/ logs a record per late fix: a flood of them is one line a second, not one each."""
+    out = io.StringIO()
+    now = [0.0]
+    handler = RateLimitedHandler("vitagloc serve: ", stream=out, clock=lambda: now[0])
+    log = logging.getLogger("vitagloc.test_flood")
+    log.addHandler(handler)
+    log.propagate = False
+    try:
+        for k in range(1000):
+            now[0] = k * 0.0005
+            log.warning("fix at t=%.3f is older than the lag: dropped", k * 0.01)
+        log.warning("another kind")
+        now[0] = 1.5
+        log.warning("fix at t=%.3f is older than the lag: dropped", 99.0)
+    finally:
+        log.removeHandler(handler)
+    assert out.getvalue().splitlines() == [
+        "vitagloc serve: fix at t=0.000 is older than the lag: dropped",
+        "vitagloc serve: another kind",
+        "vitagloc serve: fix at t=99.000 is older than the lag: dropped"
+        " (999 more like it held back)",
+    ]

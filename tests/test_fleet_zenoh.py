@@ -512,19 +512,22 @@ def test_a_recording_replays_to_the_live_pose_stream(
 def test_a_flood_of_fixes_neither_floods_the_log_nor_stops_the_stream(
     procs: list[Process], tmp_path: Path, endpoint: str, watch_at: Any
 ) -> None:
-    """3 s of 1000 fixes a second (copies of a real one, fixes metres off, garbage): the
-    service's output stays short, it keeps publishing, and the stream reaches the last step."""
+    """3 s of 1000 fixes a second (copies of a real one, fixes metres off, fixes older than the
+    lag, garbage): the service's output stays short, it keeps publishing, and the stream
+    reaches the last step."""
     events, _ = simulated(16.0)
     fix = next(m for t, m in events if isinstance(m, Fix) and t > 5.0)
     rng = random.Random(3)
     flood: list[tuple[float, Measurement | str]] = []
     for k in range(3000):
         at = 5.0 + k / 1000.0
-        kind = k % 3
+        kind = k % 4
         if kind == 0:
             flood.append((at, replace(fix, t=at)))
         elif kind == 1:
             flood.append((at, replace(fix, t=at, x=fix.x + rng.uniform(-20, 20))))
+        elif kind == 2:
+            flood.append((at, replace(fix, t=at - 4.0)))  # the fixed-lag window is 3 s
         else:
             flood.append((at, '{"v": 1, "t": "soon"}'))
     lines = lines_of(events, "r1")
@@ -544,7 +547,7 @@ def test_a_flood_of_fixes_neither_floods_the_log_nor_stops_the_stream(
     counts = watch.status("r1")["counts"]
     print(f"flood: {text(log).count(chr(10))} lines of output; counts {counts}")
     assert text(log).count("\n") < 60, text(log)
-    assert counts["rejected_fix"] >= 900
+    assert counts["rejected_fix"] >= 700
 
 
 @pytest.mark.slow

@@ -156,11 +156,13 @@ def _map_document(ref: str | None) -> dict[str, Any] | None:
 def run(args: argparse.Namespace) -> int:
     from vitagloc.config.robot_configs import RobotConfigs
     from vitagloc.graph.methods import make_estimator
+    from vitagloc.nodes.log_limit import limit_library_logs
     from vitagloc.nodes.robot_smoother import RobotSmoother, ServiceLimits
     from vitagloc.nodes.run_recorder import RunRecorder
     from vitagloc.nodes.smoothing_service import FleetSettings, SmoothingService
 
     _check(args)
+    limit_library_logs("vitagloc serve: ")  # a record per late fix must not flood stderr
     initial = parse_initial(args.initial)
     options = options_from_args(args)
     configs = RobotConfigs(args.robot_config)

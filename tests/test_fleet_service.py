@@ -171,3 +171,14 @@ def test_library_log_records_are_one_line_a_second_per_kind() -> None:
         "vitagloc serve: fix at t=99.000 is older than the lag: dropped"
         " (999 more like it held back)",
     ]
+
+
+def test_the_wire_bench_counts_every_key_of_one_robot() -> None:
+    from vitagloc.eval.bench_wire import bench_wire
+
+    r = bench_wire(6.0, 1, robots=10)
+    s = r["streams"]
+    assert s["odom"]["per_s"] == pytest.approx(100.0, rel=0.05)  # the default encoders
+    assert s["pose"]["per_s"] >= 0.8 * s["odom"]["per_s"]  # one pose per step, from the start
+    assert 0.5 <= s["status"]["per_s"] <= 1.0 and s["fix"]["bytes_mean"] > s["imu"]["bytes_mean"]
+    assert r["fleet_out_mb_per_s"] == pytest.approx(10 * r["out_bytes_per_s"] / 1e6, abs=0.01)

@@ -139,6 +139,34 @@ def bench_sim_target(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
+def _wire_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of `vitagloc bench wire`."""
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="simulated seconds (default: %(default)s)",
+    )
+    p.add_argument("--seed", type=int, default=1, help="random seed (default: %(default)s)")
+    p.add_argument(
+        "--robots",
+        type=int,
+        default=1000,
+        metavar="N",
+        help="fleet size for the totals (default: %(default)s)",
+    )
+
+
+def bench_wire_target(args: argparse.Namespace) -> dict[str, Any]:
+    """`vitagloc bench wire` from parsed arguments (eval/bench_wire.py)."""
+    from vitagloc.eval.bench_wire import bench_wire
+
+    if not args.duration > 0 or args.robots < 1:
+        raise UserError("--duration must be positive and --robots at least 1")
+    return bench_wire(args.duration, args.seed, robots=args.robots)
+
+
 TARGETS: dict[str, Target] = {
     "detect": Target(
         "VITag detector vs cv2.aruco on rendered 640x480 frames",
@@ -154,6 +182,11 @@ TARGETS: dict[str, Target] = {
         "simulator speed, × real time, default scenario with the camera model",
         _sim_arguments,
         bench_sim_target,
+    ),
+    "wire": Target(
+        "message sizes and rates per robot on every key (payload bytes, not a timing)",
+        _wire_arguments,
+        bench_wire_target,
     ),
 }
 

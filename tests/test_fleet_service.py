@@ -63,10 +63,12 @@ def make(initial: InitialPose | None) -> object:
 # ------------------------------------------------------------------ --zenoh-config
 
 
-def config_of(tmp_path: Path, text: str, rendezvous: bool, **flags: tuple[str, ...]) -> dict:
+def config_of(
+    tmp_path: Path, text: str, rendezvous: bool, connect: tuple[str, ...] = ()
+) -> dict[str, object]:
     f = tmp_path / "z.json5"
     f.write_text(text, encoding="utf-8")
-    cfg = zenoh_config(ZenohSettings(config_file=str(f), **flags), rendezvous)  # type: ignore[arg-type]
+    cfg = zenoh_config(ZenohSettings(config_file=str(f), connect=connect), rendezvous)
     keys = ("mode", "listen/endpoints", "connect/endpoints", "scouting/multicast/enabled")
     return {k: json.loads(cfg.get_json(k)) for k in keys}
 

@@ -214,6 +214,11 @@ def reaches(watch: Watch, robot: str, t: float) -> None:
     wait_until(lambda: watch.last_t(robot) >= t - 0.02, 180.0, f"{robot}'s pose at t={t:g}")
 
 
+def gone(watch: Watch, token: str) -> None:
+    """Wait until the liveliness token `token` has disappeared."""
+    wait_until(lambda: watch.token_seen("DELETE", token), what=f"{token} to disappear")
+
+
 def distinct(poses: list[PoseEstimate]) -> dict[float, PoseEstimate]:
     """The pose stream as a consumer keeps it: one pose per `t`, the newer one wins."""
     return {p.t: p for p in poses}
@@ -273,10 +278,7 @@ def test_one_service_serves_a_fleet_with_its_own_robot_files(
     for robot in ("r1", "r2", "r3"):
         assert watch.token_seen("PUT", f"vitagloc/alive/serve/{robot}")
         assert watch.token_seen("PUT", f"vitagloc/alive/sim/{robot}")
-        wait_until(
-            lambda r=robot: watch.token_seen("DELETE", f"vitagloc/alive/sim/{r}"),  # type: ignore[misc]
-            what=f"sim's token for {robot} to go",
-        )
+        gone(watch, f"vitagloc/alive/sim/{robot}")
 
     # the robot files in use, as each robot's status says
     wait_until(lambda: all(watch.status(r).get("keys") for r in ("r1", "r2", "r3")))
@@ -317,10 +319,7 @@ def test_one_service_serves_a_fleet_with_its_own_robot_files(
     assert names == [f"vitagloc/alive/serve/{r}" for r in ("r1", "r2", "r3")]
     stop(proc, log)
     for robot in ("r1", "r2", "r3"):
-        wait_until(
-            lambda r=robot: watch.token_seen("DELETE", f"vitagloc/alive/serve/{r}"),  # type: ignore[misc]
-            what=f"the service's token for {robot} to go",
-        )
+        gone(watch, f"vitagloc/alive/serve/{robot}")
 
 
 # ------------------------------------------------------------------ 2. services split a fleet

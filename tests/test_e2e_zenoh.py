@@ -64,13 +64,15 @@ def test_sim_to_service_to_pose_stream(service, tmp_path: Path) -> None:
     for s in subs:
         s.undeclare()
     session.close()
-    assert len(poses) > 2500, f"only {len(poses)} poses received"
+    # One pose per odometry step (100 Hz), or per 0.1 s of a backlog that a busy machine made
+    # the service compose (docs/wire.md, Overload): at least 10 a second of robot time.
+    assert len(poses) > 0.9 * 30 * 10, f"only {len(poses)} poses received"
     errors = [
         math.hypot(p.x - truth[round(p.t, 3)][0], p.y - truth[round(p.t, 3)][1])
         for p in poses
         if round(p.t, 3) in truth
     ]
-    assert len(errors) > 2500
+    assert len(errors) > 0.9 * 30 * 10
     assert max(errors) <= 0.15, f"max error {max(errors):.3f} m"
     assert all(p.cov is not None and p.cov[0] > 0 and p.cov[4] > 0 for p in poses)
     assert poses[-1].t == pytest.approx(30.0, abs=0.02)

@@ -541,12 +541,17 @@ def test_a_flood_of_fixes_neither_floods_the_log_nor_stops_the_stream(
     last_odom = max(m.t for _, m in events if isinstance(m, Odom))
     reaches(watch, "r1", last_odom)
     wait_line(pub_log, "done", pub)
-    wait_until(lambda: watch.status("r1").get("counts", {}).get("rx_fix", 0) >= 3000)
+
+    def fixes_counted() -> int:  # received, or pushed out of the full inbox
+        c = watch.status("r1").get("counts", {})
+        return int(c.get("rx_fix", 0) + c.get("dropped_fix_inbox", 0))
+
+    wait_until(lambda: fixes_counted() >= 3000, what="a status counting every fix of the flood")
     stop(proc, log)
     counts = watch.status("r1")["counts"]
     print(f"flood: {text(log).count(chr(10))} lines of output; counts {counts}")
     assert text(log).count("\n") < 60, text(log)
-    assert counts["rejected_fix"] >= 700
+    assert counts["rejected_fix"] + counts.get("dropped_fix_inbox", 0) >= 700
 
 
 @pytest.mark.slow

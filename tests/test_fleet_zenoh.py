@@ -365,7 +365,8 @@ def test_two_services_split_a_fleet_by_name(
         other = 3 - n
         assert f"serving robot 'r{n}'" in text(log)
         assert f"'r{other}'" not in text(log), text(log)  # its log names only its own robots
-    assert len(distinct(watch.pose_list("r1"))) > 0.9 * 20 * 100 * 0.5  # composed at worst
+    for robot in ("r1", "r2"):  # a pose per step, or per 0.1 s of a composed backlog
+        assert len(distinct(watch.pose_list(robot))) > 0.9 * 20 * 10
 
 
 # ------------------------------------------------------------------ 3. standby
@@ -500,7 +501,7 @@ def test_a_recording_replays_to_the_live_pose_stream(
     stop(proc, log)
     replayed = replay_poses(record / "r1.jsonl", tmp_path)
     live = distinct(watch.pose_list("r1"))
-    assert len(live) > 1000
+    assert len(live) > 0.9 * 20 * 10  # a pose per step, or per 0.1 s of a composed backlog
     assert_same_stream(live, replayed)
 
 

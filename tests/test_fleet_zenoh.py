@@ -666,3 +666,58 @@ def test_a_subscriber_that_blocks_stalls_no_other_robot(
     assert slow.poll() is None  # it is still there, blocked
     slow.kill()
     stop(proc, log)
+
+
+# ------------------------------------------------------------------ robots come and go
+
+
+@pytest.mark.slow
+def test_a_robot_comes_and_goes_without_a_restart(
+    procs: list[Process], tmp_path: Path, endpoint: str, watch_at: Any
+) -> None:
+    """A robot silent past --forget-after is forgotten (its token goes); when it comes back
+    the same service serves it again, from its fixes, in a new log of its own."""
+    record = tmp_path / "rec"
+    proc, log = serve(
+        procs,
+        tmp_path / "serve.log",
+        *("--forget-after", "2", "--record", str(record), "--listen", endpoint),
+    )
+    watch = watch_at(endpoint)
+    events, _ = simulated(6.0)
+    last_odom = max(m.t for _, m in events if isinstance(m, Odom))
+    for visit in (1, 2):
+        run_dir = tmp_path / f"visit{visit}"
+        run_dir.mkdir()
+        pub, pub_log = publish(procs, run_dir, lines_of(events, "r5"), endpoint, rate=1.0)
+        wait_until(lambda: watch.last_t("r5") >= last_odom - 0.02, what="r5's last step")
+        assert watch.token_seen("PUT", "vitagloc/alive/serve/r5")
+        wait_line(pub_log, "done", pub)
+        wait_line(log, "robot 'r5' silent for 2 s: forgotten", proc)
+        gone(watch, "vitagloc/alive/serve/r5")
+        with watch.lock:
+            watch.poses["r5"].clear()
+            watch.tokens.clear()
+    assert text(log).count("serving robot 'r5'") == 2
+    stop(proc, log)
+    assert sorted(p.name for p in record.iterdir()) == ["r5.2.jsonl", "r5.jsonl"]
+
+
+def test_every_driver_holds_its_liveliness_token(tmp_path: Path) -> None:
+    """A driver node (here the IMU's kind) holds vitagloc/alive/<kind>/<robot> while it runs."""
+    from vitagloc.nodes.node import Node
+
+    class Probe(Node):
+        kind = "imu"
+
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    robot_side = open_session(ZenohSettings(listen=(ep,)))
+    watch = Watch(ep)
+    try:
+        node = Probe(robot_side, "r7")
+        wait_until(lambda: watch.token_seen("PUT", "vitagloc/alive/imu/r7"), 60.0)
+        node.close()
+        gone(watch, "vitagloc/alive/imu/r7")
+    finally:
+        watch.close()
+        robot_side.close()

@@ -18,6 +18,7 @@ class BatchSmoother(FactorGraphEstimator):
 
     name = Method.BATCH
     offline = True
+    holds_history = True
 
     def _setup_solver(self) -> None:
         self.all_graph = gtsam.NonlinearFactorGraph()
@@ -47,6 +48,16 @@ class BatchSmoother(FactorGraphEstimator):
     def _solved_cov(self, key: int) -> np.ndarray:
         return np.diag([1e2, 1e2, 1e1])  # offline method: no online covariance
 
+    def _current(self, key: int) -> PlanarPose | None:
+        if key in self._pending:
+            return self._pending[key]
+        if self._solution is not None and self._solution.exists(key):
+            return planar_pose(self._solution.atPose2(key))
+        return self._guesses.get(key)
+
+    def _final(self, key: int) -> PlanarPose | None:
+        return self._guesses.pop(key, None)  # a guess: the solution comes at the end
+
     def _prediction(self, key: int) -> None:
         return None  # no online estimate to gate against; the robust kernel does the work
 
@@ -71,6 +82,7 @@ class BatchSmoother(FactorGraphEstimator):
             return []
         est = self.solve()
         return [
-            PoseEstimate(t, est.atPose2(k).x(), est.atPose2(k).y(), est.atPose2(k).theta())
-            for k, t in enumerate(self.key_times)
+            PoseEstimate(t, *planar_pose(est.atPose2(k)))
+            for k, t in self.key_times()
+            if est.exists(k)
         ]

@@ -2,51 +2,41 @@
 
 The baseline every other method must beat. It needs a start pose: the log's `initial`, or,
 without one, the first fix (the only fix it uses). Its covariance grows by first-order
-propagation of the same per-step noise the graph uses.
+propagation (the adjoint) of the same odometry noise the graph uses.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from vitagloc.choices import Method
+from vitagloc.geometry import rotate_cov
 from vitagloc.graph.estimator import Estimator, PlacedFix
-from vitagloc.graph.timeline import Step
-from vitagloc.messages import PoseEstimate
+from vitagloc.graph.keyframes import KeyStep, compose_cov
 from vitagloc.planar_pose import PlanarPose
 
 
 class DeadReckoning(Estimator):
-    """Integrate odometry steps from the start pose; a fix only anchors a start that is unknown."""
+    """Integrate odometry from the start pose; a fix only anchors a start that is unknown."""
 
     name = Method.DR
+    yaw_from_imu = True
 
     def _setup(self) -> None:
-        self._poses: list[PlanarPose] = []
-        self._covs: list[np.ndarray] = []
+        self._poses: dict[int, PlanarPose] = {}
+        self._covs: dict[int, np.ndarray] = {}  # map axes
 
-    def _begin(self, pose0: PlanarPose, sigma: tuple[float, float, float] | None) -> None:
-        self._poses = [pose0]
+    def _begin(self, key: int, pose: PlanarPose, sigma: tuple[float, float, float] | None) -> None:
+        self._poses = {key: pose}
         s = np.asarray(sigma if sigma is not None else self.robot.fix_sigma, dtype=float)
-        self._covs = [np.diag(s**2)]
+        self._covs = {key: np.diag(s**2)}
 
-    def _add_step(self, key: int, step: Step, guess: PlanarPose) -> None:
-        prev = self._poses[key - 1]
-        use_imu = step.imu_dyaw is not None
-        dyaw = step.imu_dyaw if step.imu_dyaw is not None else step.dyaw
-        self._poses.append(prev.compose((step.dx, step.dy, dyaw)))
-        sx, sy, syaw = step.sigma or self.robot.odom_noise.sigma(step.dx, step.dy, step.dyaw)
-        if use_imu:
-            syaw = step.imu_sigma or self.robot.imu_noise.sigma(step.t1 - step.t0)
-        c, s = math.cos(prev[2]), math.sin(prev[2])
-        F = np.array(
-            [[1, 0, -s * step.dx - c * step.dy], [0, 1, c * step.dx - s * step.dy], [0, 0, 1]]
-        )
-        G = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-        Q = np.diag([sx**2, sy**2, syaw**2])
-        self._covs.append(F @ self._covs[key - 1] @ F.T + G @ Q @ G.T)
+    def _add_step(self, key: int, step: KeyStep, guess: PlanarPose) -> None:
+        prev, prev_cov = self._poses[key - 1], self._covs[key - 1]
+        pose = prev.compose(step.motion)  # the IMU's heading changes are in it
+        body = compose_cov(rotate_cov(prev_cov, -prev.yaw), step.motion, step.cov)
+        self._poses[key] = pose
+        self._covs[key] = rotate_cov(body, pose.yaw)
 
     def _add_fix(self, placed: PlacedFix) -> bool:
         self.counts["fixes_unused"] += 1
@@ -58,5 +48,9 @@ class DeadReckoning(Estimator):
     def _estimate(self, key: int, covariance: bool) -> tuple[PlanarPose, np.ndarray | None]:
         return self._poses[key], (self._covs[key] if covariance else None)
 
-    def trajectory(self) -> list[PoseEstimate]:
-        return [PoseEstimate(t, *p) for t, p in zip(self.key_times, self._poses, strict=True)]
+    def _current(self, key: int) -> PlanarPose | None:
+        return self._poses.get(key)
+
+    def _final(self, key: int) -> PlanarPose | None:
+        self._covs.pop(key, None)
+        return self._poses.pop(key, None)

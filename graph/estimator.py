@@ -1,14 +1,22 @@
 """What every estimation method shares: the measurement stream in, pose estimates out.
 
-`Estimator` owns the timeline (odometry/IMU pairing, one key per odometry step, fixes placed
-at their own time) and the start-up rule; a backend (iSAM2, dead reckoning, …) only says what
-a step, a fix and an update mean for it. The same object serves a log replay and the live
-service: `feed` takes one measurement and returns the online estimates it produced.
+`Estimator` owns the timeline (odometry/IMU pairing), the keyframes (a key every
+`keyframe_period` seconds, on motion, or at a fix's time, the odometry between two keys
+composed: graph/keyframes.py), fix placement, the window of keys held in full and the start-up
+rule; a backend (iSAM2, dead reckoning, …) only says what a key, a fix and an update mean for
+it. The same object serves a log replay and the live service: `feed` takes one measurement and
+returns the online estimates it produced, one per odometry step: the newest key's estimate
+moved on by the odometry since it.
+
+Memory is bounded by time, not by the run: keys older than the window (`lag` plus
+`HISTORY_MARGIN` seconds) keep only their final pose, in a numpy table (graph/kept_poses.py).
+A fix older than the window is dropped and counted.
 
 Start-up: with a known initial pose, key 0 sits at the first odometry time with that prior.
-Without one, steps are kept until the first fix that falls inside them; that fix anchors the
-chain (moved along the odometry to the nearest key), and every earlier step is kept, so the
-smoothed trajectory covers the whole run. Nothing is published before that.
+Without one, keys are made (dead-reckoned in a local frame) until the first fix that falls
+inside them; that fix anchors the chain (moved along the odometry to the nearest key), and the
+keys before it are kept, so the smoothed trajectory covers the whole run. Nothing is published
+before that.
 """
 
 from __future__ import annotations
@@ -24,13 +32,26 @@ import numpy as np
 
 from vitagloc.choices import VITAG, Method
 from vitagloc.config.robot import RobotConfig
-from vitagloc.geometry import wrap
+from vitagloc.geometry import rotate_cov, wrap
 from vitagloc.graph.admission import Admission
 from vitagloc.graph.estimator_options import EstimatorOptions
 from vitagloc.graph.gate import MahalanobisGate, Verdict
+from vitagloc.graph.kept_poses import KeptPoses
+from vitagloc.graph.key_window import KeyWindow
+from vitagloc.graph.keyframes import (
+    Keyframer,
+    KeyframeRule,
+    KeyStep,
+    compose_cov,
+    motion_between,
+)
 from vitagloc.graph.timeline import OdomImuSync, Step
 from vitagloc.messages import Fix, ImuYaw, InitialPose, Measurement, Odom, PoseEstimate
 from vitagloc.planar_pose import ORIGIN, PlanarPose
+
+# Seconds of keys held in full beyond the lag: a fix is placed along the odometry of its
+# interval, which the kept table no longer has.
+HISTORY_MARGIN = 2.0
 
 
 @dataclass(frozen=True)
@@ -56,10 +77,18 @@ def _finite(m: Measurement) -> bool:
 
 
 class Estimator(ABC):
-    """Base of every method: timeline, start-up and fix placement; backends do the estimation."""
+    """Base of every method: timeline, keyframes, window, start-up and fix placement; backends
+    do the estimation."""
 
     name: ClassVar[Method]
     offline = False  # an offline method has no online estimate: replay reports its smoothed one
+    # The odometry turns by the IMU's heading change alone (the filters' rule), or by that
+    # fused with the encoders' (what the graph would make of the two).
+    yaw_from_imu: ClassVar[bool] = False
+    # The backend keeps an estimate of every key of the run (iSAM2, batch), better than the
+    # kept table's: trajectory queries read it.
+    holds_history: ClassVar[bool] = False
+    stale_fix_reason: ClassVar[str] = "older_than_history"
 
     def __init__(
         self,
@@ -70,17 +99,27 @@ class Estimator(ABC):
         self.robot = robot
         self.initial = initial
         self.options = options or EstimatorOptions()
-        self.sync = OdomImuSync(self.options.imu_wait)
-        self.key_times: list[float] = []
-        self._increments: list[PlanarPose] = [ORIGIN]  # odometry from key k-1 to key k
-        self._local: list[PlanarPose] = []  # dead-reckoned key poses before start-up (local frame)
-        self._pre_steps: list[Step] = []
-        self._waiting: list[tuple[float, int, Fix]] = []  # fixes ahead of the last key
+        o = self.options
+        self.sync = OdomImuSync(o.imu_wait)
+        self.keys = KeyWindow()
+        self.kept = KeptPoses()
+        self.frames = Keyframer(
+            KeyframeRule(o.keyframe_period, o.keyframe_distance, o.keyframe_angle),
+            self._odom_sigma,
+            self._imu_sigma,
+            fuse=not self.yaw_from_imu,
+        )
+        self.history = o.lag + HISTORY_MARGIN
+        self._local: dict[int, PlanarPose] = {}  # dead-reckoned key poses before start-up
+        self._waiting: list[tuple[float, int, Fix]] = []  # fixes ahead of the odometry
         self._seq = 0
+        self._published = 0
+        self._t_start: float | None = None  # time of key 0
         self.started = False
-        self.gate = MahalanobisGate(3, self.options.gate_probability, self.options.gate_reset)
+        self.gate = MahalanobisGate(3, o.gate_probability, o.gate_reset)
         self._last_rejected: PlacedFix | None = None
         self._latest: tuple[int, PlanarPose] = (-1, ORIGIN)  # the newest key's last estimate
+        self._cache: tuple[int, PlanarPose, np.ndarray | None] | None = None  # …until an update
         self.counts: Counter[str] = Counter()
         self.admission = Admission(robot.limits)
         if initial is not None and not (
@@ -88,6 +127,8 @@ class Estimator(ABC):
             and all(s > 0 and math.isfinite(s) for s in initial.sigma)
         ):
             raise ValueError(f"initial pose {initial} is not finite with positive sigmas")
+        if not (o.keyframe_period >= 0 and o.keyframe_distance > 0 and o.keyframe_angle > 0):
+            raise ValueError("keyframe period must be ≥ 0, distance and angle positive")
         self.fix_sigma_default = np.diag(np.asarray(robot.fix_sigma) ** 2)
         self._setup()
 
@@ -97,11 +138,11 @@ class Estimator(ABC):
 
     # ------------------------------------------------------------------ backend hooks
     @abstractmethod
-    def _begin(self, pose0: PlanarPose, sigma: tuple[float, float, float] | None) -> None:
-        """Create key 0 at `pose0` (with a prior when `sigma` is given)."""
+    def _begin(self, key: int, pose: PlanarPose, sigma: tuple[float, float, float] | None) -> None:
+        """Create the chain's first key `key` at `pose` (with a prior when `sigma` is given)."""
 
     @abstractmethod
-    def _add_step(self, key: int, step: Step, guess: PlanarPose) -> None:
+    def _add_step(self, key: int, step: KeyStep, guess: PlanarPose) -> None:
         """Add key `key` reached from key-1 by `step`; `guess` is a dead-reckoned initial value."""
 
     @abstractmethod
@@ -117,8 +158,26 @@ class Estimator(ABC):
         """Current estimate of one key, and its covariance in map axes if asked."""
 
     @abstractmethod
-    def trajectory(self) -> list[PoseEstimate]:
-        """The final (smoothed, for smoothers) estimate of every key."""
+    def _current(self, key: int) -> PlanarPose | None:
+        """The backend's current estimate of a key without changing anything (a query), None
+        if it holds none."""
+
+    @abstractmethod
+    def _final(self, key: int) -> PlanarPose | None:
+        """The estimate of the oldest held key as it leaves the window; the backend forgets
+        what it kept for that key."""
+
+    def held(self) -> dict[str, int]:
+        """What the estimator holds, counted in rows, keys and entries (bounded by time)."""
+        return {
+            "keys_held": self.keys.held(),
+            "kept_rows": len(self.kept),
+            "kept_capacity": self.kept.capacity,
+            "pending_steps": len(self.frames.steps),
+            "fixes_waiting": len(self._waiting),
+            "local_poses": len(self._local),
+            "imu_samples": self.sync.held(),
+        }
 
     # ------------------------------------------------------------------ stream
     def feed(self, m: Measurement) -> list[PoseEstimate]:
@@ -145,8 +204,11 @@ class Estimator(ABC):
         return []
 
     def finish(self) -> list[PoseEstimate]:
-        """End of stream: release held steps and fixes that can still be placed."""
+        """End of stream: release held steps and fixes that can still be placed; the odometry
+        after the newest key becomes a key, so the trajectory reaches the end."""
         out = self._on_steps(self.sync.flush())
+        if self.frames.steps:
+            self._make_key()
         dropped = len(self._waiting)
         if dropped:
             self.counts["fixes_after_end"] += dropped
@@ -156,7 +218,7 @@ class Estimator(ABC):
     @property
     def last_key(self) -> int:
         """Index of the newest key (-1 before the first)."""
-        return len(self.key_times) - 1
+        return self.keys.last
 
     def stats(self) -> dict[str, int]:
         """Counters of everything received, used, dropped or rejected, by reason."""
@@ -164,50 +226,130 @@ class Estimator(ABC):
         c.update({k: v for k, v in self.sync.counts.items() if v})
         return c
 
+    def key_times(self) -> list[tuple[int, float]]:
+        """(key, time) of every key of the run, the kept ones first."""
+        out = [(k, self.kept.time(k)) for k in range(len(self.kept))]
+        out.extend((k, self.keys.time(k)) for k in range(self.keys.first, len(self.keys)))
+        return out
+
+    def trajectory(self) -> list[PoseEstimate]:
+        """The final (smoothed, for smoothers) estimate of every key."""
+        return self.trajectory_between(-math.inf, math.inf)
+
+    def trajectory_between(self, t0: float, t1: float) -> list[PoseEstimate]:
+        """The current estimate of every key within [t0, t1] (robot time), read without
+        changing anything: a query never moves the poses that follow it."""
+        if not self.started:
+            return []
+        out: list[PoseEstimate] = []
+        kept = self.kept.keys_between(t0, t1)
+        if self.holds_history:
+            for k in kept:
+                p = self._current(k) or self.kept.pose(k)
+                if p is not None:
+                    out.append(PoseEstimate(self.kept.time(k), *p))
+        else:
+            out.extend(PoseEstimate(*row) for row in self.kept.rows(kept).tolist())
+        for k in range(self.keys.first, len(self.keys)):
+            t = self.keys.time(k)
+            if t0 <= t <= t1 and (p := self._current(k)) is not None:
+                out.append(PoseEstimate(t, *p))
+        return out
+
     # ------------------------------------------------------------------ internals
+    def _odom_sigma(self, step: Step) -> tuple[float, float, float]:
+        return step.sigma or self.robot.odom_noise.sigma(step.dx, step.dy, step.dyaw)
+
+    def _imu_sigma(self, step: Step) -> float:
+        return step.imu_sigma or self.robot.imu_noise.sigma(step.t1 - step.t0)
+
     def _on_steps(self, steps: list[Step]) -> list[PoseEstimate]:
         out: list[PoseEstimate] = []
         for step in steps:
-            if not self.key_times:
-                self.key_times.append(step.t0)
-                self._local.append(ORIGIN)
-                if self.initial is not None:
-                    i = self.initial
-                    self._begin(i.pose, i.sigma)
-                    self.started = True
-            self.key_times.append(step.t1)
-            self._increments.append(PlanarPose(step.dx, step.dy, step.dyaw))
-            key = self.last_key
+            if not len(self.keys):
+                self._first_key(step.t0)
+            self.frames.add(step)
+            if self.frames.due():
+                self._make_key()
             if self.started:
-                self._add_step(key, step, self._guess(step))
-                self._update()
                 if self._waiting and self._waiting[0][0] <= step.t1 and self._place_waiting():
-                    self._update()
-                out.append(self._online(key))
-            else:
-                self._pre_steps.append(step)
-                self._local.append(self._local[-1].compose(self._motion(step)))
-                if self._waiting:
-                    out.extend(self._try_start())
+                    self._run_update()
+                out.append(self._online())
+            elif self._waiting:
+                out.extend(self._try_start())
         return out
 
-    def _motion(self, step: Step) -> PlanarPose:
-        dyaw = step.imu_dyaw if step.imu_dyaw is not None else step.dyaw
-        return PlanarPose(step.dx, step.dy, dyaw)
+    def _first_key(self, t: float) -> None:
+        """Key 0 at the first odometry time; with a known start pose the chain starts there."""
+        self._t_start = t
+        self.keys.append(t, None)
+        self._local[0] = ORIGIN
+        self.frames.start(t)
+        if self.initial is not None:
+            i = self.initial
+            self._begin(0, i.pose, i.sigma)
+            self.started = True
+            self._local.clear()
 
-    def _guess(self, step: Step) -> PlanarPose:
+    def _make_key(self, n: int | None = None) -> int:
+        """The first `n` pending odometry steps (all by default) become the next key."""
+        step = self.frames.cut(n)
+        key = self.keys.append(step.t1, step)
+        if self.started:
+            self._add_step(key, step, self._guess(step))
+            self._run_update()
+        else:
+            self._local[key] = self._local[key - 1].compose(step.motion)
+        self._retire_old()
+        return key
+
+    def _run_update(self) -> None:
+        """The backend's update; the newest key's cached estimate is stale after it."""
+        self._update()
+        self._cache = None
+
+    def _retire_old(self) -> None:
+        """Keys older than the window keep only their final pose, in the kept table."""
+        keys = self.keys
+        horizon = keys.last_time - self.history
+        while keys.first + 1 < len(keys) and keys.time(keys.first + 1) <= horizon:
+            k = keys.first
+            pose = self._final(k) if self.started else self._local.pop(k)
+            self.kept.append(keys.pop_oldest(), pose)
+
+    def _guess(self, step: KeyStep) -> PlanarPose:
         """Dead-reckoned initial value for the new key from the previous key's estimate."""
         key, prev = self._latest
         if key != self.last_key - 1:
             prev, _ = self._estimate(self.last_key - 1, covariance=False)
-        return prev.compose(self._motion(step))
+        return prev.compose(step.motion)
 
-    def _online(self, key: int) -> PoseEstimate:
+    def _key_estimate(self, key: int, covariance: bool) -> tuple[PlanarPose, np.ndarray | None]:
+        """The newest key's estimate (and covariance), computed once per update."""
+        c = self._cache
+        if c is not None and c[0] == key and (c[2] is not None or not covariance):
+            return c[1], c[2]
+        pose, cov = self._estimate(key, covariance)
+        self._cache = (key, pose, cov)
+        return pose, cov
+
+    def _online(self) -> PoseEstimate:
+        """The newest key's estimate moved on by the odometry since it (first-order covariance)."""
         every = max(self.options.covariance_every, 1)
-        pose, cov = self._estimate(key, self.options.covariance and key % every == 0)
+        covariance = self.options.covariance and self._published % every == 0
+        self._published += 1
+        key = self.last_key
+        pose, cov = self._key_estimate(key, covariance)
         self._latest = (key, pose)
+        t = self.keys.last_time
+        if self.frames.steps:
+            motion, mcov = self.frames.motion, self.frames.cov
+            moved = pose.compose(motion)
+            if cov is not None:
+                cov = rotate_cov(compose_cov(rotate_cov(cov, -pose.yaw), motion, mcov), moved.yaw)
+            pose, t = moved, self.frames.t_end
         return PoseEstimate(
-            self.key_times[key],
+            t,
             pose.x,
             pose.y,
             pose.yaw,
@@ -223,7 +365,7 @@ class Estimator(ABC):
         ):
             self.counts["fixes_rejected_unknown_marker"] += 1
             return []
-        if self.key_times and fix.t < self.key_times[0]:
+        if self._t_start is not None and fix.t < self._t_start:
             self.counts["fixes_before_start"] += 1
             return []
         bisect.insort(self._waiting, (fix.t, self._seq, fix))
@@ -231,18 +373,38 @@ class Estimator(ABC):
         if not self.started:
             return self._try_start()
         if self._place_waiting():
-            self._update()
-            return [self._online(self.last_key)]
+            self._run_update()
+            return [self._online()]
         return []
 
+    def _drop_stale(self) -> None:
+        """Drop waiting fixes older than every key held (their odometry is forgotten)."""
+        if not len(self.keys):
+            return
+        while self._waiting and self._waiting[0][0] < self.keys.first_time:
+            self._waiting.pop(0)
+            self.counts[f"fixes_rejected_{self.stale_fix_reason}"] += 1
+
+    def _key_at(self, t: float) -> None:
+        """A fix at time `t` after the newest key: the pending odometry is cut into a key at
+        the step boundary nearest `t`, so that the fix lands on a key. On an older key:
+        the next key is made due a period after it."""
+        if t > self.keys.last_time:
+            n = self.frames.boundary_near(t)
+            if n:
+                self._make_key(n)
+        else:
+            self.frames.rephase(t)
+
     def _place_waiting(self) -> int:
-        """Place every waiting fix whose time is covered by the keys so far; return how many."""
-        if not self.key_times:
+        """Place every waiting fix whose time the odometry covers; return how many were added."""
+        if not len(self.keys):
             return 0
+        self._drop_stale()
         added = 0
-        t_last = self.key_times[-1]
-        while self._waiting and self._waiting[0][0] <= t_last:
+        while self._waiting and self._waiting[0][0] <= self.frames.t_end:
             _, _, fix = self._waiting.pop(0)
+            self._key_at(fix.t)
             placed = self._place(fix)
             reason = self._refuse(placed.key)
             if reason is not None:
@@ -292,7 +454,11 @@ class Estimator(ABC):
             # Re-localize only on fixes that agree with each other: a burst of absurd fixes
             # must not get through by wearing the gate down.
             last, self._last_rejected = self._last_rejected, best
-            if last is None or not self._agree(last, best, self._odometry(last.key, best.key)):
+            if (
+                last is None
+                or last.key < self.keys.first  # its key left the window: nothing to compare
+                or not self._agree(last, best, self._odometry(last.key, best.key))
+            ):
                 self.counts["gate_resets_refused"] += 1
                 self.gate.misses = self.gate.reset_after
                 return None
@@ -306,10 +472,12 @@ class Estimator(ABC):
         return best
 
     def _odometry(self, a: int, b: int) -> PlanarPose:
-        """The odometry's motion from key `a` to key `b` (a ≤ b), composed step by step."""
+        """The odometry's motion from key `a` to key `b` (a ≤ b, both held), key by key."""
         motion = ORIGIN
-        for inc in self._increments[a + 1 : b + 1]:
-            motion = motion.compose(inc)
+        for k in range(a + 1, b + 1):
+            step = self.keys.step(k)
+            if step is not None:
+                motion = motion.compose(step.motion)
         return motion
 
     def _agree(self, a: PlacedFix, b: PlacedFix, motion: PlanarPose) -> bool:
@@ -325,20 +493,18 @@ class Estimator(ABC):
         return self.gate.distance2(e, a.cov + b.cov + drift) <= self.gate.threshold
 
     def _place(self, fix: Fix) -> PlacedFix:
-        """Move a fix from its time to the nearest key along the odometry of that step."""
-        times = self.key_times
-        j = bisect.bisect_left(times, fix.t)
-        j = min(max(j, 0), len(times) - 1)
-        if j > 0 and (fix.t - times[j - 1]) < (times[j] - fix.t):
-            j -= 1
+        """Move a fix from its time to the nearest key along the odometry steps between them."""
+        j = self.keys.nearest(fix.t)
+        tj = self.keys.time(j)
         pose = fix.pose
-        dt = times[j] - fix.t
-        if dt > 0 and j > 0:  # key after the fix: move forward along step j
-            f = dt / (times[j] - times[j - 1])
-            pose = pose.compose(self._increments[j].scaled(f))
-        elif dt < 0 and j + 1 < len(times):  # key before the fix: move back along step j+1
-            f = -dt / (times[j + 1] - times[j])
-            pose = pose.compose(self._increments[j + 1].scaled(f).inverse())
+        if fix.t < tj:  # key after the fix: move forward along the steps that reached it
+            step = self.keys.step(j)
+            if step is not None:
+                pose = pose.compose(motion_between(step.steps, fix.t, tj))
+        elif fix.t > tj:  # key before the fix: move back along the steps after it
+            after = self.keys.step(j + 1) if j < self.last_key else None
+            steps = after.steps if after is not None else tuple(self.frames.steps)
+            pose = pose.compose(motion_between(steps, tj, fix.t).inverse())
         cov = fix.cov_matrix()
         if cov is None:
             cov = self.fix_sigma_default
@@ -349,8 +515,8 @@ class Estimator(ABC):
         odometry between them), dropping the fixes before it; None while there is no such
         pair. One fix alone is never trusted: an absurd first fix would be taken as the truth.
         With the gate off, the first fix."""
-        t_last = self.key_times[-1]
-        covered = [w for w in self._waiting if w[0] <= t_last]
+        t_end = self.frames.t_end
+        covered = [w for w in self._waiting if w[0] <= t_end]
         if not self.gate.enabled:
             return self._place(covered[0][2]) if covered else None
         placed = [self._place(f) for _, _, f in covered]
@@ -365,21 +531,28 @@ class Estimator(ABC):
         return None
 
     def _try_start(self) -> list[PoseEstimate]:
-        """Start from the first fix a second one agrees with, then replay the kept steps into the
-        backend."""
-        if not self.key_times or self._waiting[0][0] > self.key_times[-1]:
+        """Start from the first fix a second one agrees with, then replay the held keys into the
+        backend (the kept ones, dead-reckoned, move with them)."""
+        self._drop_stale()
+        if not len(self.keys) or not self._waiting or self._waiting[0][0] > self.frames.t_end:
             return []
+        for t, _, _ in [w for w in self._waiting if w[0] <= self.frames.t_end]:
+            self._key_at(t)
         placed = self._start_fix()
         if placed is None:
             return []
         anchor = PlanarPose(placed.x, placed.y, placed.yaw)
-        pose0 = anchor.compose(self._local[placed.key].inverse())
-        self._begin(pose0, None)
+        origin = anchor.compose(self._local[placed.key].inverse())
+        first = self.keys.first
+        self._begin(first, origin.compose(self._local[first]), None)
         self.started = True
-        for k, step in enumerate(self._pre_steps, start=1):
-            self._add_step(k, step, pose0.compose(self._local[k]))
-        self._pre_steps.clear()
+        for k in range(first + 1, len(self.keys)):
+            step = self.keys.step(k)
+            assert step is not None  # only a chain's first key has none
+            self._add_step(k, step, origin.compose(self._local[k]))
+        self.kept.transform(range(len(self.kept)), origin)
+        self._local.clear()
         self._place_waiting()
-        self._update()
+        self._run_update()
         self.counts["started_from_fix"] = 1
-        return [self._online(self.last_key)]
+        return [self._online()]

@@ -25,3 +25,6 @@ class EstimatorOptions:
     lag: float = 3.0  # fixed-lag window, seconds of robot time
     imu_mode: ImuMode = ImuMode.INCREMENTS  # or ABSOLUTE: IMU heading + an estimated offset
     known_markers: frozenset[tuple[str, int]] | None = None  # reject fixes of other markers
+    keyframe_period: float = 0.1  # s between graph keys at most (0: one key per odometry step)
+    keyframe_distance: float = 0.25  # m of motion since the last key makes a key sooner
+    keyframe_angle: float = 0.1  # rad of turn since the last key makes a key sooner

@@ -15,13 +15,12 @@ from vitagloc.geometry import rotate_cov, wrap
 from vitagloc.graph.estimator import Estimator, PlacedFix
 from vitagloc.graph.factors import (
     imu_heading_factor,
-    imu_yaw_factor,
-    odom_factor,
+    odom_factor_cov,
     offset_anchor_factor,
     pose_prior_factor,
     robust_fix_prior_factor,
 )
-from vitagloc.graph.timeline import Step
+from vitagloc.graph.keyframes import KeyStep
 from vitagloc.planar_pose import PlanarPose
 
 # The heading-offset variable of the absolute IMU mode; pose keys count up from 0.
@@ -35,7 +34,7 @@ RESTART_SIGMA = (1.0, 1.0, 0.5)  # m, m, rad
 
 
 class FactorGraphEstimator(Estimator):
-    """One Pose2 key per odometry step; odometry and IMU between-factors; fixes as robust priors."""
+    """One Pose2 key per keyframe; odometry and IMU between-factors; fixes as robust priors."""
 
     def _setup(self) -> None:
         self.graph = gtsam.NonlinearFactorGraph()
@@ -81,9 +80,15 @@ class FactorGraphEstimator(Estimator):
         failed update's factors are dropped, the keys before it keep their last estimates in
         the trajectory, and the stream goes on."""
         with contextlib.suppress(RuntimeError):  # a solver that gives nothing: keep nothing
-            self._kept.update(self._solved_poses())
+            for k, p in self._solved_poses().items():
+                if k < self.keys.first:
+                    self.kept.set(k, p)
+                else:
+                    self._kept[k] = p
         key = self.last_key
-        pose = self._latest[1]
+        k0, pose = self._latest
+        if self.keys.first <= k0 < key:  # the last estimate is of an older key: move it on
+            pose = pose.compose(self._odometry(k0, key))
         self._reset_solver(key)
         self._restart_key = key
         self._offset_ready = False
@@ -99,22 +104,20 @@ class FactorGraphEstimator(Estimator):
         return None
 
     # -------------------------------------------------------------- building
-    def _begin(self, pose0: PlanarPose, sigma: tuple[float, float, float] | None) -> None:
-        self._insert(0, pose0)
+    def _begin(self, key: int, pose: PlanarPose, sigma: tuple[float, float, float] | None) -> None:
+        self._restart_key = key
+        self._insert(key, pose)
         if sigma is not None:
-            self.graph.add(pose_prior_factor(0, *pose0, sigma))
+            self.graph.add(pose_prior_factor(key, *pose, sigma))
 
     def _insert(self, key: int, pose: PlanarPose) -> None:
         self.values.insert(key, gtsam.Pose2(*pose))
-        self.new_times[key] = self.key_times[key]
+        self.new_times[key] = self.keys.time(key)
         self._pending[key] = pose
 
-    def _add_step(self, key: int, step: Step, guess: PlanarPose) -> None:
-        sigma = step.sigma or self.robot.odom_noise.sigma(step.dx, step.dy, step.dyaw)
-        self.graph.add(odom_factor(key - 1, key, step.dx, step.dy, step.dyaw, sigma))
-        if step.imu_dyaw is not None:
-            imu_sigma = step.imu_sigma or self.robot.imu_noise.sigma(step.t1 - step.t0)
-            self.graph.add(imu_yaw_factor(key - 1, key, step.imu_dyaw, imu_sigma))
+    def _add_step(self, key: int, step: KeyStep, guess: PlanarPose) -> None:
+        # The IMU's heading change is in the composed increment (graph/keyframes.py).
+        self.graph.add(odom_factor_cov(key - 1, key, step.motion, step.cov))
         self._insert(key, guess)
         if (
             step.imu_yaw1 is not None
@@ -124,7 +127,7 @@ class FactorGraphEstimator(Estimator):
             self._last_heading_t = step.t1
             self._add_heading(key, step.imu_yaw1, guess[2])
         if self._offset_ready:  # the offset never leaves a fixed-lag window, however short
-            self.new_times[OFFSET_KEY] = self.key_times[key]
+            self.new_times[OFFSET_KEY] = self.keys.time(key)
 
     def _add_heading(self, key: int, imu_yaw: float, yaw_guess: float) -> None:
         """Absolute-heading mode (on top of the increments): yaw_key - offset = IMU yaw, with
@@ -147,8 +150,8 @@ class FactorGraphEstimator(Estimator):
 
     def add_factor(self, factor: gtsam.NonlinearFactor) -> None:
         """Add a factor of your own (examples/custom_factor.py). It joins the factors of the next
-        update; its keys are step indices, `last_key` being the newest, which the fixed-lag
-        window still holds."""
+        update; its keys are key numbers, `last_key` being the newest, which the fixed-lag
+        window still holds (with keyframes, a key is made every `keyframe_period` seconds)."""
         self.graph.add(factor)
 
     def _take_pending(self) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values, dict[int, float]]:
@@ -177,6 +180,9 @@ class FactorGraphEstimator(Estimator):
         if not covariance:
             return pose, None
         return pose, rotate_cov(self._solved_cov(key), pose[2])
+
+    def held(self) -> dict[str, int]:
+        return {**super().held(), "kept_before_restart": len(self._kept)}
 
     def _prediction(self, key: int) -> tuple[PlanarPose, np.ndarray] | None:
         if key in self._pending or self._refuse(key) is not None:

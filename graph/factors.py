@@ -27,6 +27,15 @@ def odom_factor(
     return gtsam.BetweenFactorPose2(i, j, gtsam.Pose2(dx, dy, dyaw), noise)
 
 
+def odom_factor_cov(
+    i: int, j: int, motion: PlanarPose, cov: np.ndarray
+) -> gtsam.BetweenFactorPose2:
+    """Composed odometry (keyframes): body-frame motion from pose i to pose j with its full
+    covariance in GTSAM's tangent axes (a diagonal one becomes a diagonal noise model)."""
+    noise = gtsam.noiseModel.Gaussian.Covariance(0.5 * (cov + cov.T))
+    return gtsam.BetweenFactorPose2(i, j, gtsam.Pose2(*motion), noise)
+
+
 def imu_yaw_factor(i: int, j: int, dyaw: float, sigma: float) -> gtsam.BetweenFactorPose2:
     """IMU heading increment between poses i and j; constrains yaw only."""
     noise = gtsam.noiseModel.Diagonal.Sigmas(

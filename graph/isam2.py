@@ -21,9 +21,10 @@ def isam2_params() -> gtsam.ISAM2Params:
 
 
 class Isam2Smoother(FactorGraphEstimator):
-    """GTSAM ISAM2, one update per odometry step (and per accepted late fix)."""
+    """GTSAM ISAM2, one update per key (and per accepted late fix)."""
 
     name = Method.ISAM2
+    holds_history = True
 
     def _setup_solver(self) -> None:
         self.isam = gtsam.ISAM2(isam2_params())
@@ -38,25 +39,43 @@ class Isam2Smoother(FactorGraphEstimator):
 
     def _solved_poses(self) -> dict[int, PlanarPose]:
         est = self.isam.calculateEstimate()
-        return {k: planar_pose(est.atPose2(k)) for k in range(len(self.key_times)) if est.exists(k)}
+        keys = range(self._restart_key, len(self.keys))
+        return {k: planar_pose(est.atPose2(k)) for k in keys if est.exists(k)}
 
     def _solved_pose(self, key: int) -> gtsam.Pose2:
         return self.isam.calculateEstimatePose2(key)
 
-    def _solved_keys(self, est: gtsam.Values) -> list[int]:
-        return [k for k in range(self._restart_key, len(self.key_times)) if est.exists(k)]
-
     def _solved_cov(self, key: int) -> np.ndarray:
         return self.isam.marginalCovariance(key)
 
+    def _current(self, key: int) -> PlanarPose | None:
+        if key in self._pending:
+            return self._pending[key]
+        if key >= self._restart_key and self.isam.valueExists(key):
+            return planar_pose(self.isam.calculateEstimatePose2(key))
+        return self._kept.get(key)
+
+    def _final(self, key: int) -> PlanarPose | None:
+        pose = self._current(key)  # provisional: the solver keeps the key and knows better
+        self._kept.pop(key, None)
+        return pose
+
     def trajectory(self) -> list[PoseEstimate]:
+        """Every key, after relinearizing everything until the solution settles (the end of a
+        run: a query in the middle reads `trajectory_between`, which changes nothing)."""
         if not self.started:
             return []
-        for _ in range(3):  # relinearize everything until the solution settles (a few steps)
+        for _ in range(3):
             self.isam.update(
                 gtsam.NonlinearFactorGraph(), gtsam.Values(), [], None, None, None, True
             )
         est = self.isam.calculateBestEstimate()  # full back-substitution, not the partial one
-        poses = {**self._kept}
-        poses.update((k, planar_pose(est.atPose2(k))) for k in self._solved_keys(est))
-        return [PoseEstimate(t, *poses[k]) for k, t in enumerate(self.key_times) if k in poses]
+        out = []
+        for k, t in self.key_times():
+            if k >= self._restart_key and est.exists(k):
+                p: PlanarPose | None = planar_pose(est.atPose2(k))
+            else:  # before a solver restart: as the old solver left it
+                p = self.kept.pose(k) if k < len(self.kept) else self._kept.get(k)
+            if p is not None:
+                out.append(PoseEstimate(t, *p))
+        return out

@@ -80,6 +80,10 @@ class OdomImuSync:
         self.imu_seen = True
         return self._release()
 
+    def held(self) -> int:
+        """IMU samples and odometry steps held (bounded by `imu_history` and `imu_wait`)."""
+        return len(self._imu_t) + len(self._pending)
+
     def flush(self) -> list[Step]:
         """Release every held step (end of stream)."""
         return self._release(final=True)

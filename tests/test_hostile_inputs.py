@@ -14,6 +14,7 @@ from vitagloc.messages import Fix, InitialPose, Odom
 ROBOT = load_robot("default")
 METHODS = ["fixed-lag", "isam2", "batch", "kf", "dr"]
 COV = (1e-4, 0, 0, 0, 1e-4, 0, 0, 0, 1e-4)
+KEYS_IN_2_S = 19  # a key every 0.1 s (keyframes), the first at t = 0
 
 
 def drive(n: int = 200, t0: float = 0.0) -> list[Odom]:
@@ -49,7 +50,8 @@ def test_absurd_measurements_are_rejected_by_reason(
         name,
         stats,
     )
-    assert len(trajectory) >= 190 and all(math.isfinite(p.x) for p in trajectory)
+    assert len(trajectory) >= KEYS_IN_2_S and all(math.isfinite(p.x) for p in trajectory)
+    assert trajectory[-1].t == pytest.approx(2.0)
     assert abs(trajectory[-1].x - 1.99) < 0.05  # nothing of the bad message got in
 
 
@@ -71,7 +73,8 @@ def test_a_failing_solver_is_rebuilt_and_the_stream_goes_on(method: str) -> None
         out += est.feed(m)
     assert est.stats().get("solver_restarts", 0) >= 1
     assert len(out) >= 99 and all(math.isfinite(p.x) and p.cov is not None for p in out)
-    assert len(est.trajectory()) >= 190
+    trajectory = est.trajectory()
+    assert len(trajectory) >= KEYS_IN_2_S and trajectory[-1].t == pytest.approx(2.0)
 
 
 def test_an_initial_pose_that_is_not_finite_is_refused() -> None:

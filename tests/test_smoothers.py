@@ -100,7 +100,9 @@ def test_methods_on_the_default_scenario(sim60: SimRun) -> None:
     assert m["fixed-lag"]["online_ate_rmse_m"] / m["kf"]["online_ate_rmse_m"] <= 0.5
     assert m["kf"]["online_ate_rmse_m"] < m["dr"]["online_ate_rmse_m"]
     for k, v in m.items():
-        assert v["n_poses"] >= sim60.count("odom") - 1, k
+        # An online pose per odometry step; batch (offline) reports its keys, one per 0.1 s.
+        n = 60.0 / FAST.keyframe_period if k == "batch" else sim60.count("odom") - 1
+        assert v["n_poses"] >= n, k
         assert v["smoothed_ate_rmse_m"] <= v["online_ate_rmse_m"] + 1e-3, k
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 
 from vitagloc.choices import ImuMode, Method, RobustKernel
 from vitagloc.config.marker_map import load_marker_map
@@ -19,7 +20,7 @@ DEFAULTS = EstimatorOptions()
 def add_estimator_arguments(
     parser: argparse.ArgumentParser, default_method: Method, robot_config_help: str | None = None
 ) -> None:
-    """--method, --lag, --robust, --gate, --imu-mode, --map, --robot-config."""
+    """--method, --lag, --keyframe-period, --robust, --gate, --imu-mode, --map, --robot-config."""
     g = parser.add_argument_group("estimator")
     g.add_argument(
         "--method",
@@ -36,6 +37,16 @@ def add_estimator_arguments(
         metavar="SECONDS",
         help="fixed-lag window in robot time (default: %(default)s s: covers the camera's "
         "latency many times over and two or three markers at 1 m/s, 2.5 m spacing)",
+    )
+    g.add_argument(
+        "--keyframe-period",
+        type=float,
+        default=DEFAULTS.keyframe_period,
+        metavar="SECONDS",
+        help="a graph key at most this often in robot time, sooner on "
+        f"{DEFAULTS.keyframe_distance:g} m or {DEFAULTS.keyframe_angle:g} rad of motion or at a "
+        "fix's time; the odometry between keys is composed and the pose is still published "
+        "at every odometry step; 0: one key per odometry step (default: %(default)s s)",
     )
     g.add_argument(
         "--robust",
@@ -79,6 +90,8 @@ def options_from_args(args: argparse.Namespace, **overrides: object) -> Estimato
     """EstimatorOptions from the flags (plus per-command overrides)."""
     if args.lag <= 0:
         raise UserError("--lag must be positive")
+    if not args.keyframe_period >= 0 or not math.isfinite(args.keyframe_period):
+        raise UserError(f"--keyframe-period must be 0 or more, got {args.keyframe_period:g}")
     if not 0.0 <= args.gate < 1.0:
         hint = " (it is a probability now, e.g. 0.999, not a χ² value)" if args.gate >= 1 else ""
         raise UserError(f"--gate must be a probability in [0, 1), got {args.gate:g}{hint}")
@@ -87,6 +100,7 @@ def options_from_args(args: argparse.Namespace, **overrides: object) -> Estimato
         known = frozenset(load_marker_map(args.map).markers)
     opts = EstimatorOptions(
         lag=args.lag,
+        keyframe_period=args.keyframe_period,
         robust=RobustKernel(args.robust),
         gate_probability=args.gate,
         imu_mode=ImuMode(args.imu_mode),

@@ -24,8 +24,7 @@ from vitagloc.eval.replay import run_estimator
 from vitagloc.geometry import wrap
 from vitagloc.graph.estimator_options import EstimatorOptions
 from vitagloc.graph.factors import fix_prior_factor, imu_yaw_factor, odom_factor, pose_prior_factor
-from vitagloc.graph.fixed_lag import FixedLagSmoother, key_timestamps
-from vitagloc.graph.isam2 import isam2_params
+from vitagloc.graph.fixed_lag import FixedLagSmoother, fixed_lag_params, key_timestamps
 from vitagloc.messages import Fix, ImuYaw, InitialPose, Measurement, Odom
 from vitagloc.sim.scenario_file import load_scenario
 from vitagloc.sim.simulator import simulate
@@ -67,7 +66,7 @@ def bare_loop(
     """A plain fixed-lag loop over the same measurements: the same factor kinds built inline,
     IMU paired by sample, fixes at the nearest key, no gate. Returns (seconds, ms per step)."""
     t_start = time.perf_counter()
-    smoother = gtsam.IncrementalFixedLagSmoother(lag, isam2_params())
+    smoother = gtsam.IncrementalFixedLagSmoother(lag, fixed_lag_params())
     key_times: list[float] = []
     step_ms: list[float] = []
     pose = gtsam.Pose2(initial.x, initial.y, initial.yaw)
@@ -116,7 +115,8 @@ def bench_smoother(
     run = simulate(sc, load_marker_map(sc.map), robot, duration=duration)
     ms = [m for _, m in run.events if m.kind != "truth"]
     assert run.initial is not None
-    opts = EstimatorOptions(covariance=False, lag=lag)
+    # One key per odometry step, as the bare loop makes them.
+    opts = EstimatorOptions(covariance=False, lag=lag, keyframe_period=0.0)
     progress(f"bench smoother: {duration:g} s simulated, {len(ms)} measurements, lag {lag:g} s")
     upd = per_update(ms, robot, run.initial, opts)
     progress(

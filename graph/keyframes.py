@@ -1,0 +1,273 @@
+"""Keyframes: a graph key at most every `period` seconds (or sooner on motion, or at a fix's
+time), the odometry steps between two keys composed into one increment, so the solver's cost
+does not grow with the odometry rate.
+
+Each step's encoder increment first takes the IMU's heading change over the same step (fused
+with the encoders' for the graphs, exactly what a step's odometry and IMU factors say about
+the relative pose; in place of it for the filters); then the steps are composed, the
+covariance carried by the adjoint (GTSAM's convention: a Pose2 error is a right perturbation,
+in the tangent space at the end of the increment): for a∘b, Σ = Ad(b⁻¹) Σa Ad(b⁻¹)ᵀ + Σb. To
+first order, one factor with that increment carries what the steps' factors did. The same rule
+moves the newest key's estimate on by the odometry since it, so the pose is still published at
+every odometry step.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from vitagloc.geometry import wrap
+from vitagloc.graph.timeline import Step
+from vitagloc.planar_pose import ORIGIN, PlanarPose
+
+ZERO_COV = np.zeros((3, 3))
+
+
+def adjoint(p: PlanarPose) -> np.ndarray:
+    """The adjoint of a Pose2 (GTSAM's `Pose2.AdjointMap`, tangent order x, y, yaw)."""
+    c, s = math.cos(p.yaw), math.sin(p.yaw)
+    return np.array([[c, -s, p.y], [s, c, -p.x], [0.0, 0.0, 1.0]])
+
+
+def compose_cov(cov_a: np.ndarray, b: PlanarPose, cov_b: np.ndarray) -> np.ndarray:
+    """Covariance of a∘b from independent a and b (tangent space at the end of a∘b)."""
+    ad = adjoint(b.inverse())
+    out: np.ndarray = ad @ cov_a @ ad.T + cov_b
+    return out
+
+
+def fuse_yaw(
+    motion: PlanarPose, cov: np.ndarray, yaw: float, var: float
+) -> tuple[PlanarPose, np.ndarray]:
+    """The motion given also an independent measurement of its heading change (the IMU's):
+    the linear Gaussian update, so the translation moves with its correlation to the yaw."""
+    s = cov[2, 2] + var
+    if s <= 0.0:
+        return motion, cov
+    gain = cov[:, 2] / s
+    innovation = wrap(yaw - motion.yaw)
+    # The correction is a right perturbation, like the covariance: applied in the end frame.
+    fused = motion.compose(
+        PlanarPose(gain[0] * innovation, gain[1] * innovation, gain[2] * innovation)
+    )
+    out: np.ndarray = cov - np.outer(gain, cov[2, :])
+    return fused, 0.5 * (out + out.T)
+
+
+def imu_yaw(
+    motion: PlanarPose, cov: np.ndarray, yaw: float, var: float
+) -> tuple[PlanarPose, np.ndarray]:
+    """The motion with its heading change replaced by the IMU's (dead reckoning's rule)."""
+    out = cov.copy()
+    out[2, :] = 0.0
+    out[:, 2] = 0.0
+    out[2, 2] = var
+    return PlanarPose(motion.x, motion.y, yaw), out
+
+
+def step_motion(s: Step) -> PlanarPose:
+    """The encoder increment of one odometry step."""
+    return PlanarPose(s.dx, s.dy, s.dyaw)
+
+
+def motion_between(steps: tuple[Step, ...] | list[Step], t0: float, t1: float) -> PlanarPose:
+    """The encoder motion from time t0 to t1 (t0 ≤ t1) along `steps`, a step cut at either end
+    taken as that fraction of it (constant velocity within a step)."""
+    m = ORIGIN
+    for s in steps:
+        lo, hi = max(s.t0, t0), min(s.t1, t1)
+        if hi <= lo:
+            continue
+        f = (hi - lo) / (s.t1 - s.t0)
+        m = m.compose(step_motion(s) if f >= 1.0 else step_motion(s).scaled(f))
+    return m
+
+
+@dataclass(frozen=True)
+class KeyStep:
+    """The odometry from one key to the next: the steps, each with the IMU's heading change,
+    composed with their covariance; and the IMU's heading change over the whole interval if
+    every step had one."""
+
+    t0: float
+    t1: float
+    motion: PlanarPose  # with the IMU's heading changes in it
+    cov: np.ndarray
+    imu_dyaw: float | None
+    imu_sigma: float | None  # the steps' IMU sigmas added in quadrature, as the steps' factors
+    imu_yaw1: float | None  # the IMU heading at t1 (absolute-heading mode, the Kalman filter)
+    steps: tuple[Step, ...]
+
+    @property
+    def dx(self) -> float:
+        """Composed forward motion (m, frame of the key at t0)."""
+        return self.motion.x
+
+    @property
+    def dy(self) -> float:
+        """Composed leftward motion (m, frame of the key at t0)."""
+        return self.motion.y
+
+    @property
+    def dyaw(self) -> float:
+        """Composed heading change (rad)."""
+        return self.motion.yaw
+
+
+@dataclass(frozen=True)
+class KeyframeRule:
+    """When a new key is due: `period` seconds after the last (0: every step), or on
+    `distance` metres or `angle` radians of motion since it."""
+
+    period: float = 0.1
+    distance: float = 0.25
+    angle: float = 0.1
+
+
+class _Composite:
+    """Steps composed so far: motion and covariance, the IMU's heading change and variance."""
+
+    def __init__(self) -> None:
+        self.motion = ORIGIN
+        self.cov = ZERO_COV
+        self.imu_dyaw: float | None = 0.0
+        self.imu_var = 0.0
+
+    def add(self, step: Step, q: np.ndarray, imu_sigma: float, fuse: bool) -> None:
+        m = step_motion(step)
+        if step.imu_dyaw is not None:
+            var = imu_sigma * imu_sigma
+            m, q = (fuse_yaw if fuse else imu_yaw)(m, q, step.imu_dyaw, var)
+            if self.imu_dyaw is not None:
+                self.imu_dyaw += step.imu_dyaw
+                self.imu_var += var
+        else:
+            self.imu_dyaw = None
+        self.cov = compose_cov(self.cov, m, q)
+        self.motion = self.motion.compose(m)
+
+    def key_step(self, t0: float, steps: list[Step]) -> KeyStep:
+        last = steps[-1]
+        imu = self.imu_dyaw
+        return KeyStep(
+            t0,
+            last.t1,
+            self.motion,
+            self.cov,
+            imu,
+            math.sqrt(self.imu_var) if imu is not None else None,
+            last.imu_yaw1 if imu is not None else None,
+            tuple(steps),
+        )
+
+
+class Keyframer:
+    """The odometry steps since the newest key, composed as they come; cuts them into KeySteps.
+
+    `sigma` gives a step's encoder sigmas, `imu_sigma` the sigma of its IMU heading change;
+    `fuse`: the IMU's heading change is fused with the encoders' (else it replaces it)."""
+
+    def __init__(
+        self,
+        rule: KeyframeRule,
+        sigma: Callable[[Step], tuple[float, float, float]],
+        imu_sigma: Callable[[Step], float],
+        fuse: bool = True,
+    ) -> None:
+        self.rule = rule
+        self.sigma = sigma
+        self.imu_sigma = imu_sigma
+        self.fuse = fuse
+        self.steps: list[Step] = []
+        self.t0 = 0.0
+        self.due_at = 0.0
+        self._c = _Composite()
+
+    def start(self, t: float) -> None:
+        """The newest key is at `t`; nothing is pending."""
+        self.t0 = t
+        self.due_at = t + self.rule.period
+        self.steps = []
+        self._c = _Composite()
+
+    @property
+    def motion(self) -> PlanarPose:
+        """The motion since the newest key (with the IMU's heading changes in it)."""
+        return self._c.motion
+
+    @property
+    def cov(self) -> np.ndarray:
+        """Its covariance (tangent space at its end)."""
+        return self._c.cov
+
+    @property
+    def imu_dyaw(self) -> float | None:
+        """The IMU's heading change since the newest key, None unless every step had one."""
+        return self._c.imu_dyaw
+
+    @property
+    def imu_var(self) -> float:
+        """Its variance."""
+        return self._c.imu_var
+
+    @property
+    def t_end(self) -> float:
+        """Time of the newest odometry (the newest key's when nothing is pending)."""
+        return self.steps[-1].t1 if self.steps else self.t0
+
+    def add(self, step: Step) -> None:
+        """Compose one more odometry step onto the pending motion."""
+        self.steps.append(step)
+        self._add(self._c, step)
+
+    def _add(self, c: _Composite, step: Step) -> None:
+        sx, sy, syaw = self.sigma(step)
+        c.add(step, np.diag([sx * sx, sy * sy, syaw * syaw]), self.imu_sigma(step), self.fuse)
+
+    def due(self) -> bool:
+        """Whether the pending steps should become a key now."""
+        if not self.steps:
+            return False
+        last = self.steps[-1]
+        r, c = self.rule, self._c
+        yaw = c.imu_dyaw if c.imu_dyaw is not None else c.motion.yaw
+        return (
+            last.t1 >= self.due_at - 0.5 * (last.t1 - last.t0)
+            or math.hypot(c.motion.x, c.motion.y) >= r.distance
+            or abs(yaw) >= r.angle
+        )
+
+    def rephase(self, t: float) -> None:
+        """A fix at time `t` landed on an older key: make the next key due one period after
+        it, so that the next fixes (a camera's period later) land on keys."""
+        if t + self.rule.period > self.t0:
+            self.due_at = min(self.due_at, t + self.rule.period)
+
+    def boundary_near(self, t: float) -> int:
+        """How many pending steps to cut so that the new key is nearest to time `t` (0: the
+        newest key is nearest already)."""
+        best, best_d = 0, abs(t - self.t0)
+        for i, s in enumerate(self.steps, start=1):
+            d = abs(t - s.t1)
+            if d < best_d:
+                best, best_d = i, d
+        return best
+
+    def cut(self, n: int | None = None) -> KeyStep:
+        """The first `n` pending steps (all by default) as the increment to a new key; the
+        rest stay pending, from that key on."""
+        if n is None or n >= len(self.steps):
+            taken, rest, c = self.steps, [], self._c
+        else:
+            taken, rest, c = self.steps[:n], self.steps[n:], _Composite()
+            for s in taken:
+                self._add(c, s)
+        key = c.key_step(self.t0, taken)
+        self.start(key.t1)
+        for s in rest:
+            self.add(s)
+        return key

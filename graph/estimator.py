@@ -32,19 +32,15 @@ import numpy as np
 
 from vitagloc.choices import VITAG, Method
 from vitagloc.config.robot import RobotConfig
-from vitagloc.geometry import rotate_cov, wrap
+from vitagloc.geometry import wrap
+from vitagloc.graph import pose_cov
 from vitagloc.graph.admission import Admission
 from vitagloc.graph.estimator_options import EstimatorOptions
 from vitagloc.graph.gate import MahalanobisGate, Verdict
 from vitagloc.graph.kept_poses import KeptPoses
 from vitagloc.graph.key_window import KeyWindow
-from vitagloc.graph.keyframes import (
-    Keyframer,
-    KeyframeRule,
-    KeyStep,
-    compose_cov,
-    motion_between,
-)
+from vitagloc.graph.keyframes import Keyframer, KeyframeRule, KeyStep, motion_between
+from vitagloc.graph.pose_cov import Cov
 from vitagloc.graph.timeline import OdomImuSync, Step
 from vitagloc.messages import Fix, ImuYaw, InitialPose, Measurement, Odom, PoseEstimate
 from vitagloc.planar_pose import ORIGIN, PlanarPose
@@ -119,7 +115,7 @@ class Estimator(ABC):
         self.gate = MahalanobisGate(3, o.gate_probability, o.gate_reset)
         self._last_rejected: PlacedFix | None = None
         self._latest: tuple[int, PlanarPose] = (-1, ORIGIN)  # the newest key's last estimate
-        self._cache: tuple[int, PlanarPose, np.ndarray | None] | None = None  # …until an update
+        self._cache: tuple[int, PlanarPose, Cov | None] | None = None  # …until an update
         self.counts: Counter[str] = Counter()
         self.admission = Admission(robot.limits)
         if initial is not None and not (
@@ -324,14 +320,14 @@ class Estimator(ABC):
             prev, _ = self._estimate(self.last_key - 1, covariance=False)
         return prev.compose(step.motion)
 
-    def _key_estimate(self, key: int, covariance: bool) -> tuple[PlanarPose, np.ndarray | None]:
-        """The newest key's estimate (and covariance), computed once per update."""
+    def _key_estimate(self, key: int, covariance: bool) -> tuple[PlanarPose, Cov | None]:
+        """The newest key's estimate (and covariance, map axes), computed once per update."""
         c = self._cache
         if c is not None and c[0] == key and (c[2] is not None or not covariance):
             return c[1], c[2]
         pose, cov = self._estimate(key, covariance)
-        self._cache = (key, pose, cov)
-        return pose, cov
+        self._cache = (key, pose, None if cov is None else pose_cov.from_array(cov))
+        return self._cache[1], self._cache[2]
 
     def _online(self) -> PoseEstimate:
         """The newest key's estimate moved on by the odometry since it (first-order covariance)."""
@@ -342,19 +338,14 @@ class Estimator(ABC):
         pose, cov = self._key_estimate(key, covariance)
         self._latest = (key, pose)
         t = self.keys.last_time
-        if self.frames.steps:
-            motion, mcov = self.frames.motion, self.frames.cov
-            moved = pose.compose(motion)
+        f = self.frames
+        if f.steps:
+            moved = pose.compose(f.motion)
             if cov is not None:
-                cov = rotate_cov(compose_cov(rotate_cov(cov, -pose.yaw), motion, mcov), moved.yaw)
-            pose, t = moved, self.frames.t_end
-        return PoseEstimate(
-            t,
-            pose.x,
-            pose.y,
-            pose.yaw,
-            None if cov is None else tuple(float(v) for v in cov.ravel()),
-        )
+                body = pose_cov.compose(pose_cov.rotate(cov, -pose.yaw), f.motion, f.cov)
+                cov = pose_cov.rotate(body, moved.yaw)
+            pose, t = moved, f.t_end
+        return PoseEstimate(t, pose.x, pose.y, pose.yaw, cov)
 
     def _on_fix(self, fix: Fix) -> list[PoseEstimate]:
         known = self.options.known_markers

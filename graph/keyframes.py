@@ -20,53 +20,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vitagloc.geometry import wrap
+from vitagloc.graph import pose_cov
+from vitagloc.graph.pose_cov import Cov
 from vitagloc.graph.timeline import Step
 from vitagloc.planar_pose import ORIGIN, PlanarPose
-
-ZERO_COV = np.zeros((3, 3))
-
-
-def adjoint(p: PlanarPose) -> np.ndarray:
-    """The adjoint of a Pose2 (GTSAM's `Pose2.AdjointMap`, tangent order x, y, yaw)."""
-    c, s = math.cos(p.yaw), math.sin(p.yaw)
-    return np.array([[c, -s, p.y], [s, c, -p.x], [0.0, 0.0, 1.0]])
-
-
-def compose_cov(cov_a: np.ndarray, b: PlanarPose, cov_b: np.ndarray) -> np.ndarray:
-    """Covariance of a∘b from independent a and b (tangent space at the end of a∘b)."""
-    ad = adjoint(b.inverse())
-    out: np.ndarray = ad @ cov_a @ ad.T + cov_b
-    return out
-
-
-def fuse_yaw(
-    motion: PlanarPose, cov: np.ndarray, yaw: float, var: float
-) -> tuple[PlanarPose, np.ndarray]:
-    """The motion given also an independent measurement of its heading change (the IMU's):
-    the linear Gaussian update, so the translation moves with its correlation to the yaw."""
-    s = cov[2, 2] + var
-    if s <= 0.0:
-        return motion, cov
-    gain = cov[:, 2] / s
-    innovation = wrap(yaw - motion.yaw)
-    # The correction is a right perturbation, like the covariance: applied in the end frame.
-    fused = motion.compose(
-        PlanarPose(gain[0] * innovation, gain[1] * innovation, gain[2] * innovation)
-    )
-    out: np.ndarray = cov - np.outer(gain, cov[2, :])
-    return fused, 0.5 * (out + out.T)
-
-
-def imu_yaw(
-    motion: PlanarPose, cov: np.ndarray, yaw: float, var: float
-) -> tuple[PlanarPose, np.ndarray]:
-    """The motion with its heading change replaced by the IMU's (dead reckoning's rule)."""
-    out = cov.copy()
-    out[2, :] = 0.0
-    out[:, 2] = 0.0
-    out[2, 2] = var
-    return PlanarPose(motion.x, motion.y, yaw), out
 
 
 def step_motion(s: Step) -> PlanarPose:
@@ -133,21 +90,22 @@ class _Composite:
 
     def __init__(self) -> None:
         self.motion = ORIGIN
-        self.cov = ZERO_COV
+        self.cov: Cov = pose_cov.ZERO
         self.imu_dyaw: float | None = 0.0
         self.imu_var = 0.0
 
-    def add(self, step: Step, q: np.ndarray, imu_sigma: float, fuse: bool) -> None:
+    def add(self, step: Step, q: Cov, imu_sigma: float, fuse: bool) -> None:
         m = step_motion(step)
         if step.imu_dyaw is not None:
             var = imu_sigma * imu_sigma
-            m, q = (fuse_yaw if fuse else imu_yaw)(m, q, step.imu_dyaw, var)
+            with_imu = pose_cov.fuse_yaw if fuse else pose_cov.replace_yaw
+            m, q = with_imu(m, q, step.imu_dyaw, var)
             if self.imu_dyaw is not None:
                 self.imu_dyaw += step.imu_dyaw
                 self.imu_var += var
         else:
             self.imu_dyaw = None
-        self.cov = compose_cov(self.cov, m, q)
+        self.cov = pose_cov.compose(self.cov, m, q)
         self.motion = self.motion.compose(m)
 
     def key_step(self, t0: float, steps: list[Step]) -> KeyStep:
@@ -157,7 +115,7 @@ class _Composite:
             t0,
             last.t1,
             self.motion,
-            self.cov,
+            pose_cov.as_array(self.cov),
             imu,
             math.sqrt(self.imu_var) if imu is not None else None,
             last.imu_yaw1 if imu is not None else None,
@@ -200,7 +158,7 @@ class Keyframer:
         return self._c.motion
 
     @property
-    def cov(self) -> np.ndarray:
+    def cov(self) -> Cov:
         """Its covariance (tangent space at its end)."""
         return self._c.cov
 
@@ -225,8 +183,7 @@ class Keyframer:
         self._add(self._c, step)
 
     def _add(self, c: _Composite, step: Step) -> None:
-        sx, sy, syaw = self.sigma(step)
-        c.add(step, np.diag([sx * sx, sy * sy, syaw * syaw]), self.imu_sigma(step), self.fuse)
+        c.add(step, pose_cov.diagonal(*self.sigma(step)), self.imu_sigma(step), self.fuse)
 
     def due(self) -> bool:
         """Whether the pending steps should become a key now."""

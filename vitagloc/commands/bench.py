@@ -7,6 +7,7 @@ dispatcher handles `--json OUT` for every target. Add a target by adding an entr
 from __future__ import annotations
 
 import argparse
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -139,6 +140,54 @@ def bench_sim_target(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
+ENDURANCE_METHODS = ("fixed-lag", "kf", "dr")
+
+
+def _endurance_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of `vitagloc bench endurance`."""
+    p.add_argument(
+        "--hours",
+        type=float,
+        default=2.0,
+        metavar="H",
+        help="hours of robot time of the default scenario, simulated (default: %(default)s)",
+    )
+    p.add_argument(
+        "--methods",
+        default=",".join(ENDURANCE_METHODS),
+        metavar="M,M,…",
+        help="methods, each in its own process (default: %(default)s)",
+    )
+    p.add_argument(
+        "--log",
+        default=None,
+        metavar="LOG",
+        help="a measurement log to feed instead of simulating --hours (default: simulate)",
+    )
+    p.add_argument("--seed", type=int, default=1, help="simulator seed (default: %(default)s)")
+    p.add_argument("--quiet", action="store_true", help="no progress line per robot minute")
+
+
+def bench_endurance_target(args: argparse.Namespace) -> dict[str, Any]:
+    """Hours through one robot's service pipeline per method (eval/bench_endurance.py)."""
+    from vitagloc.choices import Method
+    from vitagloc.eval.bench_endurance import bench_endurance
+
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    online = [m.value for m in Method if m is not Method.BATCH]
+    unknown = [m for m in methods if m not in online]
+    if unknown or not methods:
+        raise UserError(
+            f"--methods: unknown {', '.join(unknown) or '(none given)'} (known: "
+            f"{', '.join(online)})"
+        )
+    if not args.hours > 0 or not math.isfinite(args.hours):
+        raise UserError("--hours must be positive")
+    if args.log is not None and not Path(args.log).is_file():
+        raise UserError(f"--log {args.log}: no such file")
+    return bench_endurance(methods, args.hours, args.log, args.seed, progress=not args.quiet)
+
+
 TARGETS: dict[str, Target] = {
     "detect": Target(
         "VITag detector vs cv2.aruco on rendered 640x480 frames",
@@ -154,6 +203,12 @@ TARGETS: dict[str, Target] = {
         "simulator speed, × real time, default scenario with the camera model",
         _sim_arguments,
         bench_sim_target,
+    ),
+    "endurance": Target(
+        "hours of robot time through one robot's service pipeline: cost per update and "
+        "memory, first minutes against last",
+        _endurance_arguments,
+        bench_endurance_target,
     ),
 }
 

@@ -5,7 +5,10 @@ Two comparisons:
 - per update: the latency of one `feed` of an odometry step (timeline, factors, gate, solve,
   estimate) against one step of a bare loop (build the same factors with GTSAM calls,
   `IncrementalFixedLagSmoother.update`, `calculateEstimatePose2`);
-- end to end: `run_estimator` over a whole simulated log against that bare loop's wall time.
+- end to end: `run_estimator` over a whole simulated log against that bare loop's wall time,
+  and the same replay with keyframes (the default) against it too.
+
+Both comparisons make one key per odometry step, as the bare loop does.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from __future__ import annotations
 import bisect
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import gtsam
@@ -28,6 +32,8 @@ from vitagloc.graph.fixed_lag import FixedLagSmoother, fixed_lag_params, key_tim
 from vitagloc.messages import Fix, ImuYaw, InitialPose, Measurement, Odom
 from vitagloc.sim.scenario_file import load_scenario
 from vitagloc.sim.simulator import simulate
+
+KEYFRAMES = EstimatorOptions().keyframe_period
 
 
 def _percentiles(ms: list[float]) -> dict[str, float]:
@@ -128,13 +134,23 @@ def bench_smoother(
     run_estimator("fixed-lag", ms, robot, run.initial, opts)
     ours_wall = time.perf_counter() - t0
     bare_wall, _ = bare_loop(ms, robot, run.initial, lag)
+    t0 = time.perf_counter()
+    run_estimator("fixed-lag", ms, robot, run.initial, replace(opts, keyframe_period=KEYFRAMES))
+    keyframes_wall = time.perf_counter() - t0
     progress(
         f"end to end  replay {ours_wall:.2f} s | bare loop {bare_wall:.2f} s | ratio "
-        f"{ours_wall / bare_wall:.2f}"
+        f"{ours_wall / bare_wall:.2f} | with keyframes (every {KEYFRAMES:g} s) "
+        f"{keyframes_wall:.2f} s, ratio to the bare loop {keyframes_wall / bare_wall:.2f}"
     )
     return {
         "duration_s": duration,
         "lag_s": lag,
         "per_update": upd,
-        "end_to_end": {"ours_s": ours_wall, "bare_s": bare_wall, "ratio": ours_wall / bare_wall},
+        "end_to_end": {
+            "ours_s": ours_wall,
+            "bare_s": bare_wall,
+            "ratio": ours_wall / bare_wall,
+            "keyframes_s": keyframes_wall,
+            "keyframes_ratio": keyframes_wall / bare_wall,
+        },
     }

@@ -55,7 +55,6 @@ class KeyStep:
     motion: PlanarPose  # with the IMU's heading changes in it
     cov: np.ndarray
     imu_dyaw: float | None
-    imu_sigma: float | None  # the steps' IMU sigmas added in quadrature, as the steps' factors
     imu_yaw1: float | None  # the IMU heading at t1 (absolute-heading mode, the Kalman filter)
     steps: tuple[Step, ...]
 
@@ -86,13 +85,12 @@ class KeyframeRule:
 
 
 class _Composite:
-    """Steps composed so far: motion and covariance, the IMU's heading change and variance."""
+    """Steps composed so far: motion and covariance, and the IMU's heading change."""
 
     def __init__(self) -> None:
         self.motion = ORIGIN
         self.cov: Cov = pose_cov.ZERO
         self.imu_dyaw: float | None = 0.0
-        self.imu_var = 0.0
 
     def add(self, step: Step, q: Cov, imu_sigma: float, fuse: bool) -> None:
         m = step_motion(step)
@@ -102,7 +100,6 @@ class _Composite:
             m, q = with_imu(m, q, step.imu_dyaw, var)
             if self.imu_dyaw is not None:
                 self.imu_dyaw += step.imu_dyaw
-                self.imu_var += var
         else:
             self.imu_dyaw = None
         self.cov = pose_cov.compose(self.cov, m, q)
@@ -117,7 +114,6 @@ class _Composite:
             self.motion,
             pose_cov.as_array(self.cov),
             imu,
-            math.sqrt(self.imu_var) if imu is not None else None,
             last.imu_yaw1 if imu is not None else None,
             tuple(steps),
         )
@@ -161,16 +157,6 @@ class Keyframer:
     def cov(self) -> Cov:
         """Its covariance (tangent space at its end)."""
         return self._c.cov
-
-    @property
-    def imu_dyaw(self) -> float | None:
-        """The IMU's heading change since the newest key, None unless every step had one."""
-        return self._c.imu_dyaw
-
-    @property
-    def imu_var(self) -> float:
-        """Its variance."""
-        return self._c.imu_var
 
     @property
     def t_end(self) -> float:

@@ -286,6 +286,7 @@ class Estimator(ABC):
             self._begin(0, i.pose, i.sigma)
             self.started = True
             self._local.clear()
+            self._run_update()  # key 0 solved: the poses before the next key carry a covariance
 
     def _make_key(self, n: int | None = None) -> int:
         """The first `n` pending odometry steps (all by default) become the next key."""

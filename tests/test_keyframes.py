@@ -136,6 +136,19 @@ def test_keyframes_publish_what_a_key_per_step_would(method: str) -> None:
     np.testing.assert_allclose(cov_b, cov_a, rtol=1e-3, atol=1e-12)
 
 
+@pytest.mark.parametrize("method", ["fixed-lag", "isam2", "kf", "dr"])
+def test_every_pose_from_a_known_start_carries_a_covariance(method: str) -> None:
+    """Before the first key after a known start (a standby's takeover, a restart) the poses
+    are moved on from key 0: they carry its covariance, they are not published without one."""
+    est = make_estimator(
+        method, ROBOT, InitialPose(1, 2, 0.1, (0.1, 0.1, 0.05)), EstimatorOptions()
+    )
+    out = drive(est, 30, turn=0.2, t0=10.0)
+    assert len(out) == 29
+    assert all(p.cov is not None for p in out)
+    assert out[0].cov is not None and out[0].cov[0] >= 0.1**2
+
+
 def test_a_fix_after_the_newest_key_gets_a_key_at_its_time() -> None:
     est = make_estimator("fixed-lag", ROBOT, InitialPose(0, 0, 0), EstimatorOptions())
     drive(est, 106)  # keys at 0.0 … 1.0; odometry up to 1.05

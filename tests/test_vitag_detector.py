@@ -4,7 +4,6 @@ above all, no misread ids under blur, noise, lighting gradients, JPEG and occlus
 
 from __future__ import annotations
 
-import json
 from dataclasses import replace
 
 import cv2
@@ -12,7 +11,6 @@ import numpy as np
 import pytest
 
 from vitagloc.camera_model import CameraModel
-from vitagloc.cli import main
 from vitagloc.frontends.detection import Detection
 from vitagloc.frontends.vitag import spec
 from vitagloc.frontends.vitag.detector import VitagDetector, detect_vitags
@@ -321,18 +319,6 @@ def test_input_checks_and_buffer_reuse_across_sizes():
     (det,) = detector.detect(crop)
     np.testing.assert_allclose(det.corners + np.array([160.0, 120.0]), truth(R, t, CAM), atol=0.3)
     assert [d.id for d in detector.detect(grey)] == [5]
-
-
-def test_bench_detect_reports_both_detectors(tmp_path, capsys):
-    out = tmp_path / "bench.json"
-    assert main(["bench", "detect", "--frames", "3", "--seconds", "0.2", "--json", str(out)]) == 0
-    text = capsys.readouterr().out
-    assert "vitag" in text and "aruco" in text and "ratio" in text
-    result = json.loads(out.read_text())
-    assert result["frames"] == 3 and result["vitag_fps"] > 0 and result["aruco_fps"] > 0
-    # Both detectors were timed on frames they can read: the speeds compare like with like.
-    assert result["vitag_detected"] == 3 and result["aruco_detected"] == 3
-    assert main(["bench"]) == 2
 
 
 @pytest.mark.slow

@@ -9,6 +9,7 @@ tag is resampled into a rectified view and read by `TagReader`, which rejects an
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -24,6 +25,21 @@ _PREV = np.array([3, 0, 1, 2])
 _TURN = np.array([[0.0, -1.0], [1.0, 0.0]])
 _CORNERS_TAG32 = spec.CORNERS_TAG.astype(np.float32)
 _ROTATED = [(np.arange(4) + r) % 4 for r in range(4)]  # corner order for each ring position
+
+
+@dataclass(frozen=True, eq=False)
+class Candidate:
+    """One candidate quad (full-resolution pixels) and what became of it.
+
+    `corners` are the refined corners (spec order once read), `detection` the tag it was read
+    as; `reject` names the stage that refused it ("" when read).
+    """
+
+    quad: np.ndarray
+    level: int
+    corners: np.ndarray | None
+    detection: Detection | None
+    reject: str
 
 
 def _perimeter(quad: np.ndarray) -> float:
@@ -387,6 +403,18 @@ class VitagDetector:
 
     def detect(self, gray: np.ndarray, camera: CameraModel | None = None) -> list[Detection]:
         """All valid VITags in a grey (or BGR) uint8 image; see `detect_vitags`."""
+        return [c.detection for c in self._search(gray, camera, False) if c.detection is not None]
+
+    def inspect(self, gray: np.ndarray, camera: CameraModel | None = None) -> list[Candidate]:
+        """Every candidate quad of the frame and how far it got: the detector's diagnostics.
+
+        The same search as `detect` (which reports the candidates that were read), also keeping
+        the quads skipped inside a tag already found, refused by the corner fit or the reader.
+        """
+        return self._search(gray, camera, True)
+
+    def _search(self, gray: np.ndarray, camera: CameraModel | None, keep: bool) -> list[Candidate]:
+        """Candidates of every searched level, each refined and read; all of them if `keep`."""
         if gray.dtype != np.uint8:
             raise TypeError(f"VITag detection needs a uint8 image, got {gray.dtype}")
         if gray.ndim == 3:
@@ -394,8 +422,8 @@ class VitagDetector:
         gray = np.ascontiguousarray(gray)
         lens = camera if camera is not None and camera.distorted else None
         self._build_pyramid(gray)
-        found: list[Detection] = []
-        outlines: list[np.ndarray] = []  # float32 corners of `found`, as pointPolygonTest takes
+        out: list[Candidate] = []
+        outlines: list[np.ndarray] = []  # float32 corners of those read, as pointPolygonTest takes
         # Every level is searched before any candidate is decoded (the same candidates, in the
         # same order): decoding then follows the short level-2 search rather than the long
         # level-0 contour tracing, and runs measurably faster (warmer caches and vector units).
@@ -408,29 +436,34 @@ class VitagDetector:
                 if k:  # at level 0 the mapping is the identity (whole-pixel corners)
                     quad = scale * (quad + 0.5) - 0.5
                 if outlines and self._inside_any(quad, outlines):
+                    if keep:
+                        out.append(Candidate(quad, k, None, None, "inside a tag found"))
                     continue
                 corners = self._refine(gray, quad, lens)
                 if corners is None:
+                    if keep:
+                        out.append(Candidate(quad, k, None, None, "corner fit"))
                     continue
                 reading = self.reader.read(self._rectify(gray, corners, lens))
                 if reading is None:
+                    if keep:
+                        out.append(Candidate(quad, k, corners, None, self.reader.last_reject))
                     continue
                 ordered = corners[_ROTATED[reading.rotation]]
                 outlines.append(ordered.astype(np.float32))
-                found.append(
-                    Detection(
-                        reading.id,
-                        FAMILY,
-                        ordered,
-                        {
-                            "trits": reading.trits,
-                            "size_margin": reading.size_margin,
-                            "contrast": reading.contrast,
-                            "level": k,
-                        },
-                    )
+                found = Detection(
+                    reading.id,
+                    FAMILY,
+                    ordered,
+                    {
+                        "trits": reading.trits,
+                        "size_margin": reading.size_margin,
+                        "contrast": reading.contrast,
+                        "level": k,
+                    },
                 )
-        return found
+                out.append(Candidate(quad, k, ordered, found, ""))
+        return out
 
     @staticmethod
     def _inside_any(quad: np.ndarray, outlines: list[np.ndarray]) -> bool:

@@ -31,13 +31,16 @@ class Target:
 
 
 def _detect_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--frames",
-        type=int,
-        default=40,
-        metavar="N",
-        help="distinct rendered frames (default: %(default)s)",
+    counts = (
+        ("--frames", 30, "rendered frames per distance of the range sweep"),
+        ("--clutter", 1000, "frames without a VITag, for false positives"),
+        ("--hard", 200, "partly occluded or steeply seen VITags, for misreads"),
+        ("--mirrors", 100, "mirror images of VITags, counted by what they read as"),
     )
+    for flag, default, text in counts:
+        p.add_argument(
+            flag, type=int, default=default, metavar="N", help=f"{text} (default: %(default)s)"
+        )
     p.add_argument(
         "--seconds",
         type=float,
@@ -69,9 +72,12 @@ def bench_detect_target(args: argparse.Namespace) -> dict[str, Any]:
     """`vitagloc bench detect` from parsed arguments."""
     from vitagloc.eval.bench_detect import bench_detect
 
-    if args.frames < 1 or not args.seconds > 0:
-        raise UserError("--frames must be at least 1 and --seconds positive")
-    return bench_detect(args.frames, args.seconds, args.seed)
+    if args.frames < 1 or min(args.clutter, args.hard, args.mirrors) < 0 or not args.seconds > 0:
+        raise UserError(
+            "--frames must be at least 1, --clutter, --hard and --mirrors at least 0, "
+            "--seconds positive"
+        )
+    return bench_detect(args.frames, args.seconds, args.seed, args.clutter, args.hard, args.mirrors)
 
 
 def bench_smoother_target(args: argparse.Namespace) -> dict[str, Any]:
@@ -141,7 +147,8 @@ def bench_sim_target(args: argparse.Namespace) -> dict[str, Any]:
 
 TARGETS: dict[str, Target] = {
     "detect": Target(
-        "VITag detector vs cv2.aruco on rendered 640x480 frames",
+        "VITag detector vs cv2.aruco on rendered 640x480 frames: reading range by size "
+        "class, misreads, speed",
         _detect_arguments,
         bench_detect_target,
     ),

@@ -62,7 +62,7 @@ def test_bench_detect_reports_every_reader_by_size_class(tmp_path, capsys):
     args = ["--frames", "1", "--clutter", "3", "--hard", "2", "--mirrors", "2", "--seconds", "0.2"]
     assert main(["bench", "detect", *args, "--json", str(out)]) == 0
     text = capsys.readouterr().out
-    for word in ("vitag", "aruco 4x4", "aruco subpix", "not proposed", "ratio", ">=96"):
+    for word in ("vitag", "aruco 4x4", "aruco subpix", "vitag outcomes", "ratio", ">=96"):
         assert word in text
     result = json.loads(out.read_text())
     assert result["frames"] == 11 and result["vitag_fps"] > 0 and result["aruco_fps"] > 0

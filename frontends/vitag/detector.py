@@ -17,13 +17,15 @@ import numpy as np
 from vitagloc.camera_model import CameraModel
 from vitagloc.frontends.detection import Detection
 from vitagloc.frontends.vitag import spec
-from vitagloc.frontends.vitag.decoder import TagReader
+from vitagloc.frontends.vitag.blur_reader import BlurTagReader
+from vitagloc.frontends.vitag.decoder import Reading, TagReader
 
 FAMILY = "vitag"
 _NEXT = np.array([1, 2, 3, 0])
 _PREV = np.array([3, 0, 1, 2])
 _TURN = np.array([[0.0, -1.0], [1.0, 0.0]])
 _CORNERS_TAG32 = spec.CORNERS_TAG.astype(np.float32)
+_CENTRE_SQUARE = np.array([[0.5, 0.5], [11.5, 0.5], [11.5, 11.5], [0.5, 11.5]], np.float32)
 _ROTATED = [(np.arange(4) + r) % 4 for r in range(4)]  # corner order for each ring position
 
 
@@ -40,6 +42,32 @@ class Candidate:
     corners: np.ndarray | None
     detection: Detection | None
     reject: str
+
+
+def _bar_centres(prof: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per grey profile (rows) across a dark bar: the bar's centre (in samples of `step` from
+    the first) as the midpoint of the two crossings of the level halfway between the darkest
+    sample and the brighter of the two ends' brightest; and whether it was found."""
+    rows, m = prof.shape
+    lo_i = prof.argmin(axis=1)
+    idx = np.arange(rows)
+    lo = prof[idx, lo_i]
+    cols = np.arange(m)[None, :]
+    hi_in = np.where(cols < lo_i[:, None], prof, -1.0).max(axis=1)
+    hi_out = np.where(cols > lo_i[:, None], prof, -1.0).max(axis=1)
+    hi = np.minimum(hi_in, hi_out)
+    level = 0.5 * (lo + hi)
+    above = prof >= level[:, None]
+    after = above & (cols > lo_i[:, None])
+    j_out = np.maximum(after.argmax(axis=1), 1)
+    before = above & (cols < lo_i[:, None])
+    j_in = np.minimum(m - 1 - before[:, ::-1].argmax(axis=1), m - 2)
+    ok = after[idx, j_out] & before[idx, j_in] & (hi - lo >= 10.0)
+    p0, p1 = prof[idx, j_out - 1], prof[idx, j_out]
+    x_out = j_out - 1 + np.clip((level - p0) / np.maximum(p1 - p0, 1e-6), 0.0, 1.0)
+    q0, q1 = prof[idx, j_in], prof[idx, j_in + 1]
+    x_in = j_in + np.clip((q0 - level) / np.maximum(q0 - q1, 1e-6), 0.0, 1.0)
+    return 0.5 * (x_in + x_out) * step, ok
 
 
 def _perimeter(quad: np.ndarray) -> float:
@@ -125,6 +153,8 @@ class VitagDetector:
         min_side_px: float = 14.0,
         px_per_unit: int = 8,
         min_contrast: float = 0.3,
+        blur_unit_px: float = 4.5,
+        small_side_px: float = 48.0,
     ) -> None:
         self.block_size = block_size
         self.threshold_offset = threshold_offset
@@ -133,6 +163,11 @@ class VitagDetector:
         self.search_step = search_step
         self.min_side_px = min_side_px
         self.reader = TagReader(px_per_unit)
+        self.blur_reader = BlurTagReader()
+        self.blur_unit_px = blur_unit_px
+        self.small_side_px = small_side_px
+        b = self.blur_reader
+        self._blur_view = (b.s, b.n, b.rect_to_tag, np.empty((b.n, b.n), np.uint8))
         self._pyramid: list[np.ndarray] = []
         self._binary: dict[int, np.ndarray] = {}
         self._shapes: list[tuple[int, ...]] = []
@@ -247,7 +282,8 @@ class VitagDetector:
         children = np.bincount(parent + 1, minlength=len(parent) + 1)[1:]
         quads = []
         min_area = self.min_side_px**2
-        for j in (children >= 6).nonzero()[0].tolist():
+        small_area = (self.small_side_px / 2**k) ** 2
+        for j in (children >= 1).nonzero()[0].tolist():
             p = int(parent[j])
             if p < 0 or children[j] > 40:
                 continue
@@ -255,7 +291,7 @@ class VitagDetector:
             if len(outer) < 4:
                 continue
             area = cv2.contourArea(outer)
-            if area < min_area:
+            if area < min_area or (children[j] < 6 and area > small_area):
                 continue
             hole_area = cv2.contourArea(contours[j])
             if not 0.4 * area <= hole_area <= 0.9 * area:
@@ -279,8 +315,10 @@ class VitagDetector:
         a corner moved far (rounded corners of a steep, small quad), the fit is repeated from
         the new corners and kept only if it then stays put.
         """
+        small = _perimeter(quad) < 4.0 * spec.UNITS_PER_SIDE * self.blur_unit_px
+        fit_corners = self._fit_centre_lines if small else self._fit_corners
         for in_units, in_px in ((0.6, 2.0), (0.1, 0.5)):
-            fit = self._fit_corners(gray, quad, lens)
+            fit = fit_corners(gray, quad, lens)
             if fit is None:
                 return None
             corners, unit = fit
@@ -288,6 +326,54 @@ class VitagDetector:
                 return corners
             quad = corners
         return None
+
+    def _fit_centre_lines(
+        self, gray: np.ndarray, quad: np.ndarray, lens: CameraModel | None
+    ) -> tuple[np.ndarray, float] | None:
+        """The edge fit for small quads: lines through the middle of the border's sides.
+
+        On a thin, blurred border the darkest grey is not black and a half-level crossing of
+        one edge moves outwards; the midpoint of the two crossings of the same level, on the
+        outer and the inner edge, does not (the border lies between white quiet zone and white
+        margin, and blur is symmetric). The four centre lines meet at the corners of the square
+        [0.5, 11.5]² u, which a homography takes to the outer corners.
+        """
+        delta = quad[_NEXT] - quad
+        sides = np.sqrt(np.add.reduce(delta * delta, 1))
+        lengths = sides.tolist()
+        if min(lengths) < 0.5 * self.min_side_px:
+            return None
+        unit = sum(lengths) / (4.0 * spec.UNITS_PER_SIDE)
+        step = 0.25
+        offsets = np.arange(-1.8 * unit, 0.9 * unit + step, step, dtype=np.float32)
+        n = int(min(max(min(lengths) / 2.0, 8), 24))
+        normal = ((delta / sides[:, None]) @ _TURN).T
+        fractions = np.linspace(0.15, 0.85, n)
+        base = quad.T[:, :, None] + fractions * delta.T[:, :, None]
+        samples = base[:, :, :, None] + normal[:, :, None, None] * offsets
+        inside = self._profiles_inside(samples)
+        maps = samples.astype(np.float32).reshape(2, 4 * n, len(offsets))
+        prof = cv2.remap(
+            gray, maps[0], maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        ).astype(np.float32)
+        centre, valid = _bar_centres(prof, float(step))
+        valid &= inside
+        mid = base + (offsets[0] + centre.reshape(4, n)) * normal[:, :, None]
+        if lens is not None:
+            flat_xy = lens.undistort_points(mid.reshape(2, -1).T)
+            mid = np.ascontiguousarray(flat_xy.T).reshape(2, 4, n)
+        lines = _fit_lines(mid[0], mid[1], valid.reshape(4, n))
+        if lines is None:
+            return None
+        inner = _intersections(*lines)
+        if inner is None:
+            return None
+        H = cv2.getPerspectiveTransform(_CENTRE_SQUARE, inner.astype(np.float32))
+        corners = cv2.perspectiveTransform(_CORNERS_TAG32.reshape(-1, 1, 2).astype(np.float64), H)
+        corners = corners.reshape(4, 2)
+        if lens is not None:
+            corners = lens.distort_points(corners)
+        return corners, unit
 
     def _fit_corners(
         self, gray: np.ndarray, quad: np.ndarray, lens: CameraModel | None
@@ -375,31 +461,60 @@ class VitagDetector:
         return (inside[..., 0] & inside[..., 1]).reshape(-1)  # ... at both ends of a profile
 
     def _rectify(
-        self, gray: np.ndarray, corners: np.ndarray, lens: CameraModel | None
+        self,
+        gray: np.ndarray,
+        corners: np.ndarray,
+        lens: CameraModel | None,
+        view: tuple[int, int, np.ndarray, np.ndarray] | None = None,
     ) -> np.ndarray:
         """Rectified view (uint8) of the tag sampled from the pyramid level closest to its scale.
 
-        Without distortion it is written into a reused buffer, valid until the next call.
+        `view` (pixels per unit, side, rect-to-tag map, output buffer) defaults to the main
+        reader's. Without distortion it is written into a reused buffer, valid until the next
+        call.
         """
+        s, n, to_tag, buf = view or (self.reader.s, self.reader.n, self._to_tag, self._rect_buf)
         und = corners if lens is None else lens.undistort_points(corners)
         H = cv2.getPerspectiveTransform(_CORNERS_TAG32, und.astype(np.float32))
         unit = _perimeter(corners) / (4.0 * spec.UNITS_PER_SIDE)
         level = 0
-        while level < len(self._pyramid) and unit / 2 ** (level + 1) >= 0.75 * self.reader.s:
+        while level < len(self._pyramid) and unit / 2 ** (level + 1) >= 0.75 * s:
             level += 1
         image = self._level(level, gray)
-        n = self.reader.n
         if lens is None:
-            M = self._to_levels[level] @ H @ self._to_tag
+            M = self._to_levels[level] @ H @ to_tag
             cv2.warpPerspective(
-                image, M, (n, n), dst=self._rect_buf, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+                image, M, (n, n), dst=buf, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
             )
-            return self._rect_buf
+            return buf
         scale = 0.5**level
-        pix = cv2.perspectiveTransform(self._rect_tag, H).reshape(-1, 2)
+        ij = np.stack(np.meshgrid(np.arange(n), np.arange(n)), axis=-1).reshape(-1, 1, 2)
+        rect_tag = (
+            cv2.perspectiveTransform(ij.astype(np.float64), to_tag) if view else self._rect_tag
+        )
+        pix = cv2.perspectiveTransform(rect_tag, H).reshape(-1, 2)
         pix = lens.distort_points(pix) * scale + (0.5 * scale - 0.5)
         maps = pix.reshape(n, n, 2).astype(np.float32)
         return cv2.remap(image, maps[..., 0], maps[..., 1], cv2.INTER_LINEAR)
+
+    def _read(
+        self, gray: np.ndarray, corners: np.ndarray, lens: CameraModel | None
+    ) -> tuple[Reading | None, str]:
+        """The reading of a tag with these corners and the reason of a rejection.
+
+        Tags with a unit under `blur_unit_px` that the main reader refuses (their ring hole
+        and the gaps between discs lost under blur) get a second reading by `BlurTagReader`.
+        """
+        reading = self.reader.read(self._rectify(gray, corners, lens))
+        if reading is not None:
+            return reading, ""
+        reason = self.reader.last_reject
+        unit = _perimeter(corners) / (4.0 * spec.UNITS_PER_SIDE)
+        if unit >= self.blur_unit_px:
+            return None, reason
+        blur = self.blur_reader
+        reading = blur.read(self._rectify(gray, corners, lens, self._blur_view))
+        return reading, "" if reading else f"{reason}; model: {blur.last_reject}"
 
     def detect(self, gray: np.ndarray, camera: CameraModel | None = None) -> list[Detection]:
         """All valid VITags in a grey (or BGR) uint8 image; see `detect_vitags`."""
@@ -444,10 +559,10 @@ class VitagDetector:
                     if keep:
                         out.append(Candidate(quad, k, None, None, "corner fit"))
                     continue
-                reading = self.reader.read(self._rectify(gray, corners, lens))
+                reading, reason = self._read(gray, corners, lens)
                 if reading is None:
                     if keep:
-                        out.append(Candidate(quad, k, corners, None, self.reader.last_reject))
+                        out.append(Candidate(quad, k, corners, None, reason))
                     continue
                 ordered = corners[_ROTATED[reading.rotation]]
                 outlines.append(ordered.astype(np.float32))

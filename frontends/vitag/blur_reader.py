@@ -1,0 +1,250 @@
+"""Read small, blurred VITags by fitting the spec's shapes, blurred, to the rectified view.
+
+Below about 48 px a tag's ring hole and the gaps between its discs are gone under blur, but the
+ink each shape puts into the view is not: blur moves ink, it does not remove it. This reader
+models the view as the spec's geometry blurred by a gaussian: the border, of known shape, gives
+the blur, the white level and the contrast (black reference); each of the nine cells is then
+whichever of the four shapes (three discs, the ring) best explains the ink around it, neighbours'
+and the border's spill included. A cell whose ink lies too near the halfway point between two
+shapes is refused rather than guessed, and so is a view the model does not explain.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+
+import cv2
+import numpy as np
+
+from vitagloc.frontends.vitag import spec
+from vitagloc.frontends.vitag.decoder import Reading
+
+PX_PER_UNIT = 4
+VIEW = (-1.0, 13.0)
+N_VIEW = round((VIEW[1] - VIEW[0]) * PX_PER_UNIT)
+SIGMAS = np.geomspace(0.08, 1.5, 25)  # blur of the rectified view, tag units
+SHAPES = 4  # discs of trits 0, 1, 2, then the ring
+RING = 3
+CORNER_CELLS = (0, 2, 8, 6)  # cells (0,0), (0,2), (2,2), (2,0): clockwise from top-left
+_ROTATIONS = [np.rot90(np.arange(9).reshape(3, 3), k).ravel() for k in range(4)]
+_DATA_CELLS = np.array([3 * r + c for r, c in spec.DATA_CELLS])
+_SUPERSAMPLE = 8
+
+
+@dataclass(frozen=True)
+class BlurLimits:
+    """Acceptance limits. Residuals are RMS over the fitted pixels, as a fraction of the contrast;
+    `min_margin` is how far a cell's ink must sit on its shape's side of the halfway point to
+    the next best shape (1: exactly the shape, 0: halfway)."""
+
+    min_contrast: float = 12.0
+    max_border_residual: float = 0.12
+    max_data_residual: float = 0.12
+    min_margin: float = 0.4
+    max_sigma: float = 1.2
+
+
+def _coverage(inside: np.ndarray) -> np.ndarray:
+    """Area fraction of each view pixel covered by a shape given on the supersampled grid."""
+    n, ss = N_VIEW, _SUPERSAMPLE
+    return inside.reshape(n, ss, n, ss).mean(axis=(1, 3)).astype(np.float32)
+
+
+@cache
+def _shapes() -> tuple[np.ndarray, np.ndarray]:
+    """Unblurred coverage images: the border (n, n) and each cell's four shapes (9, 4, n, n)."""
+    ss = _SUPERSAMPLE
+    axis = VIEW[0] + (np.arange(N_VIEW * ss) + 0.5) / (PX_PER_UNIT * ss)
+    x, y = np.meshgrid(axis, axis)
+    lo, hi = spec.BORDER
+    ilo, ihi = spec.BORDER_INNER
+    border = (x >= lo) & (x <= hi) & (y >= lo) & (y <= hi)
+    border &= ~((x > ilo) & (x < ihi) & (y > ilo) & (y < ihi))
+    cells = np.empty((9, SHAPES, N_VIEW, N_VIEW), np.float32)
+    for r in range(3):
+        for c in range(3):
+            cx, cy = spec.cell_centre(r, c)
+            rho = np.hypot(x - cx, y - cy)
+            for t, radius in enumerate(spec.DISC_RADII):
+                cells[3 * r + c, t] = _coverage(rho <= radius)
+            ring = (rho <= spec.RING_OUTER) & (rho >= spec.RING_INNER)
+            cells[3 * r + c, RING] = _coverage(ring)
+    return _coverage(border), cells
+
+
+def _blur(image: np.ndarray, sigma_u: float) -> np.ndarray:
+    """The image blurred by a gaussian of sigma_u tag units (zero outside the view)."""
+    s = sigma_u * PX_PER_UNIT
+    k = 2 * int(np.ceil(4 * s)) + 1
+    return cv2.GaussianBlur(image, (k, k), s, borderType=cv2.BORDER_CONSTANT)
+
+
+@dataclass(frozen=True)
+class _Model:
+    """Everything a fit needs, per blur: designs, pseudo-inverses and Gram matrices."""
+
+    outer: np.ndarray  # flat view indices of the border region (quiet zone, border, margin)
+    inner: np.ndarray  # flat view indices of the data region (margin and data area)
+    outer_design: np.ndarray  # (3, n_outer): 1, x - 6, y - 6
+    border_outer: np.ndarray  # (n_sigma, n_outer): the blurred border
+    gram_outer: np.ndarray  # (n_sigma, 4, 4) inverse of D^T D
+    plane_inner: np.ndarray  # (3, n_inner)
+    border_inner: np.ndarray  # (n_sigma, n_inner)
+    cells: np.ndarray  # (n_sigma, 36, n_inner): each cell's shapes, blurred
+    gram: np.ndarray  # (n_sigma, 36, 36)
+
+
+@cache
+def _model() -> _Model:
+    """The blurred templates of every shape for every blur of SIGMAS (built once, ~0.1 s)."""
+    border, cells = _shapes()
+    axis = VIEW[0] + (np.arange(N_VIEW) + 0.5) / PX_PER_UNIT
+    x, y = np.meshgrid(axis, axis)
+    inset = np.minimum(np.minimum(x, 12.0 - x), np.minimum(y, 12.0 - y))
+    outer = np.flatnonzero(inset < 1.5)
+    inner = np.flatnonzero(inset >= 1.0)
+    plane = np.stack([np.ones_like(x), x - 6.0, y - 6.0]).reshape(3, -1)
+    b_out, b_in, tmpl, grams, inv = [], [], [], [], []
+    for sigma in SIGMAS:
+        b = _blur(border, sigma).ravel()
+        b_out.append(b[outer])
+        b_in.append(b[inner])
+        design = np.vstack([plane[:, outer], -b[outer]])
+        inv.append(np.linalg.inv(design @ design.T))
+        t = np.stack(
+            [_blur(img, sigma).ravel()[inner] for img in cells.reshape(36, N_VIEW, N_VIEW)]
+        )
+        tmpl.append(t)
+        grams.append(t.astype(np.float64) @ t.T)
+    return _Model(
+        outer,
+        inner,
+        plane[:, outer],
+        np.array(b_out),
+        np.array(inv),
+        plane[:, inner],
+        np.array(b_in, np.float32),
+        np.array(tmpl, np.float32),
+        np.array(grams),
+    )
+
+
+class BlurTagReader:
+    """Decodes a rectified view (N_VIEW x N_VIEW grey, tag coordinates [-1, 13]² u, pixel (i, j)
+    centred at (-1 + (j + 0.5) / 4, -1 + (i + 0.5) / 4)) by fitting blurred spec shapes.
+
+    Checks, in order: the border fits (a blur within limits, contrast, residual); the data
+    region fits; every cell holds one of the shapes (nine blobs); exactly one ring, in a corner;
+    every cell clear of the halfway point to its next best shape; the check trit. After a
+    rejection `last_reject` names the failed check.
+    """
+
+    s = PX_PER_UNIT
+    n = N_VIEW
+    rect_to_tag = np.array(
+        [
+            [1 / PX_PER_UNIT, 0, VIEW[0] + 0.5 / PX_PER_UNIT],
+            [0, 1 / PX_PER_UNIT, VIEW[0] + 0.5 / PX_PER_UNIT],
+            [0, 0, 1],
+        ]
+    )
+
+    def __init__(self, limits: BlurLimits | None = None) -> None:
+        self.limits = limits or BlurLimits()
+        self.model = _model()
+        self.last_reject = ""
+        self.last_sigma = 0.0
+
+    def read(self, rect: np.ndarray) -> Reading | None:
+        """The validated reading of a rectified view, or None (see `last_reject`)."""
+        m, lim = self.model, self.limits
+        grey = rect.reshape(-1).astype(np.float64)
+        y_out = grey[m.outer]
+        common = m.outer_design @ y_out
+        proj = np.concatenate(
+            [np.broadcast_to(common, (len(SIGMAS), 3)), -(m.border_outer @ y_out)[:, None]], axis=1
+        )
+        theta = np.einsum("kij,kj->ki", m.gram_outer, proj)
+        sse = float(y_out @ y_out) - np.einsum("ki,ki->k", theta, proj)
+        k = int(np.argmin(sse))
+        w0, wx, wy, contrast = theta[k].tolist()
+        self.last_sigma = float(SIGMAS[k])
+        if SIGMAS[k] > lim.max_sigma:
+            return self._reject("blur")
+        if contrast < lim.min_contrast:
+            return self._reject("contrast")
+        if np.sqrt(max(sse[k], 0.0) / len(y_out)) > lim.max_border_residual * contrast:
+            return self._reject("border fit")
+        white = np.array([w0, wx, wy]) @ m.plane_inner
+        z = (white - grey[m.inner]) / contrast - m.border_inner[k]
+        templates, gram = m.cells[k], m.gram[k]
+        p = templates @ z.astype(np.float32)
+        shapes = self._assign(p.astype(np.float64), gram)
+        model = templates[np.arange(9) * SHAPES + shapes].sum(axis=0)
+        residual = float(np.sqrt(np.mean((z - model) ** 2)))
+        if residual > lim.max_data_residual:
+            return self._reject("data fit")
+        if (shapes < 0).any():
+            return self._reject("blobs")
+        rings = [i for i in range(9) if shapes[i] == RING]
+        if len(rings) != 1 or rings[0] not in CORNER_CELLS:
+            return self._reject("ring")
+        margin = self._margins(p, gram, shapes)
+        if margin < lim.min_margin:
+            return self._reject("ambiguous cell")
+        rotation = CORNER_CELLS.index(rings[0])
+        grid = shapes[_ROTATIONS[rotation]]
+        trits = tuple(int(t) for t in grid[_DATA_CELLS])
+        tag_id = spec.trits_to_id(trits)
+        if tag_id is None:
+            return self._reject("check trit")
+        return Reading(tag_id, trits, rotation, margin, contrast)
+
+    def _reject(self, reason: str) -> Reading | None:
+        """Remember why the view was refused; the reading is then None."""
+        self.last_reject = reason
+        return None
+
+    @staticmethod
+    def _energy(k: int, p: np.ndarray, gram: np.ndarray, shapes: np.ndarray) -> np.ndarray:
+        """Change of the squared residual for each shape of cell k (last: empty), others fixed."""
+        idx = np.arange(9) * SHAPES + shapes
+        others = [i for i in range(9) if i != k and shapes[i] >= 0]
+        rows = k * SHAPES + np.arange(SHAPES)
+        cross = gram[rows][:, idx[others]].sum(axis=1) if others else np.zeros(SHAPES)
+        e = -2.0 * p[rows] + gram[rows, rows] + 2.0 * cross
+        return np.append(e, 0.0)
+
+    def _assign(self, p: np.ndarray, gram: np.ndarray) -> np.ndarray:
+        """Each cell's shape (-1: empty) minimising the residual, by sweeps over the cells."""
+        diag = np.diag(gram).reshape(9, SHAPES)
+        e0 = np.concatenate([-2.0 * p.reshape(9, SHAPES) + diag, np.zeros((9, 1))], axis=1)
+        shapes = np.where(e0.argmin(axis=1) == SHAPES, -1, e0.argmin(axis=1))
+        for _ in range(6):
+            changed = False
+            for k in range(9):
+                e = self._energy(k, p, gram, shapes)
+                best = int(e.argmin())
+                best = -1 if best == SHAPES else best
+                if best != shapes[k]:
+                    shapes[k] = best
+                    changed = True
+            if not changed:
+                break
+        return shapes
+
+    def _margins(self, p: np.ndarray, gram: np.ndarray, shapes: np.ndarray) -> float:
+        """The smallest normalised margin over the cells: (E(second) - E(best)) / |T_best -
+        T_second|², 1 when the ink is exactly the best shape, 0 when it is halfway."""
+        worst = 1.0
+        for k in range(9):
+            e = self._energy(k, p, gram, shapes)[:SHAPES]
+            best = int(shapes[k])
+            for other in range(SHAPES):
+                if other == best:
+                    continue
+                a, b = k * SHAPES + best, k * SHAPES + other
+                dist = gram[a, a] + gram[b, b] - 2.0 * gram[a, b]
+                worst = min(worst, float((e[other] - e[best]) / dist))
+        return worst

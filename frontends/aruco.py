@@ -1,8 +1,10 @@
-"""ArUco and AprilTag detection through OpenCV's `cv2.aruco.ArucoDetector`.
+"""ArUco detection through OpenCV's `cv2.aruco.ArucoDetector`, AprilTag through its own library.
 
 Family strings name the dictionary: `aruco:DICT_6X6_250` (any OpenCV ArUco dictionary) or
-`apriltag:36h11` (also 16h5, 25h9, 36h10). Corners come back in the VITag spec's order, which is
-OpenCV's, so the same pose code serves every family.
+`apriltag:36h11` (also 16h5, 25h9, 36h10). AprilTags go through the AprilTag library where it
+is installed and carries the family (`frontends/apriltag.py`), else through cv2.aruco; `reader`
+names the one in use. Corners come back in the VITag spec's order, which is OpenCV's, so the
+same pose code serves every family.
 """
 
 from __future__ import annotations
@@ -14,7 +16,10 @@ import numpy as np
 
 from vitagloc.choices import FamilyKind
 from vitagloc.errors import UserError
+from vitagloc.frontends import apriltag
 from vitagloc.frontends.detection import Detection
+
+OPENCV = "cv2.aruco"
 
 APRILTAG_FAMILIES = ("16h5", "25h9", "36h10", "36h11")
 ARUCO_DICTIONARIES = tuple(
@@ -60,10 +65,23 @@ def make_detector(family: str) -> cv2.aruco.ArucoDetector:
     return cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(dict_id), params)
 
 
+def reader(family: str) -> str:
+    """The detector that reads `family`: the AprilTag library or cv2.aruco."""
+    prefix, _, tag = parse_family(family)[0].partition(":")
+    return apriltag.LIBRARY if prefix == FamilyKind.APRILTAG and apriltag.available(tag) else OPENCV
+
+
 def detect_markers(image: np.ndarray, family: str) -> list[Detection]:
     """Every marker of `family` in a grey or BGR image, corners in spec order, sorted by id."""
     canonical, _ = parse_family(family)
     gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    if reader(canonical) == apriltag.LIBRARY:
+        return apriltag.detect_apriltags(gray, canonical)
+    return detect_with_opencv(gray, canonical)
+
+
+def detect_with_opencv(gray: np.ndarray, canonical: str) -> list[Detection]:
+    """Every marker of a canonical family through cv2.aruco (the AprilTag library's fallback)."""
     corners, ids, _ = make_detector(canonical).detectMarkers(gray)
     if ids is None or len(ids) == 0:  # OpenCV returns None when it finds nothing
         return []

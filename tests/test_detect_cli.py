@@ -95,6 +95,26 @@ def test_apriltag_and_empty_image(tmp_path, capsys):
     assert [d["id"] for d in out[0]["detections"]] == [17]
     np.testing.assert_allclose(out[0]["detections"][0]["corners"][0], [219.5, 139.5], atol=0.5)
     assert out[1]["detections"] == []
+    assert out[0]["reader"] == out[1]["reader"] == "pupil-apriltags"
+
+
+def test_apriltag_falls_back_to_cv2_aruco_without_the_library(tmp_path, capsys, monkeypatch):
+    from vitagloc.frontends import apriltag
+
+    dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
+    image = np.full((480, 640), 255, np.uint8)
+    image[140:340, 220:420] = cv2.aruco.generateImageMarker(dictionary, 17, 200)
+    tag = tmp_path / "tag.png"
+    cv2.imwrite(str(tag), image)
+    monkeypatch.setattr(apriltag, "pupil_apriltags", None)
+    code, out = run_json(capsys, str(tag), "--family", "apriltag:36h11")
+    assert code == 0 and out[0]["reader"] == "cv2.aruco"
+    assert [d["id"] for d in out[0]["detections"]] == [17]
+    np.testing.assert_allclose(out[0]["detections"][0]["corners"][0], [219.5, 139.5], atol=0.5)
+    monkeypatch.undo()
+    # 36h10 is not among the library's families: cv2.aruco reads it either way
+    code, out = run_json(capsys, str(tag), "--family", "apriltag:36h10")
+    assert code == 0 and out[0]["reader"] == "cv2.aruco"
 
 
 @pytest.mark.parametrize(
@@ -117,7 +137,7 @@ def test_vitag_family_uses_the_vitag_detector(tmp_path, capsys):
     path = tmp_path / "vitag.png"
     cv2.imwrite(str(path), image)
     code, out = run_json(capsys, str(path), "--family", "vitag")
-    assert code == 0
+    assert code == 0 and out[0]["reader"] == "vitagloc"
     (det,) = out[0]["detections"]
     assert (det["id"], det["family"]) == (7, "vitag")
     np.testing.assert_allclose(det["corners"], truth_corners(), atol=0.5)

@@ -15,6 +15,7 @@ from vitagloc.frontends.vitag import spec
 
 RING_AREA = np.pi * (spec.RING_OUTER**2 - spec.RING_INNER**2)
 LOG_RADII = np.log(np.asarray(spec.DISC_RADII))
+LOG_RING_RADIUS = 0.5 * np.log(RING_AREA / np.pi)  # the disc with the ring's ink
 CORNER_CELLS = ((0, 0), (0, 2), (2, 2), (2, 0))
 VIEW = (-1.0, 13.0)
 _CELL_CENTRES = spec.CELL_CENTRES.reshape(9, 2)  # row-major: cell (r, c) at 3 r + c
@@ -32,7 +33,9 @@ class DecodeLimits:
 
     Ink is (white - grey) / contrast: 0 on white paper, 1 on full black. Sizes are compared as
     log radii, so `size_tolerance` 0.12 accepts radii within 12 % of the nominal one (the classes
-    are 49 % and 32 % apart). Ratios and darkness levels are unitless.
+    are 49 % and 32 % apart); a disc must also be `min_ring_margin` nearer its radius than the
+    radius of a disc with the ring's ink (between those of trits 1 and 2), which a ring whose
+    hole blur has filled shows. Ratios and darkness levels are unitless.
     """
 
     min_contrast: float = 12.0
@@ -44,6 +47,7 @@ class DecodeLimits:
     max_hole_ratio: float = 0.85
     min_solid_ratio: float = 0.95
     size_tolerance: float = 0.12
+    min_ring_margin: float = 0.05
     ring_area_tolerance: float = 0.35
     max_centroid_offset: float = 0.12 * spec.PITCH
     max_stray_darkness: float = 0.1
@@ -76,9 +80,9 @@ class TagReader:
     Checks, in order: contrast; the four border sides agree; the white lattice fits a plane; the
     margin and quiet-zone bands are white; nine blobs, one per cell; exactly one ring (a hole),
     in a corner cell, every other cell solid; blob centroids at the cell centres; no ink between
-    cells; ring size; every disc near one nominal radius; check trit. After a rejection
-    `last_reject` names the failed check; `last_sizes` holds the last measured ink areas (u²,
-    3x3, as printed) for diagnostics.
+    cells; ring size; every disc near one nominal radius and clear of the ring's; check trit.
+    After a rejection `last_reject` names the failed check; `last_sizes` holds the last measured
+    ink areas (u², 3x3, as printed) for diagnostics.
     """
 
     def __init__(self, px_per_unit: int = 8, limits: DecodeLimits | None = None) -> None:
@@ -215,11 +219,16 @@ class TagReader:
         if abs(grid[0] / RING_AREA - 1.0) > lim.ring_area_tolerance:
             self._reject("ring size")
             return None
-        err = np.abs(0.5 * np.log(grid[self._data_cells] / np.pi)[:, None] - LOG_RADII[None, :])
+        log_r = 0.5 * np.log(grid[self._data_cells] / np.pi)
+        err = np.abs(log_r[:, None] - LOG_RADII[None, :])
         nearest = err.argmin(axis=1)
-        worst = float(err[self._trit_rows, nearest].max())  # err.min(axis=1), as a cheaper gather
+        best = err[self._trit_rows, nearest]  # err.min(axis=1), as a cheaper gather
+        worst = float(best.max())
         if worst > lim.size_tolerance:
             self._reject("disc size")
+            return None
+        if (np.abs(log_r - LOG_RING_RADIUS) - best).min() < lim.min_ring_margin:
+            self._reject("disc like a ring")
             return None
         trits = tuple(nearest.tolist())
         tag_id = _trits_to_id(trits)

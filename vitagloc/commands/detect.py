@@ -14,10 +14,12 @@ from vitagloc.choices import VITAG
 from vitagloc.commands import Subparsers
 from vitagloc.config.camera_file import load_camera
 from vitagloc.errors import UserError
-from vitagloc.frontends.aruco import detect_markers, parse_family
+from vitagloc.frontends.aruco import detect_markers, parse_family, reader
 from vitagloc.frontends.detection import Detection
 from vitagloc.frontends.image_io import read_gray
 from vitagloc.frontends.marker_pose import DEFAULT_PIXEL_SIGMA, estimate_marker_pose
+
+VITAG_READER = "vitagloc"  # `detect --json` "reader": VITags are read by vitagloc's own detector
 
 
 def register(sub: Subparsers) -> None:
@@ -28,7 +30,9 @@ def register(sub: Subparsers) -> None:
         description=(
             "Detect markers of one family in each image and print id, family and the four corners "
             "(spec order: top-left next to the ring / ArUco origin, then clockwise). With --camera "
-            "and --size, also the camera→marker pose of both IPPE solutions (best first)."
+            "and --size, also the camera→marker pose of both IPPE solutions (best first). "
+            "AprilTags are read by the AprilTag library (pupil-apriltags) where it is installed, "
+            "else by cv2.aruco; --json names the reader of each image."
         ),
     )
     p.add_argument("images", nargs="+", metavar="IMAGE")
@@ -63,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.pixel_sigma > 0:
         raise UserError(f"--pixel-sigma must be positive, got {args.pixel_sigma}")
     camera = load_camera(args.camera) if args.camera else None
+    used = VITAG_READER if family == VITAG else reader(family)
     results, failed = [], 0
     for path in args.images:
         image = read_gray(path)
@@ -72,7 +77,8 @@ def run(args: argparse.Namespace) -> int:
             failed += 1
             continue
         found = detect(image, family, camera)
-        results.append({"image": path, "detections": [_record(d, camera, args) for d in found]})
+        records = [_record(d, camera, args) for d in found]
+        results.append({"image": path, "reader": used, "detections": records})
     if args.json:
         print(json.dumps(results, indent=2))
     else:
@@ -103,7 +109,7 @@ def _table(results: list[dict[str, Any]]) -> str:
         if "error" in entry:
             lines.append(f"{entry['image']}: {entry['error']}")
             continue
-        lines.append(f"{entry['image']}: {len(entry['detections'])} marker(s)")
+        lines.append(f"{entry['image']}: {len(entry['detections'])} marker(s) ({entry['reader']})")
         for d in entry["detections"]:
             corners = " ".join(f"({x:.1f},{y:.1f})" for x, y in d["corners"])
             line = f"  {d['family']:<20} id {d['id']:>4}  {corners}"

@@ -27,7 +27,9 @@ from vitagloc.eval.detect_tally import (
     size_class,
     vitag_outcome,
 )
-from vitagloc.frontends.aruco import make_detector
+from vitagloc.frontends import apriltag
+from vitagloc.frontends.aruco import OPENCV, detect_with_opencv, make_detector
+from vitagloc.frontends.detection import Detection
 from vitagloc.frontends.marker_pose import estimate_marker_pose
 from vitagloc.frontends.vitag import spec
 from vitagloc.frontends.vitag.detector import VitagDetector
@@ -35,6 +37,7 @@ from vitagloc.frontends.vitag.detector import VitagDetector
 DISTANCES = (0.6, 0.8, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0, 6.0)
 VITAG, ARUCO, ARUCO_SUBPIX = "vitag", "aruco:DICT_4X4_50", "aruco subpix"
 READERS = {VITAG: "vitag", ARUCO: "aruco 4x4", ARUCO_SUBPIX: "aruco subpix"}
+APRILTAG = "apriltag:36h11"
 CAMERA = CameraModel.pinhole(rf.WIDTH, rf.HEIGHT, rf.FOCAL)
 _MIRROR = (2, 5, 0, 3, 6, 1, 4, 7)  # t1<->t3, t2<->t6, t5<->t7 (docs/vitag-spec.md)
 
@@ -170,6 +173,46 @@ def safety(
     }
 
 
+def apriltag_readers(frames_per_distance: int, seed: int) -> dict[str, Tally]:
+    """tag36h11 frames (15 cm border side, the sweep's distances and effects) read by the
+    AprilTag library and by cv2.aruco with vitagloc's settings, by size class; misreads count
+    every detection that matches no drawn tag."""
+    rng = np.random.default_rng(seed + 2)
+    readers: dict[str, Callable[[np.ndarray], list[Detection]]] = {
+        OPENCV: lambda image: detect_with_opencv(image, APRILTAG)
+    }
+    if apriltag.available("36h11"):
+        readers[apriltag.LIBRARY] = lambda image: apriltag.detect_apriltags(image, APRILTAG)
+    tallies = {name: Tally() for name in readers}
+    for distance in DISTANCES:
+        for _ in range(frames_per_distance):
+            frame = rf.apriltag_frame(rng, distance)
+            (marker,) = frame.markers
+            for name, read in readers.items():
+                found = [(d.id, d.corners) for d in read(frame.image)]
+                outcome, corners = _match(found, marker)
+                cls = tallies[name].add(
+                    marker.side_px, "not read" if outcome == "missed" else outcome
+                )
+                if outcome == READ and corners is not None:
+                    _errors(tallies[name], cls, corners, marker, marker.centre)
+                tallies[name].misreads += sum(_match([f], marker)[0] != READ for f in found)
+    return tallies
+
+
+def apriltag_report(tallies: dict[str, Tally]) -> list[str]:
+    """The AprilTag readers' table by size class."""
+    lines = ["apriltag:36h11 on the same kind of frames, by size class (px)"]
+    lines.append("  " + " " * 42 + "".join(f"{c:>8}" for c in SIZE_CLASSES))
+    for name, tally in tallies.items():
+        for row, cell in _ROWS:
+            lines.append(
+                f"  {name:<16}{row:<26}" + "".join(f"{cell(tally, c):>8}" for c in SIZE_CLASSES)
+            )
+        lines.append(f"  {name:<16}{'misreads / extra':<26}{tally.misreads:>8}")
+    return lines
+
+
 def _time(detect: Callable[[np.ndarray], object], frames: list[np.ndarray], budget: float) -> float:
     """Frames per second of `detect` over the frames, repeated to fill the time budget."""
     for f in frames[:3]:
@@ -207,6 +250,14 @@ def _num(v: float | None, fmt: str) -> str:
     return "—" if v is None else format(v, fmt)
 
 
+_ROWS: list[tuple[str, Callable[[Tally, str], str]]] = [
+    ("drawn", lambda t, c: str(t.drawn[c])),
+    ("read", lambda t, c: _pct(t.rate(c))),
+    ("corner RMS px", lambda t, c: _num(t.corner_rms(c), ".3f")),
+    ("pose err % range", lambda t, c: _num(t.pose_median(c), ".3f")),
+]
+
+
 def report(tallies: dict[str, Tally], by_distance: dict[str, dict[float, float]]) -> list[str]:
     """The printed tables: read rate by distance, then by size class with errors and losses."""
     lines = ["read rate by distance (15 cm markers, f = 600 px)"]
@@ -218,14 +269,8 @@ def report(tallies: dict[str, Tally], by_distance: dict[str, dict[float, float]]
         )
     lines.append("by size class (border side in the image, px)")
     lines.append("  " + " " * 42 + "".join(f"{c:>8}" for c in SIZE_CLASSES))
-    rows: list[tuple[str, Callable[[Tally, str], str]]] = [
-        ("drawn", lambda t, c: str(t.drawn[c])),
-        ("read", lambda t, c: _pct(t.rate(c))),
-        ("corner RMS px", lambda t, c: _num(t.corner_rms(c), ".3f")),
-        ("pose err % range", lambda t, c: _num(t.pose_median(c), ".3f")),
-    ]
     for name, label in READERS.items():
-        for row, cell in rows:
+        for row, cell in _ROWS:
             lines.append(
                 f"  {label:<13}{row:<17}"
                 + "".join(f"{cell(tallies[name], c):>8}" for c in SIZE_CLASSES)
@@ -258,6 +303,7 @@ def bench_detect(
         frames, tallies, by_distance = sweep(frames_per_distance, seed, vitag)
         safe = safety(clutter, hard, mirrors, seed, vitag)
         fps = speed(frames, seconds, vitag)
+        april = apriltag_readers(max(1, frames_per_distance // 2), seed)
     finally:
         cv2.setNumThreads(threads)
     print(f"{len(frames)} frames 640x480, a VITag and an ArUco 4x4 in each (same distance)")
@@ -269,6 +315,8 @@ def bench_detect(
     )
     print("  hard tags: " + ", ".join(f"{k} {n}" for k, n in sorted(safe["hard"].items())))
     print("  mirror images: " + ", ".join(f"{k} {n}" for k, n in sorted(safe["mirrors"].items())))
+    for line in apriltag_report(april):
+        print(line)
     print(f"speed, one thread, {seconds:g} s per detector, on the {len(frames)} sweep frames")
     print(f"  vitag            {fps['vitag_fps']:8.1f} frames/s")
     print(f"  aruco 4x4_50     {fps['aruco_fps']:8.1f} frames/s")
@@ -288,6 +336,7 @@ def bench_detect(
         "aruco": tallies[ARUCO].to_json(),
         "aruco_subpix": tallies[ARUCO_SUBPIX].to_json(),
         "safety": safe,
+        "apriltag": {name: tally.to_json() for name, tally in april.items()},
     }
 
 

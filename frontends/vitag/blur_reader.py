@@ -23,7 +23,7 @@ from vitagloc.frontends.vitag.decoder import Reading
 PX_PER_UNIT = 4
 VIEW = (-1.0, 13.0)
 N_VIEW = round((VIEW[1] - VIEW[0]) * PX_PER_UNIT)
-SIGMAS = np.geomspace(0.08, 1.5, 25)  # blur of the rectified view, tag units
+SIGMAS = np.geomspace(0.08, 1.5, 41)  # blur of the rectified view, tag units
 SHAPES = 4  # discs of trits 0, 1, 2, then the ring
 RING = 3
 CORNER_CELLS = (0, 2, 8, 6)  # cells (0,0), (0,2), (2,2), (2,0): clockwise from top-left
@@ -43,6 +43,7 @@ class BlurLimits:
     max_data_residual: float = 0.12
     min_margin: float = 0.4
     max_sigma: float = 1.2
+    sigma_search: int = 1
 
 
 def _coverage(inside: np.ndarray) -> np.ndarray:
@@ -116,12 +117,13 @@ def _model() -> _Model:
             [_blur(img, sigma).ravel()[inner] for img in cells.reshape(36, N_VIEW, N_VIEW)]
         )
         tmpl.append(t)
-        grams.append(t.astype(np.float64) @ t.T)
+        t64 = t.astype(np.float64)
+        grams.append(t64 @ t64.T)
     return _Model(
         outer,
         inner,
         plane[:, outer],
-        np.array(b_out),
+        np.array(b_out, np.float64),
         np.array(inv),
         plane[:, inner],
         np.array(b_in, np.float32),
@@ -168,7 +170,7 @@ class BlurTagReader:
         theta = np.einsum("kij,kj->ki", m.gram_outer, proj)
         sse = float(y_out @ y_out) - np.einsum("ki,ki->k", theta, proj)
         k = int(np.argmin(sse))
-        w0, wx, wy, contrast = theta[k].tolist()
+        contrast = float(theta[k, 3])
         self.last_sigma = float(SIGMAS[k])
         if SIGMAS[k] > lim.max_sigma:
             return self._reject("blur")
@@ -176,13 +178,12 @@ class BlurTagReader:
             return self._reject("contrast")
         if np.sqrt(max(sse[k], 0.0) / len(y_out)) > lim.max_border_residual * contrast:
             return self._reject("border fit")
-        white = np.array([w0, wx, wy]) @ m.plane_inner
-        z = (white - grey[m.inner]) / contrast - m.border_inner[k]
-        templates, gram = m.cells[k], m.gram[k]
-        p = templates @ z.astype(np.float32)
-        shapes = self._assign(p.astype(np.float64), gram)
-        model = templates[np.arange(9) * SHAPES + shapes].sum(axis=0)
-        residual = float(np.sqrt(np.mean((z - model) ** 2)))
+        near = range(max(k - lim.sigma_search, 0), min(k + lim.sigma_search + 1, len(SIGMAS)))
+        fits = [self._fit_cells(grey[m.inner], theta[j], j) for j in near]
+        residual, j, shapes, p = min(fits, key=lambda f: f[0])
+        contrast = float(theta[j, 3])
+        gram = m.gram[j]
+        self.last_sigma = float(SIGMAS[j])
         if residual > lim.max_data_residual:
             return self._reject("data fit")
         if (shapes < 0).any():
@@ -201,33 +202,62 @@ class BlurTagReader:
             return self._reject("check trit")
         return Reading(tag_id, trits, rotation, margin, contrast)
 
+    def _fit_cells(
+        self, grey: np.ndarray, theta: np.ndarray, k: int
+    ) -> tuple[float, int, np.ndarray, np.ndarray]:
+        """The cells' shapes in the data region's grey levels under blur SIGMAS[k], with the
+        white plane and contrast `theta` the border gave for that blur: RMS residual (ink), k,
+        shapes, projections."""
+        m = self.model
+        ink = (theta[:3] @ m.plane_inner - grey) / theta[3]
+        z = ink - m.border_inner[k]
+        templates = m.cells[k]
+        p = (templates @ z.astype(np.float32)).astype(np.float64)
+        shapes = self._assign(p, m.gram[k])
+        full = np.flatnonzero(shapes >= 0)
+        model = templates[full * SHAPES + shapes[full]].sum(axis=0)
+        return float(np.sqrt(np.mean((z - model) ** 2))), k, shapes, p
+
     def _reject(self, reason: str) -> Reading | None:
         """Remember why the view was refused; the reading is then None."""
         self.last_reject = reason
         return None
 
     @staticmethod
-    def _energy(k: int, p: np.ndarray, gram: np.ndarray, shapes: np.ndarray) -> np.ndarray:
-        """Change of the squared residual for each shape of cell k (last: empty), others fixed."""
-        idx = np.arange(9) * SHAPES + shapes
-        others = [i for i in range(9) if i != k and shapes[i] >= 0]
-        rows = k * SHAPES + np.arange(SHAPES)
-        cross = gram[rows][:, idx[others]].sum(axis=1) if others else np.zeros(SHAPES)
-        e = -2.0 * p[rows] + gram[rows, rows] + 2.0 * cross
-        return np.append(e, 0.0)
+    def _energies(p: np.ndarray, gram: np.ndarray, shapes: np.ndarray) -> np.ndarray:
+        """(9, SHAPES) change of the squared residual for each shape of each cell, the other
+        cells as they are; every cell holds a shape."""
+        chosen = np.arange(9) * SHAPES + shapes
+        interaction = gram[:, chosen].sum(axis=1)  # every template against the whole model
+        own = gram[np.arange(9 * SHAPES), np.repeat(chosen, SHAPES)]
+        e = -2.0 * p + np.diag(gram) + 2.0 * (interaction - own)
+        return e.reshape(9, SHAPES)
 
     def _assign(self, p: np.ndarray, gram: np.ndarray) -> np.ndarray:
-        """Each cell's shape (-1: empty) minimising the residual, by sweeps over the cells."""
-        diag = np.diag(gram).reshape(9, SHAPES)
-        e0 = np.concatenate([-2.0 * p.reshape(9, SHAPES) + diag, np.zeros((9, 1))], axis=1)
-        shapes = np.where(e0.argmin(axis=1) == SHAPES, -1, e0.argmin(axis=1))
+        """Each cell's shape (-1: empty) minimising the residual, by sweeps over the cells.
+
+        The interaction of every template with the current model is kept up to date as cells
+        change, so one cell's choice costs a few operations on 36-vectors.
+        """
+        diag = np.diag(gram)
+        e0 = (-2.0 * p + diag).reshape(9, SHAPES)
+        shapes = np.where(e0.min(axis=1) < 0.0, e0.argmin(axis=1), -1)
+        chosen = np.flatnonzero(shapes >= 0) * SHAPES + shapes[shapes >= 0]
+        interaction = gram[:, chosen].sum(axis=1)
         for _ in range(6):
             changed = False
             for k in range(9):
-                e = self._energy(k, p, gram, shapes)
+                rows = slice(k * SHAPES, (k + 1) * SHAPES)
+                old = int(shapes[k])
+                cross = interaction[rows] - (gram[rows, k * SHAPES + old] if old >= 0 else 0.0)
+                e = -2.0 * p[rows] + diag[rows] + 2.0 * cross
                 best = int(e.argmin())
-                best = -1 if best == SHAPES else best
-                if best != shapes[k]:
+                best = best if e[best] < 0.0 else -1
+                if best != old:
+                    if old >= 0:
+                        interaction -= gram[:, k * SHAPES + old]
+                    if best >= 0:
+                        interaction += gram[:, k * SHAPES + best]
                     shapes[k] = best
                     changed = True
             if not changed:
@@ -237,14 +267,10 @@ class BlurTagReader:
     def _margins(self, p: np.ndarray, gram: np.ndarray, shapes: np.ndarray) -> float:
         """The smallest normalised margin over the cells: (E(second) - E(best)) / |T_best -
         T_second|², 1 when the ink is exactly the best shape, 0 when it is halfway."""
-        worst = 1.0
-        for k in range(9):
-            e = self._energy(k, p, gram, shapes)[:SHAPES]
-            best = int(shapes[k])
-            for other in range(SHAPES):
-                if other == best:
-                    continue
-                a, b = k * SHAPES + best, k * SHAPES + other
-                dist = gram[a, a] + gram[b, b] - 2.0 * gram[a, b]
-                worst = min(worst, float((e[other] - e[best]) / dist))
-        return worst
+        e = self._energies(p, gram, shapes)
+        best = np.arange(9) * SHAPES + shapes
+        rows = np.arange(9 * SHAPES).reshape(9, SHAPES)
+        dist = np.diag(gram)[best][:, None] + np.diag(gram)[rows] - 2.0 * gram[best[:, None], rows]
+        gap = e - e[np.arange(9), shapes][:, None]
+        ratio = np.where(rows == best[:, None], np.inf, gap / np.maximum(dist, 1e-12))
+        return float(min(ratio.min(), 1.0))

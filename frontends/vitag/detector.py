@@ -47,22 +47,27 @@ class Candidate:
 def _bar_centres(prof: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
     """Per grey profile (rows) across a dark bar: the bar's centre (in samples of `step` from
     the first) as the midpoint of the two crossings of the level halfway between the darkest
-    sample and the brighter of the two ends' brightest; and whether it was found."""
+    sample and the brighter of the two ends' brightest; and whether it was found.
+
+    Both crossings are the nearest samples to the darkest one that reach the level, found
+    from running maxima (from each end towards the middle) in a handful of array operations.
+    """
     rows, m = prof.shape
-    lo_i = prof.argmin(axis=1)
     idx = np.arange(rows)
+    lo_i = prof.argmin(axis=1)
     lo = prof[idx, lo_i]
-    cols = np.arange(m)[None, :]
-    hi_in = np.where(cols < lo_i[:, None], prof, -1.0).max(axis=1)
-    hi_out = np.where(cols > lo_i[:, None], prof, -1.0).max(axis=1)
-    hi = np.minimum(hi_in, hi_out)
+    run_in = np.maximum.accumulate(prof, axis=1)  # brightest from the inner end up to j
+    run_out = np.maximum.accumulate(prof[:, ::-1], axis=1)[:, ::-1]  # from j to the outer end
+    hi = np.minimum(run_in[idx, np.maximum(lo_i - 1, 0)], run_out[idx, np.minimum(lo_i + 1, m - 1)])
     level = 0.5 * (lo + hi)
     above = prof >= level[:, None]
-    after = above & (cols > lo_i[:, None])
-    j_out = np.maximum(after.argmax(axis=1), 1)
-    before = above & (cols < lo_i[:, None])
-    j_in = np.minimum(m - 1 - before[:, ::-1].argmax(axis=1), m - 2)
-    ok = after[idx, j_out] & before[idx, j_in] & (hi - lo >= 10.0)
+    cols = np.arange(m)
+    # first sample past the minimum at the level, and last one before it
+    j_out = np.where(above & (cols > lo_i[:, None]), cols, m).min(axis=1)
+    j_in = np.where(above & (cols < lo_i[:, None]), cols, -1).max(axis=1)
+    ok = (j_out < m) & (j_in >= 0) & (lo_i > 0) & (lo_i < m - 1) & (hi - lo >= 10.0)
+    j_out = np.clip(j_out, 1, m - 1)
+    j_in = np.clip(j_in, 0, m - 2)
     p0, p1 = prof[idx, j_out - 1], prof[idx, j_out]
     x_out = j_out - 1 + np.clip((level - p0) / np.maximum(p1 - p0, 1e-6), 0.0, 1.0)
     q0, q1 = prof[idx, j_in], prof[idx, j_in + 1]
@@ -154,6 +159,7 @@ class VitagDetector:
         px_per_unit: int = 8,
         min_contrast: float = 0.3,
         blur_unit_px: float = 4.5,
+        blur_only_unit_px: float = 3.0,
         small_side_px: float = 48.0,
     ) -> None:
         self.block_size = block_size
@@ -165,6 +171,7 @@ class VitagDetector:
         self.reader = TagReader(px_per_unit)
         self.blur_reader = BlurTagReader()
         self.blur_unit_px = blur_unit_px
+        self.blur_only_unit_px = blur_only_unit_px
         self.small_side_px = small_side_px
         b = self.blur_reader
         self._blur_view = (b.s, b.n, b.rect_to_tag, np.empty((b.n, b.n), np.uint8))
@@ -503,15 +510,18 @@ class VitagDetector:
         """The reading of a tag with these corners and the reason of a rejection.
 
         Tags with a unit under `blur_unit_px` that the main reader refuses (their ring hole
-        and the gaps between discs lost under blur) get a second reading by `BlurTagReader`.
+        and the gaps between discs lost under blur) get a second reading by `BlurTagReader`;
+        under `blur_only_unit_px` it is the only reading (the main one would fail).
         """
-        reading = self.reader.read(self._rectify(gray, corners, lens))
-        if reading is not None:
-            return reading, ""
-        reason = self.reader.last_reject
         unit = _perimeter(corners) / (4.0 * spec.UNITS_PER_SIDE)
-        if unit >= self.blur_unit_px:
-            return None, reason
+        reason = "small"
+        if unit >= self.blur_only_unit_px:
+            reading = self.reader.read(self._rectify(gray, corners, lens))
+            if reading is not None:
+                return reading, ""
+            reason = self.reader.last_reject
+            if unit >= self.blur_unit_px:
+                return None, reason
         blur = self.blur_reader
         reading = blur.read(self._rectify(gray, corners, lens, self._blur_view))
         return reading, "" if reading else f"{reason}; model: {blur.last_reject}"

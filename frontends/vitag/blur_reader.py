@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cache
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -43,7 +44,6 @@ class BlurLimits:
     max_data_residual: float = 0.12
     min_margin: float = 0.4
     max_sigma: float = 1.2
-    sigma_search: int = 1
 
 
 def _coverage(inside: np.ndarray) -> np.ndarray:
@@ -132,6 +132,16 @@ def _model() -> _Model:
     )
 
 
+class _CellFit(NamedTuple):
+    """The cells' shapes (-1: empty) under one blur: RMS residual (ink), blur index,
+    shapes and the data's projections on every template."""
+
+    residual: float
+    k: int
+    shapes: np.ndarray
+    p: np.ndarray
+
+
 class BlurTagReader:
     """Decodes a rectified view (N_VIEW x N_VIEW grey, tag coordinates [-1, 13]² u, pixel (i, j)
     centred at (-1 + (j + 0.5) / 4, -1 + (i + 0.5) / 4)) by fitting blurred spec shapes.
@@ -178,12 +188,18 @@ class BlurTagReader:
             return self._reject("contrast")
         if np.sqrt(max(sse[k], 0.0) / len(y_out)) > lim.max_border_residual * contrast:
             return self._reject("border fit")
-        near = range(max(k - lim.sigma_search, 0), min(k + lim.sigma_search + 1, len(SIGMAS)))
-        fits = [self._fit_cells(grey[m.inner], theta[j], j) for j in near]
-        residual, j, shapes, p = min(fits, key=lambda f: f[0])
-        contrast = float(theta[j, 3])
-        gram = m.gram[j]
-        self.last_sigma = float(SIGMAS[j])
+        fit = self._fit_cells(grey[m.inner], theta, k)
+        if not self._plausible(fit):  # a neighbouring blur may explain the cells better
+            near = [
+                self._fit_cells(grey[m.inner], theta, j)
+                for j in (k - 1, k + 1)
+                if 0 <= j < len(SIGMAS)
+            ]
+            fit = min([fit, *near], key=lambda f: f.residual)
+        residual, k, shapes, p = fit
+        contrast = float(theta[k, 3])
+        self.last_sigma = float(SIGMAS[k])
+        gram = m.gram[k]
         if residual > lim.max_data_residual:
             return self._reject("data fit")
         if (shapes < 0).any():
@@ -202,21 +218,28 @@ class BlurTagReader:
             return self._reject("check trit")
         return Reading(tag_id, trits, rotation, margin, contrast)
 
-    def _fit_cells(
-        self, grey: np.ndarray, theta: np.ndarray, k: int
-    ) -> tuple[float, int, np.ndarray, np.ndarray]:
+    def _fit_cells(self, grey: np.ndarray, theta: np.ndarray, k: int) -> _CellFit:
         """The cells' shapes in the data region's grey levels under blur SIGMAS[k], with the
-        white plane and contrast `theta` the border gave for that blur: RMS residual (ink), k,
-        shapes, projections."""
+        white plane and contrast theta[k] the border gave for that blur."""
         m = self.model
-        ink = (theta[:3] @ m.plane_inner - grey) / theta[3]
+        ink = (theta[k, :3] @ m.plane_inner - grey) / theta[k, 3]
         z = ink - m.border_inner[k]
         templates = m.cells[k]
         p = (templates @ z.astype(np.float32)).astype(np.float64)
         shapes = self._assign(p, m.gram[k])
         full = np.flatnonzero(shapes >= 0)
         model = templates[full * SHAPES + shapes[full]].sum(axis=0)
-        return float(np.sqrt(np.mean((z - model) ** 2))), k, shapes, p
+        return _CellFit(float(np.sqrt(np.mean((z - model) ** 2))), k, shapes, p)
+
+    def _plausible(self, fit: _CellFit) -> bool:
+        """Whether a fit explains the view with nine clear shapes, exactly one of them a ring."""
+        lim = self.limits
+        return (
+            fit.residual <= lim.max_data_residual
+            and bool((fit.shapes >= 0).all())
+            and int((fit.shapes == RING).sum()) == 1
+            and self._margins(fit.p, self.model.gram[fit.k], fit.shapes) >= lim.min_margin
+        )
 
     def _reject(self, reason: str) -> Reading | None:
         """Remember why the view was refused; the reading is then None."""

@@ -1,9 +1,11 @@
 """Find VITags in a grey image: threshold, contour hierarchy, sub-pixel corners, rectified decode.
 
-Candidates are black quads whose hole (the margin) holds several blobs, found on an image pyramid
-so that thick borders of near tags never vanish under the adaptive threshold. Their corners are
-refined on the full-resolution image by fitting straight lines to the outer border edges, the
-tag is resampled into a rectified view and read by `TagReader`, which rejects anything doubtful.
+Candidates are black quads whose hole (the margin) holds several blobs (one is enough for a
+small quad), found on an image pyramid so that thick borders of near tags never vanish under
+the adaptive threshold. Their corners are refined on the full-resolution image by fitting
+straight lines to the outer border edges (to the middle of the border on small quads, where a
+thin blurred border moves an edge), the tag is resampled into a rectified view and read by
+`TagReader`, or by `BlurTagReader` when it is small; both reject anything doubtful.
 """
 
 from __future__ import annotations
@@ -46,31 +48,31 @@ class Candidate:
 
 def _bar_centres(prof: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
     """Per grey profile (rows) across a dark bar: the bar's centre (in samples of `step` from
-    the first) as the midpoint of the two crossings of the level halfway between the darkest
-    sample and the brighter of the two ends' brightest; and whether it was found.
-
-    Both crossings are the nearest samples to the darkest one that reach the level, found
-    from running maxima (from each end towards the middle) in a handful of array operations.
-    """
+    the first) as the midpoint of the two crossings, nearest the darkest sample on each side,
+    of the level halfway between the darkest and the brightest sample; and whether both were
+    found. As few array operations as can be: on profiles this short their dispatch is the
+    cost."""
     rows, m = prof.shape
     idx = np.arange(rows)
     lo_i = prof.argmin(axis=1)
     lo = prof[idx, lo_i]
-    run_in = np.maximum.accumulate(prof, axis=1)  # brightest from the inner end up to j
-    run_out = np.maximum.accumulate(prof[:, ::-1], axis=1)[:, ::-1]  # from j to the outer end
-    hi = np.minimum(run_in[idx, np.maximum(lo_i - 1, 0)], run_out[idx, np.minimum(lo_i + 1, m - 1)])
+    hi = prof[idx, prof.argmax(axis=1)]
     level = 0.5 * (lo + hi)
-    above = prof >= level[:, None]
     cols = np.arange(m)
-    # first sample past the minimum at the level, and last one before it
-    j_out = np.where(above & (cols > lo_i[:, None]), cols, m).min(axis=1)
-    j_in = np.where(above & (cols < lo_i[:, None]), cols, -1).max(axis=1)
-    ok = (j_out < m) & (j_in >= 0) & (lo_i > 0) & (lo_i < m - 1) & (hi - lo >= 10.0)
-    j_out = np.clip(j_out, 1, m - 1)
-    j_in = np.clip(j_in, 0, m - 2)
+    after = (prof >= level[:, None]) & (cols > lo_i[:, None])
+    j_out = after.argmax(axis=1)
+    ok = after[idx, j_out] & (hi - lo >= 10.0)
+    before = after[:, ::-1]  # reuse the buffer: the same test, mirrored, for the inner side
+    np.greater_equal(prof[:, ::-1], level[:, None], out=before)
+    before &= cols[::-1] < lo_i[:, None]
+    j_rev = before.argmax(axis=1)
+    ok &= before[idx, j_rev]
+    j_in = m - 1 - j_rev
+    j_out = np.maximum(j_out, 1)
+    j_in = np.minimum(j_in, m - 2)
     p0, p1 = prof[idx, j_out - 1], prof[idx, j_out]
-    x_out = j_out - 1 + np.clip((level - p0) / np.maximum(p1 - p0, 1e-6), 0.0, 1.0)
     q0, q1 = prof[idx, j_in], prof[idx, j_in + 1]
+    x_out = j_out - 1 + np.clip((level - p0) / np.maximum(p1 - p0, 1e-6), 0.0, 1.0)
     x_in = j_in + np.clip((q0 - level) / np.maximum(q0 - q1, 1e-6), 0.0, 1.0)
     return 0.5 * (x_in + x_out) * step, ok
 
@@ -146,7 +148,10 @@ class VitagDetector:
     margin), which drops most of the speckle of flat, textured surfaces before the outlines are
     traced. Candidates are searched on pyramid levels 0, search_step, 2 * search_step ... (up to
     max_levels); quads with a side under min_side_px are ignored; px_per_unit is the rectified
-    view's resolution.
+    view's resolution. Quads whose outer contour is under small_side_px need only one blob in
+    their hole (the blobs of a small, blurred tag merge) instead of six; tags with a unit under
+    blur_unit_px px get their corners from the middle of the border and are read by fitting
+    the spec's blurred shapes (`BlurTagReader`).
     """
 
     def __init__(
@@ -159,7 +164,6 @@ class VitagDetector:
         px_per_unit: int = 8,
         min_contrast: float = 0.3,
         blur_unit_px: float = 4.5,
-        blur_only_unit_px: float = 3.0,
         small_side_px: float = 48.0,
     ) -> None:
         self.block_size = block_size
@@ -171,7 +175,6 @@ class VitagDetector:
         self.reader = TagReader(px_per_unit)
         self.blur_reader = BlurTagReader()
         self.blur_unit_px = blur_unit_px
-        self.blur_only_unit_px = blur_only_unit_px
         self.small_side_px = small_side_px
         b = self.blur_reader
         self._blur_view = (b.s, b.n, b.rect_to_tag, np.empty((b.n, b.n), np.uint8))
@@ -358,13 +361,14 @@ class VitagDetector:
         fractions = np.linspace(0.15, 0.85, n)
         base = quad.T[:, :, None] + fractions * delta.T[:, :, None]
         samples = base[:, :, :, None] + normal[:, :, None, None] * offsets
-        inside = self._profiles_inside(samples)
+        inside = None if self._well_inside(quad, offsets) else self._profiles_inside(samples)
         maps = samples.astype(np.float32).reshape(2, 4 * n, len(offsets))
         prof = cv2.remap(
             gray, maps[0], maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
         ).astype(np.float32)
         centre, valid = _bar_centres(prof, float(step))
-        valid &= inside
+        if inside is not None:
+            valid &= inside
         mid = base + (offsets[0] + centre.reshape(4, n)) * normal[:, :, None]
         if lens is not None:
             flat_xy = lens.undistort_points(mid.reshape(2, -1).T)
@@ -509,22 +513,17 @@ class VitagDetector:
     ) -> tuple[Reading | None, str]:
         """The reading of a tag with these corners and the reason of a rejection.
 
-        Tags with a unit under `blur_unit_px` that the main reader refuses (their ring hole
-        and the gaps between discs lost under blur) get a second reading by `BlurTagReader`;
-        under `blur_only_unit_px` it is the only reading (the main one would fail).
+        Tags with a unit under `blur_unit_px` (their ring hole and the gaps between discs
+        soon lost under blur) are read by `BlurTagReader`, the others by `TagReader`.
         """
         unit = _perimeter(corners) / (4.0 * spec.UNITS_PER_SIDE)
-        reason = "small"
-        if unit >= self.blur_only_unit_px:
-            reading = self.reader.read(self._rectify(gray, corners, lens))
-            if reading is not None:
-                return reading, ""
-            reason = self.reader.last_reject
-            if unit >= self.blur_unit_px:
-                return None, reason
-        blur = self.blur_reader
-        reading = blur.read(self._rectify(gray, corners, lens, self._blur_view))
-        return reading, "" if reading else f"{reason}; model: {blur.last_reject}"
+        reader: TagReader | BlurTagReader = self.reader
+        if unit < self.blur_unit_px:
+            reader = self.blur_reader
+            reading = reader.read(self._rectify(gray, corners, lens, self._blur_view))
+        else:
+            reading = reader.read(self._rectify(gray, corners, lens))
+        return reading, "" if reading else reader.last_reject
 
     def detect(self, gray: np.ndarray, camera: CameraModel | None = None) -> list[Detection]:
         """All valid VITags in a grey (or BGR) uint8 image; see `detect_vitags`."""

@@ -214,31 +214,40 @@ def apriltag_report(tallies: dict[str, Tally]) -> list[str]:
 
 
 def _time(detect: Callable[[np.ndarray], object], frames: list[np.ndarray], budget: float) -> float:
-    """Frames per second of `detect` over the frames, repeated to fill the time budget."""
+    """Frames per second of `detect` over the frames, in this process's CPU time (what other
+    processes on a shared machine take is not counted), repeated to fill the budget."""
     for f in frames[:3]:
         detect(f)
-    count, start = 0, time.perf_counter()
+    count, start = 0, time.process_time()
     while True:
         for f in frames:
             detect(f)
             count += 1
-            elapsed = time.perf_counter() - start
+            elapsed = time.process_time() - start
             if elapsed >= budget:
                 return count / elapsed
 
 
-def speed(frames: list[np.ndarray], seconds: float, vitag: VitagDetector) -> dict[str, float]:
-    """Frames per second of both detectors on the same frames, alternated twice, one thread."""
+def speed(
+    frames: list[np.ndarray], seconds: float, vitag: VitagDetector, rounds: int = 4
+) -> dict[str, Any]:
+    """Frames per second of both detectors on the same frames, one thread, alternated in
+    `rounds` rounds; the ratio over all rounds and its spread from round to round."""
     aruco = _aruco_detector()
-    half = seconds / 2
-    vitag_fps = aruco_fps = 0.0
-    for _ in range(2):
-        vitag_fps += _time(vitag.detect, frames, half) / 2
-        aruco_fps += _time(aruco.detectMarkers, frames, half) / 2
+    budget = seconds / rounds
+    pairs = [
+        (_time(vitag.detect, frames, budget), _time(aruco.detectMarkers, frames, budget))
+        for _ in range(rounds)
+    ]
+    vitag_fps = sum(v for v, _ in pairs) / rounds
+    aruco_fps = sum(a for _, a in pairs) / rounds
+    ratios = [v / a for v, a in pairs]
     return {
         "vitag_fps": round(vitag_fps, 1),
         "aruco_fps": round(aruco_fps, 1),
         "ratio": round(vitag_fps / aruco_fps, 3),
+        "ratio_min": round(min(ratios), 3),
+        "ratio_max": round(max(ratios), 3),
     }
 
 
@@ -317,10 +326,16 @@ def bench_detect(
     print("  mirror images: " + ", ".join(f"{k} {n}" for k, n in sorted(safe["mirrors"].items())))
     for line in apriltag_report(april):
         print(line)
-    print(f"speed, one thread, {seconds:g} s per detector, on the {len(frames)} sweep frames")
+    print(
+        f"speed, one thread, {seconds:g} s of CPU time per detector in 4 alternated rounds, "
+        f"on the {len(frames)} sweep frames"
+    )
     print(f"  vitag            {fps['vitag_fps']:8.1f} frames/s")
     print(f"  aruco 4x4_50     {fps['aruco_fps']:8.1f} frames/s")
-    print(f"  ratio vitag/aruco {fps['ratio']:.2f}")
+    print(
+        f"  ratio vitag/aruco {fps['ratio']:.2f} "
+        f"(rounds {fps['ratio_min']:.2f} to {fps['ratio_max']:.2f})"
+    )
     return {
         "target": "detect",
         "frames": len(frames),

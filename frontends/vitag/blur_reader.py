@@ -31,6 +31,9 @@ CORNER_CELLS = (0, 2, 8, 6)  # cells (0,0), (0,2), (2,2), (2,0): clockwise from 
 _ROTATIONS = [np.rot90(np.arange(9).reshape(3, 3), k).ravel() for k in range(4)]
 _DATA_CELLS = np.array([3 * r + c for r, c in spec.DATA_CELLS])
 _SUPERSAMPLE = 8
+_CELL_START = np.arange(9) * SHAPES  # each cell's first template
+_ROWS = np.arange(9 * SHAPES)
+_ROW_CELL = np.repeat(np.arange(9), SHAPES)  # the cell of each template
 
 
 @dataclass(frozen=True)
@@ -94,6 +97,7 @@ class _Model:
     border_inner: np.ndarray  # (n_sigma, n_inner)
     cells: np.ndarray  # (n_sigma, 36, n_inner): each cell's shapes, blurred
     gram: np.ndarray  # (n_sigma, 36, 36)
+    diag: np.ndarray  # (n_sigma, 36): each template's squared norm
 
 
 @cache
@@ -129,6 +133,7 @@ def _model() -> _Model:
         np.array(b_in, np.float32),
         np.array(tmpl, np.float32),
         np.array(grams),
+        np.array([np.diag(g) for g in grams]),
     )
 
 
@@ -189,29 +194,24 @@ class BlurTagReader:
         if np.sqrt(max(sse[k], 0.0) / len(y_out)) > lim.max_border_residual * contrast:
             return self._reject("border fit")
         fit = self._fit_cells(grey[m.inner], theta, k)
-        if not self._plausible(fit):  # a neighbouring blur may explain the cells better
+        reason, margin = self._verdict(fit)
+        if reason:  # a neighbouring blur may explain the cells better
             near = [
                 self._fit_cells(grey[m.inner], theta, j)
                 for j in (k - 1, k + 1)
                 if 0 <= j < len(SIGMAS)
             ]
-            fit = min([fit, *near], key=lambda f: f.residual)
-        residual, k, shapes, p = fit
-        contrast = float(theta[k, 3])
-        self.last_sigma = float(SIGMAS[k])
-        gram = m.gram[k]
-        if residual > lim.max_data_residual:
-            return self._reject("data fit")
-        if (shapes < 0).any():
-            return self._reject("blobs")
-        rings = [i for i in range(9) if shapes[i] == RING]
-        if len(rings) != 1 or rings[0] not in CORNER_CELLS:
-            return self._reject("ring")
-        margin = self._margins(p, gram, shapes)
-        if margin < lim.min_margin:
-            return self._reject("ambiguous cell")
+            best = min([fit, *near], key=lambda f: f.residual)
+            if best is not fit:
+                fit = best
+                reason, margin = self._verdict(fit)
+        self.last_sigma = float(SIGMAS[fit.k])
+        if reason:
+            return self._reject(reason)
+        contrast = float(theta[fit.k, 3])
+        rings = np.flatnonzero(fit.shapes == RING).tolist()
         rotation = CORNER_CELLS.index(rings[0])
-        grid = shapes[_ROTATIONS[rotation]]
+        grid = fit.shapes[_ROTATIONS[rotation]]
         trits = tuple(int(t) for t in grid[_DATA_CELLS])
         tag_id = spec.trits_to_id(trits)
         if tag_id is None:
@@ -226,48 +226,59 @@ class BlurTagReader:
         z = ink - m.border_inner[k]
         templates = m.cells[k]
         p = (templates @ z.astype(np.float32)).astype(np.float64)
-        shapes = self._assign(p, m.gram[k])
+        shapes = self._assign(p, m.gram[k], m.diag[k])
         full = np.flatnonzero(shapes >= 0)
         model = templates[full * SHAPES + shapes[full]].sum(axis=0)
         return _CellFit(float(np.sqrt(np.mean((z - model) ** 2))), k, shapes, p)
 
-    def _plausible(self, fit: _CellFit) -> bool:
-        """Whether a fit explains the view with nine clear shapes, exactly one of them a ring."""
+    def _verdict(self, fit: _CellFit) -> tuple[str, float]:
+        """The check a fit fails ("" if none): it explains the data, shows nine shapes, one
+        ring in a corner, every cell clear of the halfway point; and its smallest margin."""
         lim = self.limits
-        return (
-            fit.residual <= lim.max_data_residual
-            and bool((fit.shapes >= 0).all())
-            and int((fit.shapes == RING).sum()) == 1
-            and self._margins(fit.p, self.model.gram[fit.k], fit.shapes) >= lim.min_margin
-        )
+        if fit.residual > lim.max_data_residual:
+            return "data fit", 0.0
+        if (fit.shapes < 0).any():
+            return "blobs", 0.0
+        rings = np.flatnonzero(fit.shapes == RING).tolist()
+        if len(rings) != 1 or rings[0] not in CORNER_CELLS:
+            return "ring", 0.0
+        margin = self._margins(fit.p, self.model.gram[fit.k], self.model.diag[fit.k], fit.shapes)
+        return ("ambiguous cell" if margin < lim.min_margin else ""), margin
 
     def _reject(self, reason: str) -> Reading | None:
         """Remember why the view was refused; the reading is then None."""
         self.last_reject = reason
         return None
 
-    @staticmethod
-    def _energies(p: np.ndarray, gram: np.ndarray, shapes: np.ndarray) -> np.ndarray:
-        """(9, SHAPES) change of the squared residual for each shape of each cell, the other
-        cells as they are; every cell holds a shape."""
-        chosen = np.arange(9) * SHAPES + shapes
-        interaction = gram[:, chosen].sum(axis=1)  # every template against the whole model
-        own = gram[np.arange(9 * SHAPES), np.repeat(chosen, SHAPES)]
-        e = -2.0 * p + np.diag(gram) + 2.0 * (interaction - own)
-        return e.reshape(9, SHAPES)
+    def _assign(self, p: np.ndarray, gram: np.ndarray, diag: np.ndarray) -> np.ndarray:
+        """Each cell's shape (-1: empty) minimising the residual.
 
-    def _assign(self, p: np.ndarray, gram: np.ndarray) -> np.ndarray:
-        """Each cell's shape (-1: empty) minimising the residual, by sweeps over the cells.
-
-        The interaction of every template with the current model is kept up to date as cells
-        change, so one cell's choice costs a few operations on 36-vectors.
+        From each cell's best shape on its own, all cells are updated at once against the
+        others' current shapes (the cells barely overlap, so this settles in a step or two);
+        should it not settle, cells are updated one at a time, which always converges.
         """
-        diag = np.diag(gram)
         e0 = (-2.0 * p + diag).reshape(9, SHAPES)
         shapes = np.where(e0.min(axis=1) < 0.0, e0.argmin(axis=1), -1)
+        for _ in range(4):
+            full = shapes >= 0
+            chosen = _CELL_START + np.maximum(shapes, 0)
+            onehot = np.zeros(9 * SHAPES)
+            onehot[chosen[full]] = 1.0
+            own = gram[_ROWS, chosen[_ROW_CELL]] * full[_ROW_CELL]
+            e = (-2.0 * p + diag + 2.0 * (gram @ onehot - own)).reshape(9, SHAPES)
+            best = np.where(e.min(axis=1) < 0.0, e.argmin(axis=1), -1)
+            if (best == shapes).all():
+                return shapes
+            shapes = best
+        return self._sweep(p, gram, diag, shapes)
+
+    @staticmethod
+    def _sweep(p: np.ndarray, gram: np.ndarray, diag: np.ndarray, shapes: np.ndarray) -> np.ndarray:
+        """Cells updated one at a time until none changes (each step lowers the residual)."""
         chosen = np.flatnonzero(shapes >= 0) * SHAPES + shapes[shapes >= 0]
         interaction = gram[:, chosen].sum(axis=1)
-        for _ in range(6):
+        changed = True
+        while changed:
             changed = False
             for k in range(9):
                 rows = slice(k * SHAPES, (k + 1) * SHAPES)
@@ -283,17 +294,20 @@ class BlurTagReader:
                         interaction += gram[:, k * SHAPES + best]
                     shapes[k] = best
                     changed = True
-            if not changed:
-                break
         return shapes
 
-    def _margins(self, p: np.ndarray, gram: np.ndarray, shapes: np.ndarray) -> float:
-        """The smallest normalised margin over the cells: (E(second) - E(best)) / |T_best -
-        T_second|², 1 when the ink is exactly the best shape, 0 when it is halfway."""
-        e = self._energies(p, gram, shapes)
-        best = np.arange(9) * SHAPES + shapes
-        rows = np.arange(9 * SHAPES).reshape(9, SHAPES)
-        dist = np.diag(gram)[best][:, None] + np.diag(gram)[rows] - 2.0 * gram[best[:, None], rows]
+    @staticmethod
+    def _margins(p: np.ndarray, gram: np.ndarray, diag: np.ndarray, shapes: np.ndarray) -> float:
+        """The smallest normalised margin over the cells (every cell holds a shape):
+        (E(second) - E(best)) / |T_best - T_second|², where E is the change of the squared
+        residual for a shape of a cell, the others as they are; 1 when the ink is exactly the
+        best shape, 0 when it is halfway to another."""
+        chosen = _CELL_START + shapes
+        interaction = gram[:, chosen].sum(axis=1)  # every template against the whole model
+        own = gram[_ROWS, chosen[_ROW_CELL]]
+        e = (-2.0 * p + diag + 2.0 * (interaction - own)).reshape(9, SHAPES)
+        grid = _ROWS.reshape(9, SHAPES)
+        dist = diag[chosen][:, None] + diag[grid] - 2.0 * gram[chosen[:, None], grid]
         gap = e - e[np.arange(9), shapes][:, None]
-        ratio = np.where(rows == best[:, None], np.inf, gap / np.maximum(dist, 1e-12))
+        ratio = np.where(grid == chosen[:, None], np.inf, gap / np.maximum(dist, 1e-12))
         return float(min(ratio.min(), 1.0))

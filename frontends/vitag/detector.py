@@ -49,7 +49,8 @@ class Candidate:
 def _bar_centres(prof: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
     """Per grey profile (rows) across a dark bar: the bar's centre (in samples of `step` from
     the first) as the midpoint of the two crossings, nearest the darkest sample on each side,
-    of the level halfway between the darkest and the brightest sample; and whether both were
+    of one level (35 % of the way from the darkest to the brightest sample: low enough for
+    the narrow, blurred margin inside a small tag's border to reach it); and whether both were
     found. As few array operations as can be: on profiles this short their dispatch is the
     cost."""
     rows, m = prof.shape
@@ -57,7 +58,7 @@ def _bar_centres(prof: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]
     lo_i = prof.argmin(axis=1)
     lo = prof[idx, lo_i]
     hi = prof[idx, prof.argmax(axis=1)]
-    level = 0.5 * (lo + hi)
+    level = lo + 0.35 * (hi - lo)
     cols = np.arange(m)
     after = (prof >= level[:, None]) & (cols > lo_i[:, None])
     j_out = after.argmax(axis=1)
@@ -343,7 +344,7 @@ class VitagDetector:
         """The edge fit for small quads: lines through the middle of the border's sides.
 
         On a thin, blurred border the darkest grey is not black and a half-level crossing of
-        one edge moves outwards; the midpoint of the two crossings of the same level, on the
+        one edge moves outwards; the midpoint of the two crossings of one level, on the
         outer and the inner edge, does not (the border lies between white quiet zone and white
         margin, and blur is symmetric). The four centre lines meet at the corners of the square
         [0.5, 11.5]² u, which a homography takes to the outer corners.

@@ -6,12 +6,23 @@ STAMP  := $(VENV)/.installed-stamp
 # pytest-xdist workers: one per core (override: make test JOBS=1)
 JOBS   ?= auto
 
-.PHONY: install test test-fast lint format demo clean
+.PHONY: install test test-fast lint format demo clean chromium
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt -e '.[server,dev]'
+	@$(MAKE) --no-print-directory chromium
 	@touch $(STAMP)
+
+# The live view's browser test drives Debian's chromium (Playwright pointed at it); installed
+# when missing and we are root, else that test skips and says why.
+chromium:
+	@if command -v chromium >/dev/null 2>&1; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	  echo "installing Debian's chromium for the live view's browser test"; \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
+	    || echo "chromium could not be installed: the browser test will skip"; \
+	else echo "no chromium (not root, or no apt-get): the browser test will skip"; fi
 
 install: $(STAMP)  ## create .venv and install vitagloc with the server extras and the dev tools
 

@@ -29,12 +29,13 @@ COMMANDS: tuple[str, ...] = (
     "camera",
     "drive",
     "certs",
+    "view",
 )
 
 
 # What `vitagloc[server]` adds to the plain (robot-side) install: a command that needs one of
 # these says so in one line instead of a traceback.
-SERVER_EXTRAS = frozenset({"gtsam", "matplotlib"})
+SERVER_EXTRAS = frozenset({"gtsam", "matplotlib", "foxglove", "mcap"})
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -14,6 +14,11 @@ from vitagloc.bus import open_session
 from vitagloc.choices import Method
 from vitagloc.commands import Subparsers
 from vitagloc.commands.estimator_args import add_estimator_arguments, options_from_args
+from vitagloc.commands.output_args import (
+    add_output_arguments,
+    check_output_arguments,
+    start_outputs,
+)
 from vitagloc.commands.zenoh_args import add_zenoh_arguments, settings_from_args
 from vitagloc.errors import UserError
 from vitagloc.messages import InitialPose
@@ -106,6 +111,7 @@ def register(sub: Subparsers) -> None:
         "default.yaml there, else the shipped default; its status says so), or one robot file "
         "for every robot (default: 'default')",
     )
+    add_output_arguments(p)
     add_zenoh_arguments(p)
     p.set_defaults(func=run)
 
@@ -162,6 +168,7 @@ def run(args: argparse.Namespace) -> int:
     from vitagloc.nodes.smoothing_service import FleetSettings, SmoothingService
 
     _check(args)
+    check_output_arguments(args)
     limit_library_logs("vitagloc serve: ")  # a record per late fix must not flood stderr
     initial = parse_initial(args.initial)
     options = options_from_args(args)
@@ -207,7 +214,9 @@ def run(args: argparse.Namespace) -> int:
         standby=args.standby,
     )
     session = open_session(settings_from_args(args), rendezvous=True)
-    service = SmoothingService(session, make_robot, settings, _map_document(args.map))
+    map_document = _map_document(args.map)
+    service = SmoothingService(session, make_robot, settings, map_document)
+    outputs = start_outputs(args, session, map_document)
     if args.robot is not None:
         service.add_robot(args.robot)
     # stop() only sets a flag: a handler runs on the thread it interrupts, which may hold a lock
@@ -227,6 +236,8 @@ def run(args: argparse.Namespace) -> int:
         }
         faulthandler.dump_traceback_later(CLOSE_TIMEOUT, exit=True)
         try:
+            if outputs is not None:
+                outputs.close()
             service.close()
             session.close()
         finally:

@@ -222,6 +222,28 @@ def bench_endurance_target(args: argparse.Namespace) -> dict[str, Any]:
     return bench_endurance(methods, args.hours, args.log, args.seed, progress=not args.quiet)
 
 
+def _view_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--robots", type=int, default=12, metavar="N", help="robots (default: 12)")
+    p.add_argument(
+        "--seconds", type=float, default=10.0, metavar="S", help="each window (default: 10)"
+    )
+    p.add_argument("--repeat", type=int, default=3, metavar="N", help="windows (default: 3)")
+    p.add_argument("--chromium", default=None, metavar="PATH", help="default: chromium on PATH")
+    p.add_argument(
+        "--screenshot", default=None, metavar="PNG", help="also save the page with the fleet"
+    )
+
+
+def bench_view_target(args: argparse.Namespace) -> dict[str, Any]:
+    """`vitagloc bench view` from parsed arguments."""
+    from vitagloc.eval.bench_view import bench_view
+
+    if args.robots < 1 or args.repeat < 1 or not args.seconds > 0:
+        raise UserError("--robots and --repeat must be at least 1, --seconds positive")
+    shot = Path(args.screenshot) if args.screenshot else None
+    return bench_view(args.robots, args.seconds, args.repeat, args.chromium, shot)
+
+
 TARGETS: dict[str, Target] = {
     "detect": Target(
         "VITag detector vs cv2.aruco on rendered 640x480 frames: reading range by size "
@@ -249,6 +271,12 @@ TARGETS: dict[str, Target] = {
         "memory, first minutes against last",
         _endurance_arguments,
         bench_endurance_target,
+    ),
+    "view": Target(
+        "the live view's page frame rate in headless chromium with a synthetic fleet, "
+        "against the idle page",
+        _view_arguments,
+        bench_view_target,
     ),
 }
 

@@ -30,6 +30,8 @@
   let camera = null;  // {cx, cy, scale}: metres at the canvas centre, pixels per metre
   let colorIndex = 0;
 
+  const byName = (a, b) => a.localeCompare(b, "en", { numeric: true });
+
   function robot(name) {
     let r = view.robots[name];
     if (!r) {
@@ -59,7 +61,7 @@
     colorIndex = 0;
     tbody.textContent = "";
     view.markers = s.map || [];
-    for (const name of Object.keys(s.robots).sort()) apply(name, s.robots[name], now);
+    for (const name of Object.keys(s.robots).sort(byName)) apply(name, s.robots[name], now);
     view.seq = s.seq;
     view.snapshots += 1;
     if (!camera) fit();
@@ -172,17 +174,18 @@
     const p = r.pose;
     if (!p) return;
     const [px, py] = toPx(p.x, p.y);
+    let outline = null;
     if (p.cov) {
       const [s1, s2, angle] = ellipse(p);
-      ctx.strokeStyle = r.color;
-      ctx.fillStyle = r.color + "22";
-      ctx.lineWidth = 1;
-      ctx.beginPath();
-      ctx.ellipse(px, py, Math.max(s1 * camera.scale, 1), Math.max(s2 * camera.scale, 1), -angle, 0, 2 * Math.PI);
+      outline = () => {
+        ctx.beginPath();
+        ctx.ellipse(px, py, Math.max(s1 * camera.scale, 1), Math.max(s2 * camera.scale, 1), -angle, 0, 2 * Math.PI);
+      };
+      ctx.fillStyle = r.color + "33";
+      outline();
       ctx.fill();
-      ctx.stroke();
     }
-    const size = Math.max(7, 0.5 * camera.scale);
+    const size = Math.max(6, 0.35 * camera.scale);
     ctx.save();
     ctx.translate(px, py);
     ctx.rotate(-p.yaw);
@@ -197,6 +200,12 @@
     ctx.fill();
     ctx.stroke();
     ctx.restore();
+    if (outline) {  // over the robot's mark: a small ellipse must still show
+      ctx.strokeStyle = "#000";
+      ctx.lineWidth = 1.5;
+      outline();
+      ctx.stroke();
+    }
     ctx.fillStyle = "#000";
     ctx.font = "bold 11px system-ui";
     ctx.fillText(name, px + size, py + size + 8);
@@ -214,7 +223,9 @@
   }
 
   function drawTable(now) {
-    for (const name of Object.keys(view.robots).sort()) {
+    const names = Object.keys(view.robots).sort(byName);
+    let added = false;
+    for (const name of names) {
       const r = view.robots[name];
       if (!r.row) {
         r.row = document.createElement("tr");
@@ -224,7 +235,7 @@
         cell(r.row, 0).className = "swatch";
         cell(r.row, 0).appendChild(sw);
         cell(r.row, 1).textContent = name;
-        tbody.appendChild(r.row);
+        added = true;
       }
       const st = r.status;
       const stale = r.statusAt === null || now - r.statusAt > STALE_S * 1000;
@@ -237,6 +248,7 @@
       sensorCell(cell(r.row, 6), sensors.fix);
       cell(r.row, 7).textContent = st ? st.fixes_used + " / " + st.fixes_gated : "–";
     }
+    if (added) for (const name of names) tbody.appendChild(view.robots[name].row);  // in order
   }
 
   function resize() {

@@ -189,3 +189,16 @@ def test_the_event_stream_starts_with_a_snapshot_then_frames(server: ViewServer)
     wait_until(moved, 60, "a frame with r1's new pose")
     assert all(f["seq"] > snap["seq"] for f in seen)
     c.close()
+
+
+def test_garbage_and_silent_clients_do_not_stop_the_server(server: ViewServer) -> None:
+    import socket
+
+    silent = socket.create_connection(("127.0.0.1", server.port), timeout=30)  # sends nothing
+    junk = socket.create_connection(("127.0.0.1", server.port), timeout=30)
+    junk.sendall(b"\x00\xff\xfe not http at all \r\n\r\n")
+    reply = junk.recv(1000)
+    assert b"Error code: 400" in reply  # http.server answers a bad request line in kind
+    assert get(server, "/state.json").status == 200  # the others are still served
+    silent.close()
+    junk.close()

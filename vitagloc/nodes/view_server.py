@@ -24,6 +24,7 @@ FRAME_PERIOD = 0.05  # s: at most 20 frames a second go to the page
 CLIENT_QUEUE = 100  # frames waiting per client before it is sent a snapshot instead
 MAX_CLIENTS = 32
 KEEPALIVE = 10.0  # s: a comment line on a quiet stream, so that proxies keep it open
+SOCKET_TIMEOUT = 30.0  # s a request may take to arrive, or a write to a stalled browser
 STATIC = {
     "/": ("index.html", "text/html; charset=utf-8"),
     "/index.html": ("index.html", "text/html; charset=utf-8"),
@@ -125,6 +126,7 @@ class ViewServer:
         class Handler(BaseHTTPRequestHandler):
             server_version = "vitagloc-view"
             protocol_version = "HTTP/1.1"
+            timeout = SOCKET_TIMEOUT  # a client that sends nothing, or reads nothing, is let go
 
             def log_message(self, format: str, *args: Any) -> None:
                 pass  # a request per page load is not news
@@ -186,7 +188,7 @@ class ViewServer:
                             self.wfile.write(item)
                             self.wfile.flush()
                 except (BrokenPipeError, ConnectionResetError, TimeoutError):
-                    pass  # the browser left
+                    pass  # the browser left, or stopped reading
                 finally:
                     with server._lock:
                         server._clients.remove(q)

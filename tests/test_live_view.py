@@ -202,3 +202,24 @@ def test_garbage_and_silent_clients_do_not_stop_the_server(server: ViewServer) -
     assert get(server, "/state.json").status == 200  # the others are still served
     silent.close()
     junk.close()
+
+
+@pytest.mark.parametrize("flag", ["--view", "--foxglove"])
+def test_serve_with_a_taken_port_says_so_and_exits(flag: str) -> None:
+    import socket
+    import subprocess
+    import sys
+
+    from vitagloc.demo import free_port
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        args = ["serve", "--listen", f"tcp/127.0.0.1:{free_port()}", flag, str(port)]
+        p = subprocess.run(
+            [sys.executable, "-m", "vitagloc", *args], capture_output=True, text=True, timeout=120
+        )
+    assert p.returncode == 2, p.stderr
+    assert p.stderr.count("\n") == 1 and "vitagloc serve: error:" in p.stderr
+    assert "Traceback" not in p.stderr

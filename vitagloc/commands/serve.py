@@ -216,7 +216,12 @@ def run(args: argparse.Namespace) -> int:
     session = open_session(settings_from_args(args), rendezvous=True)
     map_document = _map_document(args.map)
     service = SmoothingService(session, make_robot, settings, map_document)
-    outputs = start_outputs(args, session, map_document)
+    try:
+        outputs = start_outputs(args, session, map_document)
+    except BaseException:  # a taken port: the session must not keep the process alive
+        service.close()
+        session.close()
+        raise
     if args.robot is not None:
         service.add_robot(args.robot)
     # stop() only sets a flag: a handler runs on the thread it interrupts, which may hold a lock

@@ -3,12 +3,14 @@ them."""
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from vitagloc.choices import VITAG, FamilyKind
+from vitagloc.config.marker_ids import family_ids
 from vitagloc.config.paths import resolve
 from vitagloc.config.yamlio import ConfigError, Node, load_yaml
 
@@ -57,8 +59,8 @@ class MarkerMap:
 
 def _family(node: Node, name: str, default: str) -> str:
     fam = node.string(name, default)
-    if FamilyKind.of(fam) is None:
-        node.fail(name, "vitag, aruco:DICT_… or apriltag:36h11", fam)
+    if FamilyKind.of(fam) is None or family_ids(fam) is None:
+        node.fail(name, "vitag, aruco:DICT_… (an OpenCV dictionary) or apriltag:36h11", fam)
     return fam
 
 
@@ -92,6 +94,13 @@ def parse_marker_map(data: Any, source: str) -> MarkerMap:
         n = Node(entry, source, f"markers.{mid}")
         n.check_unknown({"x", "y", "z", "yaw", "size", "family"})
         fam = _family(n, "family", d_family)
+        count = family_ids(fam) or 0
+        if mid >= count:
+            where = Node(markers_raw, source, "markers").line(raw_id)
+            raise ConfigError(
+                f"{source}: {where}markers.{mid}: id {mid} does not exist in family {fam} "
+                f"(its ids are 0..{count - 1})"
+            )
         key = (fam, mid)
         if key in markers:
             raise ConfigError(f"{source}: markers.{mid}: duplicate id for family {fam}")
@@ -119,3 +128,30 @@ def load_marker_map(name_or_path: str | Path) -> MarkerMap:
     """Load and validate a marker map file (a name resolves to config/maps/NAME.yaml)."""
     p = resolve(name_or_path, "maps")
     return parse_marker_map(load_yaml(p), str(p))
+
+
+def map_document(name_or_path: str | Path) -> dict[str, Any]:
+    """A map file's content, validated, as JSON-ready data: what a log header embeds so that
+    the log replays on any machine, whatever maps it has installed."""
+    p = resolve(name_or_path, "maps")
+    data = load_yaml(p)
+    parse_marker_map(data, str(p))
+    plain: dict[str, Any] = json.loads(json.dumps(data))
+    return plain
+
+
+def load_map_reference(ref: str | dict[str, Any], source: str) -> MarkerMap:
+    """The map a log header names: embedded (a mapping), a file, or, for a path from another
+    machine, the installed map of the same name; a UserError if none of them is here."""
+    if isinstance(ref, dict):
+        return parse_marker_map(ref, f"{source}: header map")
+    p = resolve(ref, "maps")
+    if p.is_file():
+        return load_marker_map(p)
+    shipped = resolve(Path(ref).stem, "maps")
+    if shipped.is_file():
+        return load_marker_map(shipped)
+    raise ConfigError(
+        f"{source}: the header names map '{ref}', which is not on this machine (a log that "
+        "embeds its map replays anywhere: record it again, or pass --map)"
+    )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -11,14 +12,14 @@ import numpy as np
 
 from vitagloc.camera_model import CameraModel
 from vitagloc.choices import KinematicModel
-from vitagloc.config.camera_file import parse_intrinsics
+from vitagloc.config.camera_file import load_camera, parse_intrinsics
 from vitagloc.config.driver_settings import (
     DriverSettings,
     ImuCalibration,
     parse_driver_settings,
     parse_imu_calibration,
 )
-from vitagloc.config.paths import resolve
+from vitagloc.config.paths import resolve, resolve_beside
 from vitagloc.config.yamlio import Node, load_yaml
 
 
@@ -88,6 +89,9 @@ class PhysicalLimits:
     map_extent: float = 1e5  # m: |x| and |y| of a fix
 
 
+ROBOT_NAME = re.compile(r"[A-Za-z0-9_-]{1,64}\Z")
+"""A robot's name is one key chunk of vitagloc/<robot>/…"""
+
 DEFAULT_INTRINSICS = CameraModel(600.0, 600.0, 320.0, 240.0, (0.0, 0.0, 0.0, 0.0, 0.0), 640, 480)
 """What a robot file's `camera.intrinsics` gives for every key it leaves out."""
 
@@ -154,6 +158,7 @@ class RobotConfig:
     drivers: DriverSettings = field(default_factory=DriverSettings)
     imu_calibration: ImuCalibration = field(default_factory=ImuCalibration)
     limits: PhysicalLimits = PhysicalLimits()
+    map: str | None = None  # the robot's site: the marker map its camera node uses
 
 
 def _extrinsic(n: Node) -> np.ndarray:
@@ -187,6 +192,7 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
             "drivers",
             "imu_calibration",
             "limits",
+            "map",
         }
     )
     k = root.child("kinematics")
@@ -228,12 +234,18 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
     c = root.child("camera")
     c.check_unknown({"intrinsics", "T_base_camera", "rate"})
     cam = CameraConfig(
-        intrinsics=parse_intrinsics(c.child("intrinsics"), DEFAULT_INTRINSICS),
+        intrinsics=_intrinsics(c, source),
         rate=c.number("rate", d.camera.rate, positive=True),
         T_base_camera=_extrinsic(c.child("T_base_camera")),
     )
+    name = root.string("name", d.name)
+    if not ROBOT_NAME.match(name):
+        root.fail(
+            "name", "1–64 letters, digits, '_' or '-' (one key chunk of vitagloc/<robot>/…)", name
+        )
+    map_ref = root.string("map", "") or None
     return RobotConfig(
-        root.string("name", d.name),
+        name,
         kin,
         odom,
         imu,
@@ -243,7 +255,17 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
         parse_driver_settings(root.child("drivers")),
         parse_imu_calibration(root.child("imu_calibration")),
         _limits(root.child("limits")),
+        str(resolve_beside(map_ref, source, "maps")) if map_ref else None,
     )
+
+
+def _intrinsics(camera: Node, source: str) -> CameraModel:
+    """`camera.intrinsics`: the plain mapping, or the path of a camera file (ROS camera_info, as
+    `vitagloc calibrate camera` writes it) relative to the robot file."""
+    ref = camera.data.get("intrinsics")
+    if isinstance(ref, str):
+        return load_camera(resolve_beside(ref, source))
+    return parse_intrinsics(camera.child("intrinsics"), DEFAULT_INTRINSICS)
 
 
 def _limits(n: Node) -> PhysicalLimits:

@@ -27,17 +27,31 @@ class _StrictLoader(yaml.SafeLoader):
     """SafeLoader that rejects duplicate mapping keys."""
 
 
+class LineDict(dict[Any, Any]):
+    """A mapping read from a YAML file that remembers the line of each key, for errors."""
+
+    lines: dict[Any, int]
+
+
 def _construct_mapping(
     loader: _StrictLoader, node: yaml.MappingNode, deep: bool = False
 ) -> dict[Any, Any]:
-    mapping: dict[Any, Any] = {}
+    mapping = LineDict()
+    mapping.lines = {}
     for key_node, value_node in node.value:
         key = loader.construct_object(key_node, deep=deep)
-        if key in mapping:
+        try:
+            duplicate = key in mapping
+        except TypeError:  # a list or a mapping as a key: not a key any parser reads
+            raise yaml.constructor.ConstructorError(
+                None, None, "a key must be a plain value", key_node.start_mark
+            ) from None
+        if duplicate:
             raise yaml.constructor.ConstructorError(
                 None, None, f"duplicate key {key!r}", key_node.start_mark
             )
         mapping[key] = loader.construct_object(value_node, deep=deep)
+        mapping.lines[key] = key_node.start_mark.line + 1
     return mapping
 
 
@@ -80,10 +94,20 @@ class Node:
         """The dotted path of `name` under this node."""
         return f"{self.path}.{name}" if self.path else str(name)
 
+    def line(self, name: str) -> str:
+        """`line N: ` of key `name` in its file, when the file said (else nothing)."""
+        lines = getattr(self.data, "lines", None) if hasattr(self, "data") else None
+        n = lines.get(name) if isinstance(lines, dict) else None
+        return f"line {n}: " if n is not None else ""
+
     def fail(self, name: str, expected: str, got: Any) -> NoReturn:
-        """Raise the one-line error for key `name`."""
+        """Raise the one-line error for key `name` (with its line, when known)."""
         where = self.key(name) if name != "" else (self.path or "top level")
-        raise ConfigError(f"{self.source}: {where}: expected {expected}, got {got!r}")
+        shown = repr(got)
+        shown = shown if len(shown) <= 200 else shown[:197] + "…"
+        raise ConfigError(
+            f"{self.source}: {self.line(name)}{where}: expected {expected}, got {shown}"
+        )
 
     def has(self, name: str) -> bool:
         """Whether the key is present and not null."""
@@ -225,6 +249,6 @@ class Node:
         for k in self.data:
             if k not in allowed:
                 raise ConfigError(
-                    f"{self.source}: {self.key(str(k))}: unknown key (expected one of "
-                    f"{', '.join(sorted(allowed))})"
+                    f"{self.source}: {self.line(k)}{self.key(str(k))}: unknown key (expected "
+                    f"one of {', '.join(sorted(allowed))})"
                 )

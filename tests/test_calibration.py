@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -95,17 +96,39 @@ def test_recovers_the_rendering_camera(views):
 
 def test_views_without_a_board_are_listed(views):
     blank = np.full((480, 640), 128, np.uint8)
-    result = calibrate([*views[:4], ("blank.png", blank)], BOARD)
+    result = calibrate([*views[:5], ("blank.png", blank)], BOARD)
     assert result.rejected == ("blank.png",)
-    assert len(result.used) == 4 == len(result.per_view_px)
+    assert result.skipped[0].reason == "no 9x6 board found"
+    assert len(result.used) == 5 == len(result.per_view_px)
 
 
-def test_too_few_views_or_mixed_sizes_is_a_user_error(views):
+def test_photos_of_another_size_or_unreadable_are_skipped_with_the_reason(views):
+    other = np.full((459, 612), 128, np.uint8)  # OpenCV's left.jpg: another size, no board
+    result = calibrate([("left.jpg", other), ("broken.jpg", None), *views[:6]], BOARD)
+    assert [s.name for s in result.skipped] == ["left.jpg", "broken.jpg"]
+    assert result.skipped[0].reason == "612×459 px, not the 640×480 px of 6 other photos"
+    assert result.skipped[1].reason == "cannot read it as an image"
+    assert (result.intrinsics.width, result.intrinsics.height) == (640, 480)
+    assert len(result.used) == 6
+
+
+def test_too_few_views_is_a_user_error_that_says_why(views):
     blank = np.full((480, 640), 128, np.uint8)
-    with pytest.raises(UserError, match=r"2 of 3 images, need at least 3; not found in: blank"):
-        calibrate([*views[:2], ("blank", blank)], BOARD)
-    with pytest.raises(UserError, match="same size"):
-        calibrate([views[0], ("small", blank[:240, :320])], BOARD)
+    with pytest.raises(UserError, match=r"usable in 4 of 6 photos; a calibration needs at least 5"):
+        calibrate([*views[:4], ("blank", blank), ("gone.png", None)], BOARD)
+    with pytest.raises(UserError, match=r"blank: no 9x6 board found; gone.png: cannot read"):
+        calibrate([*views[:4], ("blank", blank), ("gone.png", None)], BOARD)
+
+
+def test_a_view_of_another_camera_is_dropped_as_an_outlier(views):
+    zoomed = CameraModel(900.0, 900.0, 400.0 + MARGIN, 240.0 + MARGIN, (), 800, 640)
+    R, t = view_pose(0.7, 20, -20, 45, (0.0, 0.0))
+    stray = distort(render_plane(*board_texture(), R, t, zoomed, 90.0))
+    result = calibrate([*views, ("zoomed.png", stray)], BOARD)
+    assert result.rejected == ("zoomed.png",)
+    assert "an outlier: reprojection error" in result.skipped[0].reason
+    assert len(result.used) == len(VIEWS) and max(result.per_view_px) < 0.5
+    assert result.intrinsics.fx == pytest.approx(610.0, rel=0.01)
 
 
 @pytest.mark.parametrize("text", ["9", "9x", "axb", "1x6", "9-6"])
@@ -137,7 +160,9 @@ def test_cli_writes_a_loadable_camera_file(views, tmp_path, capsys):
     assert cam.fx == pytest.approx(report["fx"]) and cam.fx == pytest.approx(610.0, rel=0.01)
     assert main([*argv, "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "RMS reprojection error" in text and "board not found in:" in text
+    assert "RMS reprojection error" in text
+    assert f"skipped {tmp_path / 'blank.png'}: no 9x6 board found" in text
+    assert f"{paths[0]}: " in text  # the error of each view
     assert math.isfinite(cam.dist[0])
 
 
@@ -187,7 +212,46 @@ def test_cli_unreadable_image_is_one_line_error(tmp_path, capsys):
     argv = ["calibrate", "camera", str(tmp_path / "missing.png"), "--out", str(tmp_path / "c.yaml")]
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "cannot read image" in err
+    assert err.count("\n") == 0 and "missing.png: cannot read it as an image" in err
+    assert not (tmp_path / "c.yaml").exists()
+
+
+def test_a_robot_file_reads_the_camera_file_as_it_is(views, tmp_path, capsys):
+    cams, robots = tmp_path / "cams", tmp_path / "robots"
+    cams.mkdir()
+    robots.mkdir()
+    paths = []
+    for name, image in views[:6]:
+        cv2.imwrite(str(tmp_path / name), image)
+        paths.append(str(tmp_path / name))
+    assert main(["calibrate", "camera", *paths, "--out", str(cams / "front.yaml")]) == 0
+    assert "camera: {intrinsics: " in capsys.readouterr().out
+    robot = robots / "r7.yaml"
+    robot.write_text("name: r7\ncamera:\n  intrinsics: ../cams/front.yaml\n")
+    loaded = load_robot(robot)
+    assert loaded.camera.intrinsics == load_camera(cams / "front.yaml")
+    robot.write_text("name: r7\ncamera:\n  intrinsics: nowhere.yaml\n")
+    with pytest.raises(ConfigError, match=r"robots/nowhere\.yaml: file not found"):
+        load_robot(robot)
+
+
+OPENCV_SAMPLES = Path("/usr/share/doc/opencv-doc/examples/data")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(
+    not (OPENCV_SAMPLES / "left.jpg").is_file(), reason="Debian's opencv-doc is not installed"
+)
+def test_opencv_sample_glob_with_its_odd_photo(tmp_path, capsys):
+    """`vitagloc calibrate camera left*.jpg` on OpenCV's own samples (apt install opencv-doc):
+    left.jpg, another size and no board, is skipped; the other 13 calibrate."""
+    photos = sorted(str(p) for p in OPENCV_SAMPLES.glob("left*.jpg"))
+    assert main(["calibrate", "camera", *photos, "--out", str(tmp_path / "cam.yaml")]) == 0
+    text = capsys.readouterr().out
+    assert f"skipped {OPENCV_SAMPLES / 'left.jpg'}: 612×459 px" in text
+    assert "views used: 13 of 14" in text
+    cam = load_camera(tmp_path / "cam.yaml")
+    assert cam.fx == pytest.approx(532.8, abs=2.0) and (cam.width, cam.height) == (640, 480)
 
 
 def test_camera_file_round_trips_in_ros_camera_info_form(tmp_path):

@@ -39,9 +39,9 @@ def test_each_command_has_help(name: str, capsys: pytest.CaptureFixture[str]) ->
 @pytest.mark.parametrize(
     ("args", "fragment"),
     [
-        (["replay", "missing.jsonl", "--out", "x.tum"], "cannot read log missing.jsonl"),
-        (["sim", "--scenario", "nowhere", "--out", "x.jsonl"], "no such scenario"),
-        (["sim", "--duration", "-1", "--out", "x.jsonl"], "--duration must be positive"),
+        (["replay", "missing.jsonl", "--out", "x.tum"], "argument LOG: expected an existing log"),
+        (["sim", "--scenario", "nowhere", "--out", "x.jsonl"], "expected a shipped scenario"),
+        (["sim", "--duration", "-1", "--out", "x.jsonl"], "argument --duration: expected a"),
         (["serve", "--initial", "1,2"], "--initial"),
     ],
 )

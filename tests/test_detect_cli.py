@@ -100,13 +100,18 @@ def test_apriltag_and_empty_image(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--family", "aruco:DICT_NOPE"], "valid forms"),
+        (["--family", "aruco:DICT_NOPE"], "argument --family: expected vitag, aruco:DICT_<NAME>"),
         (["--family", "apriltag:36h11", "--size", "0.1"], "--camera and --size go together"),
     ],
 )
 def test_user_errors_exit_2(frame, capsys, argv, message):
-    assert main(["detect", frame, *argv]) == 2
-    assert message in capsys.readouterr().err
+    try:
+        code = main(["detect", frame, *argv])
+    except SystemExit as stop:  # a bad value stops the parser
+        code = stop.code
+    assert code == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
 
 
 def test_vitag_family_uses_the_vitag_detector(tmp_path, capsys):

@@ -3,6 +3,7 @@ editable checkout and vanish from a wheel."""
 
 from __future__ import annotations
 
+import shutil
 import tomllib
 from pathlib import Path
 
@@ -40,18 +41,23 @@ def unit_command(unit: Path, env: dict[str, str], instance: str) -> list[str]:
     return words
 
 
-def test_the_systemd_units_run_commands_the_cli_accepts() -> None:
+def test_the_systemd_units_run_commands_the_cli_accepts(tmp_path: Path) -> None:
     """Every unit's command line, with the example environment file, parses: a renamed flag
-    would otherwise only show on a robot at boot."""
+    would otherwise only show on a robot at boot. The files it names are made under a
+    stand-in for / (the parser checks that they exist)."""
     from vitagloc.cli import build_parser
 
+    etc = tmp_path / "etc" / "vitagloc"
+    etc.mkdir(parents=True)
+    shutil.copy(ROOT / "config" / "robots" / "default.yaml", etc / "robot.yaml")
+    shutil.copy(ROOT / "config" / "maps" / "warehouse.yaml", etc / "map.yaml")
     deploy = ROOT / "deploy" / "systemd"
     env = {}
     for line in (deploy / "vitagloc.env").read_text().splitlines():
         if line.strip() and not line.lstrip().startswith("#"):
             k, _, v = line.partition("=")
-            env[k.strip()] = v.strip()
-    for extra in ("", "--map /etc/vitagloc/map.yaml"):
+            env[k.strip()] = v.strip().replace("/etc/vitagloc/", f"{etc}/")
+    for extra in ("", f"--map {etc}/map.yaml"):
         env["DRIVE_ARGS"] = extra
         for unit, instances in (
             ("vitagloc-drive@.service", ("imu", "encoders", "camera", "all")),

@@ -1,9 +1,8 @@
-"""VITag generator: SVG geometry equals the spec, rasters and sheets decode back to their ids."""
+"""VITag generator: SVG geometry equals the spec, rasters decode back to their ids (the sheets:
+tests/test_marker_print.py)."""
 
 from __future__ import annotations
 
-import io
-import re
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -11,7 +10,9 @@ import pytest
 from PIL import Image
 
 from vitagloc.camera_model import CameraModel
-from vitagloc.cli import main
+from vitagloc.choices import VITAG
+from vitagloc.frontends import marker_print
+from vitagloc.frontends.marker_print import Marker
 from vitagloc.frontends.vitag import generator, spec
 from vitagloc.frontends.vitag.detector import VitagDetector
 from vitagloc.sim.render.synthetic_images import add_noise, facing_pose, render_plane
@@ -100,7 +101,7 @@ def test_raster_matches_the_ink_function_and_spec_areas():
 @pytest.mark.slow
 def test_png_prints_at_the_requested_size(tmp_path):
     path = tmp_path / "t.png"
-    generator.write_png(path, 42, 0.1, 254.0)
+    marker_print.write_png(path, Marker(VITAG, 42, 0.1), 254.0)
     with Image.open(path) as im:
         assert im.mode == "L"
         assert im.info["dpi"] == pytest.approx((254.0, 254.0), abs=0.01)
@@ -129,72 +130,7 @@ def test_spec_example_id_7_reads_its_trits():
 
 def test_png_file_round_trips(tmp_path):
     path = tmp_path / "t.png"
-    generator.write_png(path, 1500, 0.15, 150.0)
+    marker_print.write_png(path, Marker(VITAG, 1500, 0.15), 150.0)
     texture = np.asarray(Image.open(path))
     image = render_tag(texture, np.random.default_rng(3))
     assert [d.id for d in VitagDetector().detect(image)] == [1500]
-
-
-@pytest.mark.slow
-def test_pdf_sheet_is_a_pdf_and_its_layout_decodes(tmp_path):
-    ids = [5, 77, 1999, 2186, 0, 640, 31, 1234]
-    path = tmp_path / "sheet.pdf"
-    pages = generator.write_pdf(path, ids, 0.04)
-    data = path.read_bytes()
-    assert data.startswith(b"%PDF")
-    _, slots = generator.sheet_layout(0.04)
-    assert pages == -(-len(ids) // len(slots)) == 2
-    boxes = re.findall(rb"/MediaBox \[([^\]]*)\]", data)
-    assert len(boxes) == pages
-    for box in boxes:
-        assert [float(v) for v in box.split()] == pytest.approx(
-            [0, 0, 210 / 25.4 * 72, 297 / 25.4 * 72]
-        )
-    found = set()
-    detector = VitagDetector()
-    for fig in generator.sheet_figures(ids, 0.04):
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=100)
-        for det in detector.detect(np.asarray(Image.open(buf).convert("L"))):
-            found.add(det.id)
-            sides = np.linalg.norm(det.corners - np.roll(det.corners, 1, axis=0), axis=1)
-            np.testing.assert_allclose(sides, 40 / 25.4 * 100, atol=0.5)  # 40 mm at 100 dpi
-    assert found == set(ids)
-
-
-def test_sheet_picks_a_bigger_page_for_big_tags():
-    (w, h), slots = generator.sheet_layout(0.15)
-    assert (w, h) == (297.0, 420.0) and len(slots) >= 1
-    (w, h), slots = generator.sheet_layout(0.05)
-    assert (w, h) == (210.0, 297.0) and len(slots) >= 6
-    with pytest.raises(ValueError, match="does not fit"):
-        generator.sheet_layout(0.5)
-
-
-@pytest.mark.slow
-def test_cli_writes_each_format(tmp_path, capsys):
-    for name in ("a.svg", "b.png", "c.pdf"):
-        assert main(["tag", "12", "--size", "0.05", "--out", str(tmp_path / name)]) == 0
-        assert (tmp_path / name).stat().st_size > 200
-    assert "wrote" in capsys.readouterr().out
-    assert main(["tag", "1", "2", "3", "--out", str(tmp_path / "d.pdf"), "--size", "0.05"]) == 0
-    root = ET.parse(tmp_path / "a.svg").getroot()
-    assert float(root.get("width").removesuffix("mm")) == pytest.approx(50 * 16 / 12, abs=1e-5)
-
-
-@pytest.mark.parametrize(
-    ("argv", "message"),
-    [
-        (["2187", "--out", "x.svg"], "tag id must be in 0..2186, got 2187"),
-        (["-1", "--out", "x.svg"], "tag id must be in 0..2186, got -1"),
-        (["5", "--out", "x.jpg"], "--out must end in .svg, .png or .pdf"),
-        (["5", "6", "--out", "x.svg"], "use a .pdf"),
-        (["5", "--size", "0", "--out", "x.png"], "--size must be a positive"),
-        (["5", "--out", "/no/such/dir/x.svg"], "no such directory"),
-    ],
-)
-def test_cli_errors_are_one_line(argv, message, capsys, tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    assert main(["tag", *argv]) == 2
-    err = capsys.readouterr().err
-    assert message in err and err.count("\n") == 1 and "Traceback" not in err

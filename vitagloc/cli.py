@@ -12,6 +12,7 @@ import importlib
 import os
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from vitagloc import __version__
 from vitagloc.errors import UserError
@@ -19,6 +20,7 @@ from vitagloc.errors import UserError
 COMMANDS: tuple[str, ...] = (
     "sim",
     "serve",
+    "record",
     "replay",
     "compare",
     "demo",
@@ -34,13 +36,34 @@ COMMANDS: tuple[str, ...] = (
 
 # What `vitagloc[server]` adds to the plain (robot-side) install: a command that needs one of
 # these says so in one line instead of a traceback.
+PROG = "vitagloc"
+
 SERVER_EXTRAS = frozenset({"gtsam", "matplotlib"})
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """A parser whose errors are one line on stderr (exit code 2): the flag, what it accepts,
+    and where the help is; every command's and subcommand's parser is one of these."""
+
+    def error(self, message: str) -> NoReturn:
+        flat = " ".join(message.split())
+        self.exit(2, f"{self.prog}: error: {flat} (see {self.prog} --help)\n")
+
+    def parse_known_args(  # type: ignore[override]  # the same call, typed for this parser
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> tuple[argparse.Namespace, list[str]]:
+        """As argparse's, but a command's parser refuses words it does not know itself, so the
+        error names the command (`vitagloc sim: error: unrecognized arguments: …`)."""
+        parsed, extras = super().parse_known_args(args, namespace)
+        if extras and self.prog != PROG:
+            self.error(f"unrecognized arguments: {' '.join(extras)}")
+        return parsed, extras
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with every command registered."""
-    parser = argparse.ArgumentParser(
-        prog="vitagloc",
+    parser = OneLineParser(
+        prog=PROG,
         description=(
             "Localization for warehouse robots: wheel encoders, IMU yaw and fiducial-marker "
             "fixes fused in a GTSAM factor graph, streamed over Eclipse Zenoh."

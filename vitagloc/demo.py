@@ -20,7 +20,7 @@ from typing import Any
 from vitagloc.bus import ZenohSettings, open_session
 from vitagloc.choices import Method
 from vitagloc.config.fleet_ca import ROSTER, issue_node
-from vitagloc.config.marker_map import MarkerMap, load_marker_map
+from vitagloc.config.marker_map import MarkerMap, load_marker_map, map_document
 from vitagloc.config.robot import RobotConfig, load_robot
 from vitagloc.errors import UserError
 from vitagloc.eval.metrics import ate
@@ -244,7 +244,7 @@ def run_demo(
         wait_for_line(out_dir / "serve.log", "ready", serve, 60.0)
         view_dir = certs["view"] if certs else None
         session = open_session(_view_settings(endpoint, zenoh_config, view_dir))
-        header = LogHeader(robot=robot, map=markers.source)
+        header = LogHeader(robot=robot, map=map_document(scenario.map))
         recorder = Recorder(session, robot, str(log_path), header)
         view, subs = _subscribe_view(session, robot)
         sim_args = _sim_args(scenario_name, duration, rate, robot, endpoint)

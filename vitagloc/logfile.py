@@ -1,7 +1,8 @@
 """Measurement log v1 (docs/log-format.md): a JSON Lines reader and writer.
 
-The reader never stops a run for one bad line: it records the line number and the reason,
-counts it, and goes on. Unknown kinds are skipped and reported once per kind.
+The reader never stops a run for one bad line (not JSON, not UTF-8, binary, too long): it
+records the line number and the reason, counts it, and goes on. Unknown kinds are skipped and
+reported once per kind. A log of a newer major version is refused.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import Any, BinaryIO
 
 from vitagloc.errors import UserError
 from vitagloc.messages import (
@@ -22,7 +23,7 @@ from vitagloc.messages import (
     MessageError,
     to_fields,
 )
-from vitagloc.safe_json import parse_object
+from vitagloc.safe_json import MAX_BYTES, parse_object
 
 FORMAT_NAME = "vitagloc-log"
 HEADER_MAX_BYTES = 16 * 1024 * 1024  # an inline map of many thousand markers
@@ -72,8 +73,9 @@ def _parse_initial(d: Any) -> InitialPose:
     )
 
 
-def parse_header(line: str, source: str) -> LogHeader:
-    """Parse the header line; a file that is not a vitagloc log is a UserError."""
+def parse_header(line: str | bytes, source: str) -> LogHeader:
+    """Parse the header line; a file that is not a vitagloc log, or a log of a newer major
+    version than this reader's, is a UserError."""
     try:
         d = parse_object(line, max_bytes=HEADER_MAX_BYTES)
     except MessageError as exc:
@@ -85,6 +87,11 @@ def parse_header(line: str, source: str) -> LogHeader:
     version = d.get("version")
     if not isinstance(version, int) or isinstance(version, bool) or version < 1:
         raise UserError(f"{source}: header 'version' must be an integer ≥ 1, got {version!r}")
+    if version > VERSION:
+        raise UserError(
+            f"{source}: a log of version {version}, newer than this vitagloc reads "
+            f"(version {VERSION}): update vitagloc to replay it"
+        )
     robot = d.get("robot", "r1")
     if not isinstance(robot, str) or not robot:
         raise UserError(f"{source}: header 'robot' must be a non-empty string")
@@ -111,23 +118,45 @@ class LogReader:
         self.skipped_kinds: dict[str, int] = {}
         self._warn = warn if warn is not None else (lambda msg: print(msg, file=sys.stderr))
         try:
-            self._fh: IO[str] = self.path.open("r", encoding="utf-8")
+            self._fh: BinaryIO = self.path.open("rb")
         except OSError as exc:
             raise UserError(f"cannot read log {self.path}: {exc.strerror}") from None
-        first = self._fh.readline()
+        first = self._fh.readline(HEADER_MAX_BYTES + 1)
         if not first:
+            self._fh.close()
             raise UserError(f"{self.path}: empty file; expected a vitagloc-log header")
-        self.header = parse_header(first, str(self.path))
-        if self.header.version > VERSION:
-            self._warn(f"{self.path}: log version {self.header.version}; reading it as v1")
+        try:
+            self.header = parse_header(first, str(self.path))
+        except UserError:
+            self._fh.close()
+            raise
 
     def _reject(self, lineno: int, reason: str) -> None:
         self.problems.append((lineno, reason))
         self._warn(f"{self.path}:{lineno}: rejected: {reason}")
 
+    def _lines(self) -> Iterator[tuple[int, bytes | None]]:
+        """(line number, bytes) of every line after the header; None for a line over the
+        message limit, which is skipped without holding it in memory."""
+        lineno = 1
+        while True:
+            line = self._fh.readline(MAX_BYTES + 1)
+            if not line:
+                return
+            lineno += 1
+            if len(line) > MAX_BYTES and not line.endswith(b"\n"):
+                while (rest := self._fh.readline(MAX_BYTES)) and not rest.endswith(b"\n"):
+                    pass
+                yield lineno, None
+            else:
+                yield lineno, line
+
     def __iter__(self) -> Iterator[Measurement]:
         with self._fh:
-            for lineno, line in enumerate(self._fh, start=2):
+            for lineno, line in self._lines():
+                if line is None:
+                    self._reject(lineno, f"line over the {MAX_BYTES}-byte limit")
+                    continue
                 if not line.strip():
                     continue
                 try:

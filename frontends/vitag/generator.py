@@ -1,10 +1,9 @@
-"""Render VITags from the spec geometry: raster images, vector SVG, PNG at a DPI, PDF sheets."""
+"""Render VITags from the spec geometry: raster images, vector SVG, and matplotlib shapes for
+the printable sheets of `frontends/marker_print.py`."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from functools import lru_cache
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -13,11 +12,8 @@ from vitagloc.frontends.vitag import spec
 
 if TYPE_CHECKING:  # matplotlib is a server extra: imported where a PDF is drawn
     from matplotlib.axes import Axes
-    from matplotlib.figure import Figure
 
-MM_PER_INCH = 25.4
 EXTENT = spec.UNITS_PER_SIDE + 2 * spec.QUIET_ZONE
-PAGES_MM = {"A4": (210.0, 297.0), "A3": (297.0, 420.0), "A2": (420.0, 594.0)}
 
 
 def _cells(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -37,13 +33,25 @@ def _cell_ink(cells: tuple[np.ndarray, np.ndarray, np.ndarray], tag_id: int) -> 
     return (rho <= spec.cell_radii(tag_id).ravel()[cell]) & (rho >= inner)
 
 
+BAND_POINTS = 1 << 21
+"""Supersampled points computed at once: bounds the memory of a raster of any size (~100 MB)."""
+
+
+def _band_cells(n: int, ss: int, r0: int, r1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`_cells` of the supersampled points of pixel rows r0..r1 across the data-area columns of
+    an n-pixel tag image."""
+    d0, d1 = _data_rows(n)
+    step = EXTENT / (n * ss)
+    xs = -spec.QUIET_ZONE + step * (np.arange(d0 * ss, d1 * ss) + 0.5)
+    ys = -spec.QUIET_ZONE + step * (np.arange(r0 * ss, r1 * ss) + 0.5)
+    return _cells(xs[None, :], ys[:, None])
+
+
 @lru_cache(maxsize=8)
 def _image_cells(n: int, ss: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`_cells` of the supersampled data-area points of an n-pixel tag image: the same for
-    every id, so a set of tags pays for the geometry once."""
-    d0, d1 = _data_rows(n)
-    sub = -spec.QUIET_ZONE + EXTENT / (n * ss) * (np.arange(d0 * ss, d1 * ss) + 0.5)
-    return _cells(sub[None, :], sub[:, None])
+    """`_band_cells` of the whole data area of a small image: the same for every id, so a set
+    of tags pays for the geometry once."""
+    return _band_cells(n, ss, *_data_rows(n))
 
 
 def _data_rows(n: int) -> tuple[int, int]:
@@ -69,7 +77,8 @@ def tag_image(tag_id: int, px_per_unit: float = 16.0, supersample: int = 4) -> n
 
     The image has round(16 * px_per_unit) pixels a side and covers the quiet-zone square exactly.
     It equals averaging `ink` over supersample² points per pixel; the border's coverage is
-    computed separably and the discs only over the data area, which keeps this fast.
+    computed separably and the discs only over the data area, a band of rows at a time, which
+    keeps this fast and its memory bounded.
     """
     n = round(EXTENT * px_per_unit)
     if n < 16:
@@ -82,11 +91,22 @@ def tag_image(tag_id: int, px_per_unit: float = 16.0, supersample: int = 4) -> n
 
     outer = coverage((axis >= spec.BORDER[0]) & (axis <= spec.BORDER[1]))
     inner = coverage((axis > spec.BORDER_INNER[0]) & (axis < spec.BORDER_INNER[1]))
-    cover = np.outer(outer, outer) - np.outer(inner, inner)
     d0, d1 = _data_rows(n)
-    black = _cell_ink(_image_cells(n, ss), tag_id).reshape(d1 - d0, ss, d1 - d0, ss)
-    cover[d0:d1, d0:d1] += np.add.reduce(black, axis=(1, 3), dtype=np.uint8) / (ss * ss)
-    return np.round(255.0 * (1.0 - cover)).astype(np.uint8)
+    band = max(1, BAND_POINTS // (n * ss * ss))
+    image = np.empty((n, n), dtype=np.uint8)
+    for r0 in range(0, n, band):
+        r1 = min(n, r0 + band)
+        cover = np.outer(outer[r0:r1], outer) - np.outer(inner[r0:r1], inner)
+        a, b = max(r0, d0), min(r1, d1)
+        if a < b:
+            whole = band >= n
+            cells = _image_cells(n, ss) if whole else _band_cells(n, ss, a, b)
+            black = _cell_ink(cells, tag_id).reshape(b - a, ss, d1 - d0, ss)
+            cover[a - r0 : b - r0, d0:d1] += np.add.reduce(black, axis=(1, 3), dtype=np.uint8) / (
+                ss * ss
+            )
+        image[r0:r1] = np.round(255.0 * (1.0 - cover)).astype(np.uint8)
+    return image
 
 
 def _num(v: float) -> str:
@@ -129,21 +149,7 @@ def tag_svg(tag_id: int, size_m: float = 0.15) -> str:
     return "\n".join(parts) + "\n"
 
 
-def write_svg(path: str | Path, tag_id: int, size_m: float = 0.15) -> None:
-    """Write the tag as an SVG file whose printed size makes the border side size_m."""
-    Path(path).write_text(tag_svg(tag_id, size_m), encoding="utf-8")
-
-
-def write_png(path: str | Path, tag_id: int, size_m: float = 0.15, dpi: float = 300.0) -> None:
-    """Write the tag (with quiet zone) as a PNG that prints at size_m when printed at dpi."""
-    from PIL import Image
-
-    px_per_unit = dpi * size_m * 1000.0 / (MM_PER_INCH * spec.UNITS_PER_SIDE)
-    image = tag_image(tag_id, px_per_unit)
-    Image.fromarray(image, mode="L").save(str(path), dpi=(dpi, dpi))
-
-
-def _draw_tag(ax: Axes, tag_id: int, x0: float, y0: float, unit: float) -> None:
+def draw_tag(ax: Axes, tag_id: int, x0: float, y0: float, unit: float) -> None:
     """Draw the tag with its top-left outer border corner at (x0, y0) mm, y down, u = unit mm.
 
     Black shapes first, then the white margin and ring hole over them; no pixel snapping, so the
@@ -175,84 +181,3 @@ def _draw_tag(ax: Axes, tag_id: int, x0: float, y0: float, unit: float) -> None:
     disc(cx, cy, spec.RING_INNER, "white")
     for (r, c), t in zip(spec.DATA_CELLS, spec.id_to_trits(tag_id), strict=True):
         disc(*spec.cell_centre(r, c), spec.DISC_RADII[t], "black")
-
-
-def _cut_marks(ax: Axes, x0: float, y0: float, side: float, gap: float, length: float) -> None:
-    """Short lines outside each corner of the square [x0, x0+side] x [y0, y0+side] (mm)."""
-    for cx, sx in ((x0, -1), (x0 + side, 1)):
-        for cy, sy in ((y0, -1), (y0 + side, 1)):
-            ax.plot([cx + sx * gap, cx + sx * (gap + length)], [cy, cy], color="black", lw=0.3)
-            ax.plot([cx, cx], [cy + sy * gap, cy + sy * (gap + length)], color="black", lw=0.3)
-
-
-def sheet_layout(
-    size_m: float, page: str = "auto"
-) -> tuple[tuple[float, float], list[tuple[float, float]]]:
-    """Page size (mm) and the top-left corners (mm, y down) of the quiet-zone squares on one page.
-
-    `page="auto"` picks the smallest of A4, A3, A2 that holds one tag with its cut marks.
-    """
-    margin, gap, mark, label = 8.0, 1.5, 4.0, 7.0
-    cut = EXTENT * size_m * 1000.0 / spec.UNITS_PER_SIDE
-    cell_w = cut + 2 * (gap + mark) + 2.0
-    cell_h = cell_w + label
-    names = list(PAGES_MM) if page == "auto" else [page]
-    for name in names:
-        if name not in PAGES_MM:
-            raise ValueError(f"unknown page size {name!r} (choose from {', '.join(PAGES_MM)})")
-        w, h = PAGES_MM[name]
-        cols = int((w - 2 * margin) // cell_w)
-        rows = int((h - 2 * margin) // cell_h)
-        if cols >= 1 and rows >= 1:
-            break
-    else:
-        raise ValueError(f"a {size_m * 1000:.0f} mm tag does not fit on {names[-1]} paper")
-    x_off = (w - cols * cell_w) / 2 + gap + mark + 1.0
-    y_off = (h - rows * cell_h) / 2 + gap + mark + 1.0
-    return (w, h), [
-        (x_off + c * cell_w, y_off + r * cell_h) for r in range(rows) for c in range(cols)
-    ]
-
-
-def sheet_figures(ids: Sequence[int], size_m: float = 0.15, page: str = "auto") -> list[Figure]:
-    """Matplotlib figures (one per page, drawn in mm) of the tags with their ids and cut marks."""
-    from matplotlib.figure import Figure
-
-    for tag_id in ids:
-        spec.id_to_trits(tag_id)
-    (w, h), slots = sheet_layout(size_m, page)
-    unit = size_m * 1000.0 / spec.UNITS_PER_SIDE
-    cut = EXTENT * unit
-    figures = []
-    for start in range(0, len(ids), len(slots)):
-        fig = Figure(figsize=(w / MM_PER_INCH, h / MM_PER_INCH))
-        ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
-        ax.set_xlim(0.0, w)
-        ax.set_ylim(h, 0.0)
-        ax.set_axis_off()
-        for tag_id, (x, y) in zip(ids[start : start + len(slots)], slots, strict=False):
-            _draw_tag(ax, tag_id, x + spec.QUIET_ZONE * unit, y + spec.QUIET_ZONE * unit, unit)
-            _cut_marks(ax, x, y, cut, 1.5, 4.0)
-            ax.text(
-                x + cut / 2,
-                y + cut + 7.0,
-                f"VITag {tag_id}  ({size_m * 1000:g} mm)",
-                ha="center",
-                va="center",
-                fontsize=9,
-            )
-        figures.append(fig)
-    return figures
-
-
-def write_pdf(
-    path: str | Path, ids: Sequence[int], size_m: float = 0.15, page: str = "auto"
-) -> int:
-    """Write a printable PDF sheet (several pages if needed) of the tags; returns the page count."""
-    from matplotlib.backends.backend_pdf import PdfPages
-
-    figures = sheet_figures(ids, size_m, page)
-    with PdfPages(str(path), metadata={"Title": "VITag sheet", "Creator": "vitagloc"}) as pdf:
-        for fig in figures:
-            pdf.savefig(fig)
-    return len(figures)

@@ -7,15 +7,25 @@ dispatcher handles `--json OUT` for every target. Add a target by adding an entr
 from __future__ import annotations
 
 import argparse
+import contextlib
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from vitagloc.choices import SimCamera
 from vitagloc.commands import Subparsers
+from vitagloc.commands.arg_types import (
+    SEED,
+    SIM_DURATION,
+    ConfigRef,
+    Integer,
+    Number,
+    add_json_argument,
+)
+from vitagloc.commands.estimator_args import LAG
 from vitagloc.errors import UserError
-from vitagloc.json_out import write_json
+from vitagloc.json_out import STDOUT, write_json
 from vitagloc.sim.scenario import DEFAULT_SCENARIO
 
 BOTH_CAMERAS = "both"  # `bench sim --camera`: time the model camera and the rendered one
@@ -33,32 +43,32 @@ class Target:
 def _detect_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--frames",
-        type=int,
+        type=Integer(1, 100_000),
         default=40,
         metavar="N",
         help="distinct rendered frames (default: %(default)s)",
     )
     p.add_argument(
         "--seconds",
-        type=float,
+        type=Number(0.0, 3600.0, "s", lo_open=True),
         default=2.0,
         metavar="S",
         help="timing budget per detector (default: %(default)s)",
     )
-    p.add_argument("--seed", type=int, default=0, help="frame generator seed (default: 0)")
+    p.add_argument("--seed", type=SEED, default=0, help="frame generator seed (default: 0)")
 
 
 def _smoother_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--duration",
-        type=float,
+        type=SIM_DURATION,
         default=120.0,
         metavar="S",
         help="simulated seconds of the default scenario (default: %(default)s)",
     )
     p.add_argument(
         "--lag",
-        type=float,
+        type=LAG,
         default=3.0,
         metavar="SECONDS",
         help="fixed-lag window (default: %(default)s)",
@@ -69,8 +79,6 @@ def bench_detect_target(args: argparse.Namespace) -> dict[str, Any]:
     """`vitagloc bench detect` from parsed arguments."""
     from vitagloc.eval.bench_detect import bench_detect
 
-    if args.frames < 1 or not args.seconds > 0:
-        raise UserError("--frames must be at least 1 and --seconds positive")
     return bench_detect(args.frames, args.seconds, args.seed)
 
 
@@ -78,8 +86,6 @@ def bench_smoother_target(args: argparse.Namespace) -> dict[str, Any]:
     """Fixed-lag through vitagloc vs bare GTSAM on the same factors (eval/bench_smoother.py)."""
     from vitagloc.eval.bench_smoother import bench_smoother
 
-    if args.duration <= 0 or args.lag <= 0:
-        raise UserError("--duration and --lag must be positive")
     return bench_smoother(args.duration, args.lag)
 
 
@@ -87,21 +93,22 @@ def _sim_arguments(p: argparse.ArgumentParser) -> None:
     """The options of `vitagloc bench sim`."""
     p.add_argument(
         "--duration",
-        type=float,
+        type=SIM_DURATION,
         default=300.0,
         metavar="S",
         help="simulated seconds (default: %(default)s)",
     )
-    p.add_argument("--seed", type=int, default=1, help="random seed (default: %(default)s)")
+    p.add_argument("--seed", type=SEED, default=1, help="random seed (default: %(default)s)")
     p.add_argument(
         "--repeat",
-        type=int,
+        type=Integer(1, 100),
         default=3,
         metavar="N",
         help="runs, the best one counts (default: %(default)s)",
     )
     p.add_argument(
         "--scenario",
+        type=ConfigRef("scenarios"),
         default=DEFAULT_SCENARIO,
         metavar="NAME|FILE",
         help="scenario (default: %(default)s)",
@@ -115,7 +122,7 @@ def _sim_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--render-duration",
-        type=float,
+        type=SIM_DURATION,
         default=60.0,
         metavar="S",
         help="simulated seconds for the rendered camera (default: %(default)s)",
@@ -127,8 +134,6 @@ def bench_sim_target(args: argparse.Namespace) -> dict[str, Any]:
     from vitagloc.eval.bench_render import bench_render, print_render_report
     from vitagloc.eval.bench_sim import bench_sim
 
-    if not args.duration > 0 or not args.render_duration > 0 or args.repeat < 1:
-        raise UserError("--duration and --render-duration must be positive, --repeat at least 1")
     out: dict[str, Any] = {}
     if args.camera in (SimCamera.MODEL, BOTH_CAMERAS):
         out["model"] = bench_sim(args.duration, args.seed, args.repeat, args.scenario)
@@ -143,15 +148,15 @@ def _wire_arguments(p: argparse.ArgumentParser) -> None:
     """The options of `vitagloc bench wire`."""
     p.add_argument(
         "--duration",
-        type=float,
+        type=SIM_DURATION,
         default=60.0,
         metavar="S",
         help="simulated seconds (default: %(default)s)",
     )
-    p.add_argument("--seed", type=int, default=1, help="random seed (default: %(default)s)")
+    p.add_argument("--seed", type=SEED, default=1, help="random seed (default: %(default)s)")
     p.add_argument(
         "--robots",
-        type=int,
+        type=Integer(1, 1_000_000),
         default=1000,
         metavar="N",
         help="fleet size for the totals (default: %(default)s)",
@@ -162,8 +167,6 @@ def bench_wire_target(args: argparse.Namespace) -> dict[str, Any]:
     """`vitagloc bench wire` from parsed arguments (eval/bench_wire.py)."""
     from vitagloc.eval.bench_wire import bench_wire
 
-    if not args.duration > 0 or args.robots < 1:
-        raise UserError("--duration must be positive and --robots at least 1")
     return bench_wire(args.duration, args.seed, robots=args.robots)
 
 
@@ -202,7 +205,7 @@ def register(sub: Subparsers) -> None:
     for name, target in TARGETS.items():
         tp = targets.add_parser(name, help=target.help, description=target.help)
         target.add_arguments(tp)
-        tp.add_argument("--json", metavar="OUT", help="also write the results as JSON to OUT")
+        add_json_argument(tp, "the results")
     p.set_defaults(func=run)
 
 
@@ -210,10 +213,9 @@ def run(args: argparse.Namespace) -> int:
     """Run the chosen target; write its results as JSON when asked."""
     if not getattr(args, "target", None):
         raise UserError(f"choose a benchmark: {', '.join(TARGETS)}")
-    out = Path(args.json) if args.json else None
-    if out is not None and not out.parent.is_dir():
-        raise UserError(f"cannot write '{args.json}': no such directory '{out.parent}'")
-    result = TARGETS[args.target].run(args)
-    if out is not None:
-        write_json(out, result)
+    report = sys.stderr if args.json == STDOUT else sys.stdout  # stdout is the JSON's
+    with contextlib.redirect_stdout(report):
+        result = TARGETS[args.target].run(args)
+    if args.json:
+        write_json(args.json, result)
     return 0

@@ -3,18 +3,35 @@
 from __future__ import annotations
 
 import argparse
-import json
 from collections.abc import Callable
 from dataclasses import replace
 
+import numpy as np
+
 from vitagloc.commands import Subparsers
+from vitagloc.commands.arg_types import (
+    AnyPath,
+    BoardCorners,
+    ConfigRef,
+    Length,
+    Number,
+    OutputFile,
+    Text,
+    add_json_argument,
+)
 from vitagloc.config.camera_file import plain_intrinsics, save_camera
 from vitagloc.config.driver_settings import ImuCalibration
 from vitagloc.config.robot_file_edit import update_robot_file
 from vitagloc.drivers.clock import Clock
 from vitagloc.drivers.imu_chip import ImuChip, ImuSample, read_for
 from vitagloc.errors import UserError
-from vitagloc.frontends.calibration import CalibrationResult, calibrate, parse_board
+from vitagloc.frontends.calibration import (
+    MIN_VIEWS,
+    OUTLIER_FACTOR,
+    Board,
+    CalibrationResult,
+    calibrate,
+)
 from vitagloc.frontends.image_io import read_gray
 from vitagloc.frontends.imu_calibration import (
     CalibrationReport,
@@ -22,6 +39,7 @@ from vitagloc.frontends.imu_calibration import (
     calibration_from,
     write_calibration,
 )
+from vitagloc.json_out import STDOUT, report_stream, write_json
 
 
 def register(sub: Subparsers) -> None:
@@ -32,32 +50,58 @@ def register(sub: Subparsers) -> None:
         "camera",
         help="camera intrinsics from chessboard images",
         description=(
-            "Find a chessboard in each image, fit a pinhole camera with plumb_bob distortion "
-            "(fx fy cx cy, k1 k2 p1 p2 k3) and write it as a ROS camera_info YAML file. Images "
-            "without the board are listed and skipped; at least 3 views are needed."
+            "Find a chessboard in each photo, fit a pinhole camera with plumb_bob distortion "
+            "(fx fy cx cy, k1 k2 p1 p2 k3) and write it as a ROS camera_info YAML file, which a "
+            "robot file reads as it is: `camera: {intrinsics: cam.yaml}` (a path relative to the "
+            "robot file). Photos that cannot be read, are not the size most photos have, or "
+            f"show no board are skipped, each with the reason; so is a view whose reprojection "
+            f"error is an outlier (over {OUTLIER_FACTOR:g}× the median). At least {MIN_VIEWS} "
+            "views are needed."
         ),
+        epilog="example: vitagloc calibrate camera shots/*.jpg --board 9x6 --square 25mm",
     )
-    cam.add_argument("images", nargs="+", metavar="IMAGE", help="chessboard photos")
     cam.add_argument(
-        "--board", default="9x6", metavar="COLSxROWS", help="inner corners (default: %(default)s)"
+        "images",
+        nargs="+",
+        type=AnyPath("an image path"),
+        metavar="IMAGE",
+        help="chessboard photos",
+    )
+    cam.add_argument(
+        "--board",
+        type=BoardCorners(),
+        default="9x6",
+        metavar="COLSxROWS",
+        help="inner corners, as OpenCV counts them (a board of 10×7 squares has 9x6) "
+        "(default: %(default)s)",
     )
     cam.add_argument(
         "--square",
-        type=float,
+        type=Length(0.001, 1.0),
         default=0.025,
-        metavar="M",
-        help="square side in metres; scales only the board poses (default: %(default)s)",
+        metavar="S",
+        help="square side: 0.025 (metres), 25mm or 2.5cm; scales only the board poses "
+        "(default: 0.025 m)",
     )
-    cam.add_argument("--out", required=True, metavar="CAM.yaml", help="camera file to write")
+    cam.add_argument(
+        "--out",
+        type=OutputFile((".yaml", ".yml")),
+        default="cam.yaml",
+        metavar="CAM.yaml",
+        help="camera file to write (default: %(default)s)",
+    )
     cam.add_argument(
         "--robot-config",
+        type=OutputFile((".yaml", ".yml")),
         default=None,
         metavar="ROBOT.yaml",
         help="also write the intrinsics into this robot file's camera.intrinsics, keeping the "
         "rest of the file and its comments (the file is created if it does not exist)",
     )
-    cam.add_argument("--name", default="camera", help="camera_name in the file")
-    cam.add_argument("--json", action="store_true", help="print the result as JSON")
+    cam.add_argument(
+        "--name", type=Text(), default="camera", help="camera_name in the file (default: camera)"
+    )
+    add_json_argument(cam, "the fit")
     cam.set_defaults(func=run)
     imu = targets.add_parser(
         "imu",
@@ -73,38 +117,40 @@ def register(sub: Subparsers) -> None:
     )
     imu.add_argument(
         "--robot-config",
+        type=ConfigRef("robots"),
         required=True,
         metavar="ROBOT.yaml",
         help="robot file: drivers.imu says which chip; imu_calibration is written into it",
     )
     imu.add_argument(
         "--still",
-        type=float,
+        type=Number(0.0, 3600.0, "s", lo_open=True),
         default=10.0,
         metavar="S",
         help="seconds standing still (default: %(default)s)",
     )
     imu.add_argument(
         "--mag",
-        type=float,
+        type=Number(0.0, 3600.0, "s"),
         default=0.0,
         metavar="S",
         help="seconds of turning the IMU all round for the magnetometer (default: 0, skipped)",
     )
-    imu.add_argument("--json", action="store_true", help="print the fit reports as JSON")
+    add_json_argument(imu, "the fit reports")
     imu.set_defaults(func=run_imu)
+
+
+def read_views(paths: list[str]) -> list[tuple[str, np.ndarray | None]]:
+    """Each photo in grey, or None where it cannot be read (it is skipped, with the reason)."""
+    return [(path, read_gray(path)) for path in paths]
 
 
 def run(args: argparse.Namespace) -> int:
     """Calibrate from the images, write the camera file, report the fit."""
-    board = parse_board(args.board, args.square)
-    views = []
-    for path in args.images:
-        image = read_gray(path)
-        if image is None:
-            raise UserError(f"cannot read image '{path}'")
-        views.append((path, image))
-    result = calibrate(views, board)
+    cols, rows = args.board
+    board = Board(cols, rows, args.square)
+    report = report_stream(args.json)
+    result = calibrate(read_views(args.images), board)
     save_camera(replace(result.intrinsics, name=args.name), args.out)
     written = [args.out]
     if args.robot_config is not None:
@@ -113,30 +159,31 @@ def run(args: argparse.Namespace) -> int:
         )
         written.append(f"{args.robot_config} (camera.intrinsics)")
     if args.json:
-        print(
-            json.dumps(
-                {**result.to_json(), "out": args.out, "robot_config": args.robot_config}, indent=2
-            )
+        write_json(
+            args.json, {**result.to_json(), "out": args.out, "robot_config": args.robot_config}
         )
-    else:
-        print(_summary(result, written))
+    if args.json != STDOUT:
+        print(_summary(result, written), file=report)
     return 0
 
 
 def _summary(result: CalibrationResult, written: list[str]) -> str:
     i = result.intrinsics
-    lines = [
+    given = len(result.used) + len(result.skipped)
+    lines = [f"skipped {s.name}: {s.reason}" for s in result.skipped]
+    lines += [
+        f"views used: {len(result.used)} of {given}, reprojection error per view:",
+        *(
+            f"  {name}: {err:.3f} px"
+            for name, err in zip(result.used, result.per_view_px, strict=True)
+        ),
         f"fx {i.fx:.2f}  fy {i.fy:.2f}  cx {i.cx:.2f}  cy {i.cy:.2f}  ({i.width}×{i.height} px)",
         "distortion (k1 k2 p1 p2 k3): " + " ".join(f"{d:+.5f}" for d in i.dist),
         f"RMS reprojection error: {result.rms_px:.3f} px",
-        f"views used: {len(result.used)} of {len(result.used) + len(result.rejected)}",
+        f"wrote {', '.join(written)}",
+        f"a robot file uses it as it is: camera: {{intrinsics: {written[0]}}} (relative to the "
+        "robot file)",
     ]
-    lines += [
-        f"  {name}: {err:.3f} px" for name, err in zip(result.used, result.per_view_px, strict=True)
-    ]
-    if result.rejected:
-        lines.append("board not found in: " + ", ".join(result.rejected))
-    lines.append(f"wrote {', '.join(written)}")
     return "\n".join(lines)
 
 
@@ -148,8 +195,6 @@ def run_imu(args: argparse.Namespace) -> int:
     from vitagloc.drivers.i2c import open_i2c
     from vitagloc.drivers.imu_detect import DetectedImu
 
-    if not args.still > 0 or args.mag < 0:
-        raise UserError("--still must be positive and --mag at least 0")
     path = resolve(args.robot_config, "robots")
     robot = load_robot(path)
     clock = MonotonicClock()
@@ -165,8 +210,8 @@ def run_imu(args: argparse.Namespace) -> int:
         bus.close()
     written = write_calibration(path, cal)
     if args.json:
-        print(json.dumps({"robot_config": str(path), **report.to_json()}, indent=2))
-    else:
+        write_json(args.json, {"robot_config": str(path), **report.to_json()})
+    if args.json != STDOUT:
         print(
             f"{chip.model}: gyro bias {[f'{v:+.5f}' for v in cal.gyro_bias]} rad/s, "
             f"accel offset {[f'{v:+.3f}' for v in cal.accel_offset]} m/s²"

@@ -7,10 +7,13 @@ import signal
 
 from vitagloc.bus import open_session
 from vitagloc.commands import Subparsers
+from vitagloc.commands.arg_types import ROBOT, SECONDS, AnyPath, ConfigRef, Number
 from vitagloc.commands.zenoh_args import add_zenoh_arguments, settings_from_args
 from vitagloc.config.marker_map import load_marker_map
 from vitagloc.config.robot import load_robot
 from vitagloc.errors import UserError
+
+PIXEL_SIGMA = Number(0.0, 100.0, "px", lo_open=True)
 
 
 def register(sub: Subparsers) -> None:
@@ -27,37 +30,54 @@ def register(sub: Subparsers) -> None:
     )
     p.add_argument(
         "--robot",
+        type=ROBOT,
         default=None,
         metavar="R",
         help="robot name on the keys (default: the robot file's `name`, r1 in default.yaml)",
     )
     p.add_argument(
-        "--map", default="warehouse", metavar="NAME|FILE", help="marker map (default: %(default)s)"
+        "--map",
+        type=ConfigRef("maps"),
+        default=None,
+        metavar="NAME|FILE",
+        help="marker map (default: the robot file's `map`; one of the two is required)",
     )
     p.add_argument(
         "--robot-config",
+        type=ConfigRef("robots"),
         default="default",
         metavar="NAME|FILE",
         help="robot file: intrinsics and T_base_camera (default: %(default)s)",
     )
     src = p.add_mutually_exclusive_group()
     src.add_argument(
-        "--device", metavar="N|VIDEO", help="read a camera index or a video file in-process"
+        "--device",
+        type=AnyPath("a camera index or a video file"),
+        metavar="N|VIDEO",
+        help="read a camera index or a video file in-process",
     )
-    src.add_argument("--images", metavar="GLOB", help="read image files in name order in-process")
+    src.add_argument(
+        "--images",
+        type=AnyPath("a glob of image files"),
+        metavar="GLOB",
+        help="read image files in name order in-process",
+    )
     p.add_argument(
-        "--fps", type=float, default=10.0, help="frame rate for --images (default: %(default)s)"
+        "--fps",
+        type=Number(0.0, 1000.0, "Hz", lo_open=True),
+        default=10.0,
+        help="frame rate for --images (default: %(default)s)",
     )
     p.add_argument(
         "--pixel-sigma",
-        type=float,
+        type=PIXEL_SIGMA,
         default=None,
         metavar="PX",
         help="corner noise for the fix covariance (default: the pose code's 0.3 px)",
     )
     p.add_argument(
         "--idle-exit",
-        type=float,
+        type=SECONDS,
         default=None,
         metavar="S",
         help="exit after S seconds without a frame (Zenoh source)",
@@ -72,10 +92,14 @@ def run(args: argparse.Namespace) -> int:
     from vitagloc.frontends.marker_pose import DEFAULT_PIXEL_SIGMA
     from vitagloc.nodes.camera_node import CameraNode
 
-    if args.fps <= 0:
-        raise UserError("--fps must be positive")
-    markers = load_marker_map(args.map)
     robot = load_robot(args.robot_config)
+    map_ref = args.map or robot.map
+    if map_ref is None:
+        raise UserError(
+            f"no marker map: give --map NAME|FILE, or set `map:` in the robot file {robot.source} "
+            "(a wrong map gives confident wrong poses)"
+        )
+    markers = load_marker_map(map_ref)
     frontend = CameraFrontend(markers, robot.camera, args.pixel_sigma or DEFAULT_PIXEL_SIGMA)
     session = open_session(settings_from_args(args))
     name = args.robot or robot.name

@@ -6,8 +6,12 @@ import argparse
 from pathlib import Path
 
 from vitagloc.commands import Subparsers
+from vitagloc.commands.arg_types import AnyPath, Host, Integer, Name, OutputDir, Text
+from vitagloc.config.fleet_roster import MEMBER_NAME
 
 DEFAULT_CA = "fleet-ca"
+MEMBER = Name(MEMBER_NAME, "a name of 1–48 letters, digits, '_' or '-'")
+DAYS = Integer(1, 36500, "a number of days")
 
 
 def _node_parser(
@@ -18,22 +22,33 @@ def _node_parser(
 ) -> None:
     p = certs.add_parser(role, help=help_text, description=help_text)
     if named:
-        p.add_argument("name", metavar="NAME", help=f"the {role}'s name (1–48 of A-Z a-z 0-9 _ -)")
+        p.add_argument(
+            "name", type=MEMBER, metavar="NAME", help=f"the {role}'s name (1–48 of A-Z a-z 0-9 _ -)"
+        )
+    default = (
+        f"{role}-tls" if not named else ("NAME-tls" if role == "robot" else f"{role}-NAME-tls")
+    )
     p.add_argument(
-        "--out", required=True, metavar="DIR", help="the node's directory (its --secure DIR)"
+        "--out",
+        type=OutputDir(),
+        default=None,
+        metavar="DIR",
+        help=f"the node's directory, its --secure DIR (default: {default})",
     )
     p.add_argument(
         "--ca",
+        type=AnyPath("the fleet CA's directory"),
         default=DEFAULT_CA,
         metavar="DIR",
         help="the fleet CA's directory, from `certs init` (default: %(default)s)",
     )
     p.add_argument(
-        "--days", type=int, default=365, metavar="N", help="validity (default: %(default)s)"
+        "--days", type=DAYS, default=365, metavar="N", help="validity (default: %(default)s)"
     )
     p.add_argument(
         "--host",
         action="append",
+        type=Host(),
         default=None,
         metavar="NAME|IP",
         help="a host name or address for the certificate's subjectAltName (repeatable; "
@@ -61,12 +76,22 @@ def register(sub: Subparsers) -> None:
         help="make the fleet's CA",
         description="Make the fleet's CA: ca.pem, ca-key.pem (0600) and an empty roster.",
     )
-    init.add_argument("--out", required=True, metavar="DIR", help="the CA's directory")
     init.add_argument(
-        "--fleet", default="vitagloc", metavar="NAME", help="the CA's name (default: %(default)s)"
+        "--out",
+        type=OutputDir(),
+        default=DEFAULT_CA,
+        metavar="DIR",
+        help="the CA's directory (default: %(default)s, where the other subcommands look)",
     )
     init.add_argument(
-        "--days", type=int, default=3650, metavar="N", help="validity (default: %(default)s)"
+        "--fleet",
+        type=Text(),
+        default="vitagloc",
+        metavar="NAME",
+        help="the CA's name (default: %(default)s)",
+    )
+    init.add_argument(
+        "--days", type=DAYS, default=3650, metavar="N", help="validity (default: %(default)s)"
     )
     init.set_defaults(func=run_init)
     _node_parser(certs, "robot", "a robot's certificate: its drivers and its camera node", True)
@@ -75,18 +100,17 @@ def register(sub: Subparsers) -> None:
     _node_parser(certs, "client", "a read-only client's certificate (dashboards, viewers)", True)
 
 
-def _check_days(days: int) -> None:
-    from vitagloc.errors import UserError
-
-    if not 1 <= days <= 36500:
-        raise UserError(f"--days must be in 1..36500, got {days}")
+def default_out(role: str, name: str) -> Path:
+    """A node's directory when --out is not given: r1-tls, service-tls, client-NAME-tls."""
+    if role == "service":
+        return Path("service-tls")
+    return Path(f"{name}-tls" if role == "robot" else f"{role}-{name}-tls")
 
 
 def run_init(args: argparse.Namespace) -> int:
     """Make the CA and say where it is."""
     from vitagloc.config.fleet_ca import init_ca
 
-    _check_days(args.days)
     cert = init_ca(Path(args.out), args.fleet, args.days)
     print(f"fleet CA '{args.fleet}' in {args.out}/ ({cert.name}; keep ca-key.pem off the robots)")
     return 0
@@ -97,11 +121,9 @@ def run_issue(args: argparse.Namespace) -> int:
     from vitagloc.config.fleet_ca import DEFAULT_HOSTS, issue_node
     from vitagloc.config.fleet_roster import check_name
 
-    _check_days(args.days)
     name = check_name(getattr(args, "name", "") or "", args.role) if args.role != "service" else ""
-    issued = issue_node(
-        Path(args.ca), Path(args.out), args.role, name, args.days, args.host or DEFAULT_HOSTS
-    )
+    out = Path(args.out) if args.out else default_out(args.role, name)
+    issued = issue_node(Path(args.ca), out, args.role, name, args.days, args.host or DEFAULT_HOSTS)
     print(
         f"{issued.common_name}: {issued.directory}/ (cert.pem, key.pem, ca.pem, fleet.yaml), "
         f"valid until {issued.not_after:%Y-%m-%d}"

@@ -9,14 +9,15 @@ from pathlib import Path
 
 from vitagloc.choices import Method
 from vitagloc.commands import Subparsers
+from vitagloc.commands.arg_types import InputFile, OutputFile, WordList, add_json_argument
 from vitagloc.commands.estimator_args import (
     add_estimator_arguments,
     options_from_args,
     robot_for_log,
 )
-from vitagloc.config.marker_map import load_marker_map
+from vitagloc.config.marker_map import load_map_reference
 from vitagloc.errors import UserError
-from vitagloc.json_out import write_json
+from vitagloc.json_out import report_stream, write_json
 from vitagloc.logfile import read_log
 from vitagloc.messages import Truth
 
@@ -44,16 +45,22 @@ def register(sub: Subparsers) -> None:
             "estimate, update latency and fix counts; optionally a JSON file and a PNG plot."
         ),
     )
-    p.add_argument("log", metavar="LOG")
+    p.add_argument("log", type=InputFile("log"), metavar="LOG")
     p.add_argument(
         "--methods",
+        type=WordList(tuple(Method)),
         default=",".join(Method),
         metavar="M,M,…",
         help="comma-separated methods (default: %(default)s)",
     )
-    p.add_argument("--json", metavar="OUT", help="write every method's metrics as JSON")
-    p.add_argument("--plot", metavar="PNG", help="plot truth and each method's online estimate")
-    add_estimator_arguments(p, Method.FIXED_LAG)
+    add_json_argument(p, "every method's metrics")
+    p.add_argument(
+        "--plot",
+        type=OutputFile((".png", ".pdf", ".svg")),
+        metavar="PNG",
+        help="plot truth and each method's online estimate",
+    )
+    add_estimator_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -66,13 +73,8 @@ def _cell(v: object, fmt: str) -> str:
 def run(args: argparse.Namespace) -> int:
     from vitagloc.eval.replay import run_estimator
 
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    unknown = [m for m in methods if m not in set(Method)]
-    if unknown or not methods:
-        raise UserError(
-            f"--methods: unknown {', '.join(unknown) or '(none given)'} "
-            f"(known: {', '.join(Method)})"
-        )
+    methods = list(args.methods)
+    report = report_stream(args.json)
     header, items, reader = read_log(args.log)
     robot = robot_for_log(args, header)
     opts = options_from_args(args, covariance=True, covariance_every=10)
@@ -83,13 +85,16 @@ def run(args: argparse.Namespace) -> int:
     widths = [max(len(title), 8) for _, title, _ in COLUMNS]
     print(
         f"{'method':<10} "
-        + " ".join(f"{t:>{w}}" for (_, t, _), w in zip(COLUMNS, widths, strict=True))
+        + " ".join(f"{t:>{w}}" for (_, t, _), w in zip(COLUMNS, widths, strict=True)),
+        file=report,
     )
     for method, r in results.items():
         cells = [_cell(r.metrics[k], f) for k, _, f in COLUMNS]
-        print(f"{method:<10} " + " ".join(f"{c:>{w}}" for c, w in zip(cells, widths, strict=True)))
+        row = " ".join(f"{c:>{w}}" for c, w in zip(cells, widths, strict=True))
+        print(f"{method:<10} {row}", file=report)
     print(
-        f"(ATE on/sm: online/smoothed RMSE, m; lines rejected in the log: {len(reader.problems)})"
+        f"(ATE on/sm: online/smoothed RMSE, m; lines rejected in the log: {len(reader.problems)})",
+        file=report,
     )
     if args.json:
         write_json(args.json, {m: r.metrics for m, r in results.items()})
@@ -98,9 +103,9 @@ def run(args: argparse.Namespace) -> int:
 
         truth = [m for m in items if isinstance(m, Truth)]
         markers = None
-        if isinstance(header.map, str):
+        if header.map is not None:
             try:
-                markers = load_marker_map(header.map)
+                markers = load_map_reference(header.map, args.log)
             except UserError:
                 markers = None
         plot_trajectories(
@@ -110,5 +115,5 @@ def run(args: argparse.Namespace) -> int:
             markers,
             title=f"vitagloc compare: {Path(args.log).name}",
         )
-        print(f"plot: {args.plot}")
+        print(f"plot: {args.plot}", file=report)
     return 0

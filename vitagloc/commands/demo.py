@@ -6,8 +6,8 @@ import argparse
 from pathlib import Path
 
 from vitagloc.commands import Subparsers
+from vitagloc.commands.arg_types import RATE, SIM_DURATION, ConfigRef, OutputDir
 from vitagloc.commands.zenoh_args import add_zenoh_arguments
-from vitagloc.errors import UserError
 from vitagloc.sim.scenario import DEFAULT_SCENARIO
 
 
@@ -24,26 +24,28 @@ def register(sub: Subparsers) -> None:
     )
     p.add_argument(
         "--duration",
-        type=float,
+        type=SIM_DURATION,
         default=60.0,
         metavar="S",
         help="simulated seconds (default: %(default)s)",
     )
     p.add_argument(
         "--rate",
-        type=float,
+        type=RATE,
         default=5.0,
         metavar="X",
         help="times faster than real time (default: %(default)s)",
     )
     p.add_argument(
         "--scenario",
+        type=ConfigRef("scenarios"),
         default=DEFAULT_SCENARIO,
         metavar="NAME|FILE",
         help="scenario (default: %(default)s)",
     )
     p.add_argument(
         "--out-dir",
+        type=OutputDir(),
         default="out/demo",
         metavar="DIR",
         help="where logs and the plot go (default: %(default)s)",
@@ -58,8 +60,6 @@ def register(sub: Subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.duration <= 0 or args.rate <= 0:
-        raise UserError("--duration and --rate must be positive")
     from vitagloc.demo import run_demo
 
     run_demo(

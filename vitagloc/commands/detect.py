@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from typing import Any
 
@@ -12,12 +11,24 @@ import numpy as np
 from vitagloc.camera_model import CameraModel
 from vitagloc.choices import VITAG
 from vitagloc.commands import Subparsers
+from vitagloc.commands.arg_types import (
+    FAMILY,
+    AnyPath,
+    InputFile,
+    Length,
+    Number,
+    add_json_argument,
+)
 from vitagloc.config.camera_file import load_camera
 from vitagloc.errors import UserError
-from vitagloc.frontends.aruco import detect_markers, parse_family
+from vitagloc.frontends.aruco import detect_markers
 from vitagloc.frontends.detection import Detection
 from vitagloc.frontends.image_io import read_gray
 from vitagloc.frontends.marker_pose import DEFAULT_PIXEL_SIGMA, estimate_marker_pose
+from vitagloc.json_out import STDOUT, write_json
+
+MARKER_SIZE = Length(0.001, 10.0)
+"""A marker's printed side, from a 1 mm tag on a bench to a 10 m one on a hangar wall."""
 
 
 def register(sub: Subparsers) -> None:
@@ -31,37 +42,43 @@ def register(sub: Subparsers) -> None:
             "and --size, also the camera→marker pose of both IPPE solutions (best first)."
         ),
     )
-    p.add_argument("images", nargs="+", metavar="IMAGE")
+    p.add_argument("images", nargs="+", type=AnyPath("an image path"), metavar="IMAGE")
     p.add_argument(
         "--family",
-        default="vitag",
+        type=FAMILY,
+        default=VITAG,
         metavar="FAMILY",
         help="vitag, aruco:DICT_6X6_250 (any OpenCV ArUco dictionary) or apriltag:36h11 "
         "(default: %(default)s)",
     )
-    p.add_argument("--camera", metavar="CAM.yaml", help="camera file (ROS camera_info YAML)")
-    p.add_argument("--size", type=float, metavar="M", help="marker side in metres (with --camera)")
+    p.add_argument(
+        "--camera",
+        type=InputFile("camera file"),
+        metavar="CAM.yaml",
+        help="camera file (ROS camera_info YAML)",
+    )
+    p.add_argument(
+        "--size",
+        type=MARKER_SIZE,
+        metavar="S",
+        help="marker side (outer black border): 0.15 (metres), 15cm or 150mm (with --camera)",
+    )
     p.add_argument(
         "--pixel-sigma",
-        type=float,
+        type=Number(0.0, 100.0, "px", lo_open=True),
         default=DEFAULT_PIXEL_SIGMA,
         metavar="PX",
         help="corner noise for the pose covariance (default: %(default)s)",
     )
-    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    add_json_argument(p, "the detections (instead of the table)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Detect in every image; unreadable ones are reported and make the exit code 1."""
-    given = args.family.strip().lower()
-    family = VITAG if given == VITAG else parse_family(args.family)[0]
+    family = args.family
     if (args.camera is None) != (args.size is None):
         raise UserError("--camera and --size go together: the pose needs both")
-    if args.size is not None and not args.size > 0:
-        raise UserError(f"--size must be a positive length in metres, got {args.size}")
-    if not args.pixel_sigma > 0:
-        raise UserError(f"--pixel-sigma must be positive, got {args.pixel_sigma}")
     camera = load_camera(args.camera) if args.camera else None
     results, failed = [], 0
     for path in args.images:
@@ -74,8 +91,8 @@ def run(args: argparse.Namespace) -> int:
         found = detect(image, family, camera)
         results.append({"image": path, "detections": [_record(d, camera, args) for d in found]})
     if args.json:
-        print(json.dumps(results, indent=2))
-    else:
+        write_json(args.json, results)
+    if args.json != STDOUT:
         print(_table(results))
     return 1 if failed else 0
 

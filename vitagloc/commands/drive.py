@@ -10,6 +10,7 @@ from typing import Any
 
 from vitagloc.bus import open_session
 from vitagloc.commands import Subparsers
+from vitagloc.commands.arg_types import RATE, SECONDS, SIM_DURATION, ConfigRef
 from vitagloc.commands.zenoh_args import add_zenoh_arguments, settings_from_args
 from vitagloc.config.robot import RobotConfig, load_robot
 from vitagloc.errors import UserError
@@ -39,18 +40,21 @@ def register(sub: Subparsers) -> None:
     p.add_argument("device", choices=[*DEVICES, "all"], help="which driver to run")
     p.add_argument(
         "--robot-config",
+        type=ConfigRef("robots"),
         default="default",
         metavar="NAME|FILE",
         help="robot file: its name, drivers and imu_calibration (default: %(default)s)",
     )
     p.add_argument(
         "--map",
+        type=ConfigRef("maps"),
         default=None,
         metavar="NAME|FILE",
         help="marker map, for drivers.camera.output fixes (the front end runs on the Pi)",
     )
     p.add_argument(
         "--emulate",
+        type=ConfigRef("scenarios"),
         default=None,
         metavar="SCENARIO",
         help="no hardware: the same drivers read emulated chips the simulator fills from this "
@@ -58,14 +62,14 @@ def register(sub: Subparsers) -> None:
     )
     p.add_argument(
         "--duration",
-        type=float,
+        type=SECONDS,
         default=None,
         metavar="S",
         help="stop after S s of robot time (default: until stopped; --emulate: the scenario's)",
     )
     p.add_argument(
         "--rate",
-        type=float,
+        type=RATE,
         default=1.0,
         metavar="X",
         help="--emulate: run X times faster than real time (default: 1)",
@@ -100,10 +104,10 @@ def _emulated(args: argparse.Namespace, robot: RobotConfig) -> tuple[Any, Any, f
     from vitagloc.sim.chips.world import emulated_world
     from vitagloc.sim.scenario_file import load_scenario
 
-    if args.rate <= 0:
-        raise UserError("--rate must be positive")
     scenario = load_scenario(args.emulate)
     duration = args.duration if args.duration is not None else scenario.duration
+    if not SIM_DURATION.contains(duration):
+        raise UserError(f"--duration with --emulate: expected {SIM_DURATION.accepted()}")
     clock = ScaledClock(args.rate)
     try:
         world = emulated_world(scenario, load_marker_map(scenario.map), robot, duration)
@@ -135,8 +139,6 @@ def run(args: argparse.Namespace) -> int:
     from vitagloc.config.marker_map import load_marker_map
     from vitagloc.nodes.drive import driver_nodes, run_nodes, stop_nodes
 
-    if args.duration is not None and args.duration <= 0:
-        raise UserError("--duration must be positive")
     devices = list(DEVICES) if args.device == "all" else [args.device]
     robot = load_robot(args.robot_config)
     markers = load_marker_map(args.map) if args.map else None

@@ -7,23 +7,33 @@ import argparse
 import dataclasses
 
 from vitagloc.choices import ImuMode, Method, RobustKernel
+from vitagloc.commands.arg_types import ConfigRef, Number
 from vitagloc.config.marker_map import load_marker_map
 from vitagloc.config.robot import RobotConfig, load_robot
-from vitagloc.errors import UserError
 from vitagloc.graph.estimator_options import EstimatorOptions
 from vitagloc.logfile import LogHeader
 
 DEFAULTS = EstimatorOptions()
+DEFAULT_METHOD = Method.FIXED_LAG
+"""The method of every command that runs one (serve, replay): what the service runs live."""
+
+LAG = Number(0.0, 600.0, "s", lo_open=True)
+GATE = Number(
+    0.0, 1.0, hi_open=True, hint="a probability now, e.g. 0.999, not a χ² value; 0 turns it off"
+)
 
 
 def add_estimator_arguments(
-    parser: argparse.ArgumentParser, default_method: Method, robot_config_help: str | None = None
+    parser: argparse.ArgumentParser,
+    robot_config_help: str | None = None,
+    robot_config_dirs: bool = False,
 ) -> None:
-    """--method, --lag, --robust, --gate, --imu-mode, --map, --robot-config."""
+    """--method, --lag, --robust, --gate, --imu-mode, --map, --robot-config (a directory of
+    robot files too with `robot_config_dirs`)."""
     g = parser.add_argument_group("estimator")
     g.add_argument(
         "--method",
-        default=default_method,
+        default=DEFAULT_METHOD.value,
         choices=[m.value for m in Method],
         help="isam2: iSAM2 over the whole history; fixed-lag: GTSAM's incremental "
         "fixed-lag smoother; batch: Levenberg–Marquardt over everything (offline); "
@@ -31,7 +41,7 @@ def add_estimator_arguments(
     )
     g.add_argument(
         "--lag",
-        type=float,
+        type=LAG,
         default=DEFAULTS.lag,
         metavar="SECONDS",
         help="fixed-lag window in robot time (default: %(default)s s: covers the camera's "
@@ -45,7 +55,7 @@ def add_estimator_arguments(
     )
     g.add_argument(
         "--gate",
-        type=float,
+        type=GATE,
         default=DEFAULTS.gate_probability,
         metavar="P",
         help="Mahalanobis gate on fixes: the probability a correct fix passes (its χ² threshold "
@@ -61,12 +71,14 @@ def add_estimator_arguments(
     )
     g.add_argument(
         "--map",
+        type=ConfigRef("maps"),
         default=None,
         metavar="NAME|FILE",
         help="marker map: fixes of markers not in it are rejected (default: no check)",
     )
     g.add_argument(
         "--robot-config",
+        type=ConfigRef("robots", directory=robot_config_dirs),
         default=None,
         metavar="NAME|FILE",
         help=robot_config_help
@@ -77,11 +89,6 @@ def add_estimator_arguments(
 
 def options_from_args(args: argparse.Namespace, **overrides: object) -> EstimatorOptions:
     """EstimatorOptions from the flags (plus per-command overrides)."""
-    if args.lag <= 0:
-        raise UserError("--lag must be positive")
-    if not 0.0 <= args.gate < 1.0:
-        hint = " (it is a probability now, e.g. 0.999, not a χ² value)" if args.gate >= 1 else ""
-        raise UserError(f"--gate must be a probability in [0, 1), got {args.gate:g}{hint}")
     known = None
     if args.map is not None:
         known = frozenset(load_marker_map(args.map).markers)

@@ -4,17 +4,19 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
+from pathlib import Path
 
-from vitagloc.choices import Method
 from vitagloc.commands import Subparsers
+from vitagloc.commands.arg_types import InputFile, OutputFile, add_json_argument
 from vitagloc.commands.estimator_args import (
     add_estimator_arguments,
     options_from_args,
     robot_for_log,
 )
 from vitagloc.errors import UserError
-from vitagloc.json_out import write_json
+from vitagloc.json_out import report_stream, write_json
 from vitagloc.logfile import LogReader
 from vitagloc.messages import PoseEstimate
 from vitagloc.tum import write_tum
@@ -35,14 +37,25 @@ def register(sub: Subparsers) -> None:
             "stream again."
         ),
     )
-    p.add_argument("log", metavar="LOG", help="measurement log (.jsonl)")
-    p.add_argument("--out", required=True, metavar="EST.tum", help="online trajectory, TUM format")
+    p.add_argument("log", type=InputFile("log"), metavar="LOG", help="measurement log (.jsonl)")
     p.add_argument(
-        "--smoothed-out", default=None, metavar="EST.tum", help="final smoothed trajectory, TUM"
+        "--out",
+        type=OutputFile(),
+        default=None,
+        metavar="EST.tum",
+        help="online trajectory, TUM format (default: beside the log, LOG-NAME.METHOD.tum)",
     )
-    p.add_argument("--json", default=None, metavar="METRICS.json", help="write metrics as JSON")
+    p.add_argument(
+        "--smoothed-out",
+        type=OutputFile(),
+        default=None,
+        metavar="EST.tum",
+        help="final smoothed trajectory, TUM",
+    )
+    add_json_argument(p, "the metrics")
     p.add_argument(
         "--poses-out",
+        type=OutputFile(),
         default=None,
         metavar="POSES.jsonl",
         help="the online poses as pose-stream messages, one JSON line each, full precision "
@@ -56,8 +69,14 @@ def register(sub: Subparsers) -> None:
         action="store_true",
         help="skip the covariance (NEES) sampling, every 10th step, to run faster",
     )
-    add_estimator_arguments(p, Method.ISAM2)
+    add_estimator_arguments(p)
     p.set_defaults(func=run)
+
+
+def default_out(log: str, method: str) -> Path:
+    """Where the online trajectory goes without --out: beside the log, named by the method."""
+    p = Path(log)
+    return p.with_name(f"{p.stem}.{method}.tum")
 
 
 def write_poses(path: str, poses: list[PoseEstimate]) -> None:
@@ -78,11 +97,22 @@ def run(args: argparse.Namespace) -> int:
     from vitagloc.eval.replay import run_estimator
     from vitagloc.nodes.run_recorder import RECORDED_BY
 
+    out = Path(args.out) if args.out else default_out(args.log, args.method)
+    if not os.access(out.parent, os.W_OK):
+        raise UserError(f"cannot write '{out}' (its directory is not writable): use --out")
     reader = LogReader(args.log)
     robot = robot_for_log(args, reader.header)
     served = reader.header.extra.get("recorded_by") == RECORDED_BY
+    extra = {}
+    if served and args.map is None and reader.header.map is not None:
+        from vitagloc.config.marker_map import load_map_reference
+
+        # the map the service ran with: the replay reproduces its pose stream as it is
+        markers = load_map_reference(reader.header.map, str(args.log))
+        extra["known_markers"] = frozenset(markers.markers)
     opts = options_from_args(
         args,
+        **extra,
         use_imu=not args.no_imu,
         use_fixes=not args.no_fixes,
         covariance=not args.no_nees,
@@ -112,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
             f"{args.log}: no pose could be estimated (no odometry, or no start pose: "
             "the log has no 'initial' and no fix)"
         )
-    write_tum(args.out, result.online)
+    write_tum(out, result.online)
     if args.poses_out:
         write_poses(args.poses_out, result.online)
     if args.smoothed_out:
@@ -128,5 +158,8 @@ def run(args: argparse.Namespace) -> int:
         "fixes_used",
         "wall_s",
     )
-    print("vitagloc replay: " + "  ".join(f"{k}={_fmt(m[k])}" for k in keys))
+    report = report_stream(args.json)
+    print("vitagloc replay: " + "  ".join(f"{k}={_fmt(m[k])}" for k in keys), file=report)
+    if args.out is None:
+        print(f"vitagloc replay: wrote {out}", file=report)
     return 0

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import faulthandler
-import math
 import signal
 import time
 from pathlib import Path
@@ -13,10 +12,21 @@ from typing import Any
 from vitagloc.bus import open_session
 from vitagloc.choices import Method
 from vitagloc.commands import Subparsers
+from vitagloc.commands.arg_types import (
+    ROBOT,
+    ROBOTS_GLOB,
+    SECONDS,
+    Integer,
+    Number,
+    Numbers,
+    OutputDir,
+)
 from vitagloc.commands.estimator_args import add_estimator_arguments, options_from_args
 from vitagloc.commands.zenoh_args import add_zenoh_arguments, settings_from_args
 from vitagloc.errors import UserError
 from vitagloc.messages import InitialPose
+
+INITIAL = Numbers(3, "X,Y,YAW")
 
 # Seconds Zenoh's close may take at exit; past that every thread's stack is dumped to stderr
 # and the process exits (a hang at exit must say where, and must not keep the port).
@@ -41,18 +51,21 @@ def register(sub: Subparsers) -> None:
     who = p.add_mutually_exclusive_group()
     who.add_argument(
         "--robot",
+        type=ROBOT,
         default=None,
         metavar="R",
         help="serve this one robot (its status is published from the start)",
     )
     who.add_argument(
         "--robots",
+        type=ROBOTS_GLOB,
         default="*",
         metavar="GLOB",
         help="serve every robot whose name matches, e.g. 'zoneA-*' (default: every robot)",
     )
     p.add_argument(
         "--initial",
+        type=INITIAL,
         default=None,
         metavar="X,Y,YAW",
         help="known start pose (with --robot); without it a robot starts at two agreeing fixes",
@@ -65,6 +78,7 @@ def register(sub: Subparsers) -> None:
     )
     p.add_argument(
         "--record",
+        type=OutputDir(),
         default=None,
         metavar="DIR",
         help="write every robot's input as a measurement log DIR/<robot>.jsonl (flushed once a "
@@ -72,7 +86,7 @@ def register(sub: Subparsers) -> None:
     )
     p.add_argument(
         "--max-lag",
-        type=float,
+        type=Number(0.0, 3600.0, "s", lo_open=True),
         default=0.5,
         metavar="S",
         help="a backlog further behind than this (robot time) is composed: odometry to one step "
@@ -80,28 +94,28 @@ def register(sub: Subparsers) -> None:
     )
     p.add_argument(
         "--max-robots",
-        type=int,
+        type=Integer(1, 100_000),
         default=1000,
         metavar="N",
         help="refuse robot names beyond this many (default: %(default)s)",
     )
     p.add_argument(
         "--forget-after",
-        type=float,
+        type=SECONDS,
         default=600.0,
         metavar="S",
         help="free a robot's estimator after S seconds without a message (default: %(default)s)",
     )
     p.add_argument(
         "--idle-exit",
-        type=float,
+        type=SECONDS,
         default=None,
         metavar="S",
         help="exit after S seconds without any message (default: run until stopped)",
     )
     add_estimator_arguments(
         p,
-        Method.FIXED_LAG,
+        robot_config_dirs=True,
         robot_config_help="a directory with ROBOT.yaml per robot (a robot without one gets "
         "default.yaml there, else the shipped default; its status says so), or one robot file "
         "for every robot (default: 'default')",
@@ -110,47 +124,23 @@ def register(sub: Subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def parse_initial(text: str | None) -> InitialPose | None:
-    """`x,y,yaw` → InitialPose (None passes through); a bad value is a UserError."""
-    if text is None:
-        return None
-    try:
-        x, y, yaw = (float(v) for v in text.split(","))
-    except ValueError:
-        raise UserError(f"--initial {text!r}: expected X,Y,YAW (three numbers)") from None
-    if not all(math.isfinite(v) for v in (x, y, yaw)):
-        raise UserError(f"--initial {text!r}: expected three finite numbers")
-    return InitialPose(x, y, yaw)
+def parse_initial(values: tuple[float, ...] | None) -> InitialPose | None:
+    """The --initial X,Y,YAW numbers as an InitialPose (None passes through)."""
+    return None if values is None else InitialPose(values[0], values[1], values[2])
 
 
 def _check(args: argparse.Namespace) -> None:
-    if not args.max_lag > 0:
-        raise UserError("--max-lag must be positive")
-    if args.max_robots < 1:
-        raise UserError("--max-robots must be at least 1")
-    if not args.forget_after > 0:
-        raise UserError("--forget-after must be positive")
     if args.initial is not None and args.robot is None:
         raise UserError("--initial needs --robot: a fleet's robots do not share a start pose")
-    if args.robot is not None:
-        from vitagloc.nodes.smoothing_service import ROBOT_NAME
-
-        if not ROBOT_NAME.match(args.robot):
-            raise UserError(
-                f"--robot {args.robot!r}: a robot name is one key chunk of letters, digits, "
-                "'_' and '-'"
-            )
 
 
 def _map_document(ref: str | None) -> dict[str, Any] | None:
-    """The marker map file's content, for the vitagloc/map query."""
+    """The marker map file's content, for the vitagloc/map query and the recorded logs."""
     if ref is None:
         return None
-    from vitagloc.config.paths import resolve
-    from vitagloc.config.yamlio import load_yaml
+    from vitagloc.config.marker_map import map_document
 
-    data = load_yaml(resolve(ref, "maps"))
-    return data if isinstance(data, dict) else None
+    return map_document(ref)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -168,7 +158,8 @@ def run(args: argparse.Namespace) -> int:
     configs = RobotConfigs(args.robot_config)
     configs.default()  # a broken default file is an error now, not when a robot appears
     limits = ServiceLimits(max_lag=args.max_lag)
-    recorder = RunRecorder(args.record, args.map) if args.record else None
+    map_doc = _map_document(args.map)
+    recorder = RunRecorder(args.record, map_doc) if args.record else None
     method = Method(args.method)
     if method is Method.ISAM2:
         print(
@@ -207,7 +198,7 @@ def run(args: argparse.Namespace) -> int:
         standby=args.standby,
     )
     session = open_session(settings_from_args(args), rendezvous=True)
-    service = SmoothingService(session, make_robot, settings, _map_document(args.map))
+    service = SmoothingService(session, make_robot, settings, map_doc)
     if args.robot is not None:
         service.add_robot(args.robot)
     # stop() only sets a flag: a handler runs on the thread it interrupts, which may hold a lock

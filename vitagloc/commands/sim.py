@@ -11,8 +11,9 @@ from typing import TYPE_CHECKING
 from vitagloc.bus import open_session
 from vitagloc.choices import SimCamera
 from vitagloc.commands import Subparsers
+from vitagloc.commands.arg_types import RATE, ROBOT, SEED, SIM_DURATION, ConfigRef, OutputFile
 from vitagloc.commands.zenoh_args import add_zenoh_arguments, settings_from_args
-from vitagloc.config.marker_map import MarkerMap, load_marker_map
+from vitagloc.config.marker_map import MarkerMap, load_marker_map, map_document
 from vitagloc.config.paths import available
 from vitagloc.config.robot import load_robot
 from vitagloc.errors import UserError
@@ -40,22 +41,24 @@ def register(sub: Subparsers) -> None:
     )
     p.add_argument(
         "--scenario",
+        type=ConfigRef("scenarios"),
         default=DEFAULT_SCENARIO,
         metavar="NAME|FILE",
         help="scenario name from config/scenarios or a YAML file (default: %(default)s)",
     )
     p.add_argument(
         "--duration",
-        type=float,
+        type=SIM_DURATION,
         default=None,
         metavar="S",
         help="seconds of simulated time (default: the scenario's)",
     )
     p.add_argument(
-        "--seed", type=int, default=None, metavar="N", help="random seed (default: the scenario's)"
+        "--seed", type=SEED, default=None, metavar="N", help="random seed (default: the scenario's)"
     )
     p.add_argument(
         "--out",
+        type=OutputFile(),
         default=None,
         metavar="LOG",
         help=(
@@ -75,13 +78,14 @@ def register(sub: Subparsers) -> None:
     )
     p.add_argument(
         "--rate",
-        type=float,
+        type=RATE,
         default=1.0,
         metavar="X",
         help="publish X times faster than real time (default: 1)",
     )
     p.add_argument(
         "--robot",
+        type=ROBOT,
         default=None,
         metavar="R",
         help="robot name on the Zenoh keys and in the log (default: the scenario's, else the "
@@ -103,10 +107,6 @@ def log_path(out: str, name: str, several: bool) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.duration is not None and args.duration <= 0:
-        raise UserError("--duration must be positive")
-    if args.rate <= 0:
-        raise UserError("--rate must be positive")
     from vitagloc.sim.simulator import simulate_fleet
 
     scenario = load_scenario(args.scenario)
@@ -147,12 +147,14 @@ def _write_logs(
     runs: list[tuple[str, SimRun]],
     summaries: dict[str, str],
 ) -> None:
-    """One measurement log per robot (`--out`), with truth and the scenario in the header."""
+    """One measurement log per robot (`--out`), with truth, the scenario and the map (embedded,
+    so that the log replays on any machine) in the header."""
+    document = map_document(markers.source)
     for (name, sim), spec in zip(runs, scenario.fleet(), strict=True):
         path = log_path(args.out, name, len(runs) > 1)
         header = LogHeader(
             robot=name,
-            map=str(markers.source),
+            map=document,
             initial=sim.initial,
             extra={
                 "scenario": scenario.name,

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from vitagloc.bus import ZenohSettings
+from vitagloc.commands.arg_types import Endpoint, InputDir, InputFile
 from vitagloc.config.zenoh_profile import load_zenoh
-from vitagloc.errors import UserError
 
 
 def add_zenoh_arguments(parser: argparse.ArgumentParser, secure_help: str | None = None) -> None:
@@ -17,6 +16,7 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser, secure_help: str | None
     g.add_argument(
         "--listen",
         action="append",
+        type=Endpoint(),
         metavar="ENDPOINT",
         default=None,
         help="listen on this endpoint, e.g. tcp/127.0.0.1:7447 (repeatable)",
@@ -24,18 +24,21 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser, secure_help: str | None
     g.add_argument(
         "--connect",
         action="append",
+        type=Endpoint(),
         metavar="ENDPOINT",
         default=None,
         help="connect to this endpoint (repeatable)",
     )
     g.add_argument(
         "--zenoh-config",
+        type=InputFile("Zenoh config file"),
         metavar="FILE",
         default=None,
         help="a native Zenoh JSON5 config to start from (the flags above still apply)",
     )
     g.add_argument(
         "--secure",
+        type=InputDir("certificate directory"),
         metavar="DIR",
         default=None,
         help=secure_help
@@ -53,8 +56,6 @@ def settings_from_args(args: argparse.Namespace, profile: str = "default") -> Ze
         base = load_secure(args.secure)
     else:
         base = load_zenoh(profile)
-    if args.zenoh_config is not None and not Path(args.zenoh_config).is_file():
-        raise UserError(f"--zenoh-config {args.zenoh_config}: file not found")
     return ZenohSettings(
         mode=base.mode,
         endpoint=base.endpoint,

@@ -1,13 +1,17 @@
-"""Record the sensor streams of one robot from Zenoh into a measurement log."""
+"""Record the sensor streams of one robot from Zenoh into a measurement log (`vitagloc record`,
+the demo): the log writer of `serve --record`, flushed at least once a second."""
 
 from __future__ import annotations
 
 import threading
+import time
 from collections import Counter
+from collections.abc import Callable
 from typing import Any
 
 from vitagloc.logfile import LogHeader, LogWriter
 from vitagloc.messages import Measurement, MessageError
+from vitagloc.nodes.run_recorder import FLUSH_PERIOD
 from vitagloc.wire import decode_measurement, key
 
 
@@ -17,12 +21,20 @@ class Recorder:
     STREAMS = ("odom", "imu", "fix", "sim/truth")
 
     def __init__(
-        self, session: Any, robot: str, path: str, header: LogHeader | None = None
+        self,
+        session: Any,
+        robot: str,
+        path: str,
+        header: LogHeader | None = None,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.writer = LogWriter(path, header or LogHeader(robot=robot))
         self.lock = threading.Lock()
         self.counts: Counter[str] = Counter()
         self.latest: dict[str, Measurement] = {}
+        self.last_message: float | None = None  # clock() of the last message written
+        self._clock = clock
+        self._flushed = clock()
         self._subs = [
             session.declare_subscriber(key(robot, s), lambda sample, s=s: self._on(s, sample))
             for s in self.STREAMS
@@ -38,6 +50,15 @@ class Recorder:
             self.writer.write(m)
             self.counts[stream] += 1
             self.latest[stream] = m
+            now = self.last_message = self._clock()
+            if now - self._flushed >= FLUSH_PERIOD:
+                self._flushed = now
+                self.writer.flush()
+
+    def flush(self) -> None:
+        """Hand what was written so far to the operating system."""
+        with self.lock:
+            self.writer.flush()
 
     def close(self) -> None:
         """Stop recording and close the log."""

@@ -13,6 +13,7 @@ import time
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from vitagloc.logfile import LogHeader, LogWriter
 from vitagloc.messages import InitialPose, Measurement
@@ -27,7 +28,7 @@ class RunRecorder:
     def __init__(
         self,
         directory: str | Path,
-        map_ref: str | None = None,
+        map_ref: str | dict[str, Any] | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.directory = Path(directory)

@@ -35,6 +35,9 @@ def test_demo_runs_and_scores_every_method(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr
     status = [line for line in done.stdout.splitlines() if line.startswith("t=")]
     assert len(status) >= 11  # one line per simulated second
+    assert not [line for line in status if "nan" in line]
+    used = [int(line.rsplit(" ", 1)[1]) for line in status if "fixes used" in line]
+    assert used == sorted(used) and used[-1] > 10
     rows = json.loads((out / "demo.json").read_text())
     live = rows["fixed-lag iSAM2, live over Zenoh"]
     # one pose per odometry step, or per 0.1 s of a backlog composed on a busy machine

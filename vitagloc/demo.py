@@ -3,6 +3,7 @@ a live view of the pose stream, then a table of ATE and a plot of truth vs estim
 
 from __future__ import annotations
 
+import bisect
 import json
 import math
 import os
@@ -13,7 +14,7 @@ import sys
 import threading
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -67,21 +68,41 @@ def wait_for_line(path: Path, text: str, proc: subprocess.Popen[bytes], timeout:
 
 @dataclass
 class LiveView:
-    """What the demo's own Zenoh session sees of the pose and status streams."""
+    """What the demo's own Zenoh session sees of the pose, truth and status streams."""
 
-    poses: list[PoseEstimate]
-    status: dict[str, Any]
-    truth: dict[float, Truth]
+    poses: list[PoseEstimate] = field(default_factory=list)
+    status: dict[str, Any] = field(default_factory=dict)
+    truth: list[Truth] = field(default_factory=list)
+    fixes_used: list[tuple[float, int]] = field(default_factory=list)  # (status t, count)
     rejected: int = 0
 
+    def pose_at(self, t: float) -> PoseEstimate | None:
+        """The newest pose published for a time at or before `t` (None before the first)."""
+        times = [p.t for p in self.poses]
+        i = bisect.bisect_right(times, t + 1e-6)
+        return self.poses[i - 1] if i else None
+
     def error_of(self, pose: PoseEstimate) -> float:
-        """Position error of a pose against the truth at its own time (nan if not seen)."""
-        tr = self.truth.get(round(pose.t, 3))
-        return math.hypot(pose.x - tr.x, pose.y - tr.y) if tr else math.nan
+        """Position error of a pose against the truth at its own time, interpolated between
+        the truth samples around it (nan outside the truth seen so far)."""
+        times = [m.t for m in self.truth]
+        i = bisect.bisect_left(times, pose.t)
+        if i == len(times) or (i == 0 and times[0] > pose.t + 1e-9):
+            return math.nan
+        b = self.truth[i]
+        a = self.truth[i - 1] if i > 0 else b
+        w = 0.0 if b.t == a.t else (pose.t - a.t) / (b.t - a.t)
+        x, y = a.x + w * (b.x - a.x), a.y + w * (b.y - a.y)
+        return math.hypot(pose.x - x, pose.y - y)
+
+    def fixes_used_at(self, t: float) -> int:
+        """The service's fixes-used count in its newest status of a time at or before `t`."""
+        counts = [n for st_t, n in self.fixes_used if st_t <= t + 1e-6]
+        return counts[-1] if counts else 0
 
 
 def _subscribe_view(session: Any, robot: str) -> tuple[LiveView, list[Any]]:
-    view = LiveView([], {}, {})
+    view = LiveView()
     lock = threading.Lock()
 
     def on_pose(sample: Any) -> None:
@@ -99,14 +120,18 @@ def _subscribe_view(session: Any, robot: str) -> tuple[LiveView, list[Any]]:
         except MessageError:
             return
         view.status[st.get("node", "?")] = st
+        t, counts = st.get("t"), st.get("counts")
+        if st.get("node") == "serve" and isinstance(t, (int, float)) and isinstance(counts, dict):
+            used = counts.get("fixes_used", 0)
+            view.fixes_used.append((float(t), used if isinstance(used, int) else 0))
 
     def on_truth(sample: Any) -> None:
         try:
             m = decode_measurement("sim/truth", sample.payload.to_bytes())
         except MessageError:
             return
-        if isinstance(m, Truth):
-            view.truth[round(m.t, 3)] = m
+        if isinstance(m, Truth) and (not view.truth or m.t > view.truth[-1].t):
+            view.truth.append(m)
 
     subs = [
         session.declare_subscriber(key(robot, "pose"), on_pose),
@@ -116,16 +141,18 @@ def _subscribe_view(session: Any, robot: str) -> tuple[LiveView, list[Any]]:
     return view, subs
 
 
-def _status_line(t: float, pose: PoseEstimate | None, view: LiveView, serve: dict[str, Any]) -> str:
+def _status_line(t: float, view: LiveView) -> str:
+    """One line about simulated time `t`: the pose published for it, its error against the
+    truth at the pose's own time, and the fixes the service had used by then."""
+    pose = view.pose_at(t)
     if pose is None:
         return f"t={t:6.1f} s  waiting for the first pose (the service starts at the first fix)"
     err = view.error_of(pose)
     sig = math.sqrt(max(pose.cov[0], 0) + max(pose.cov[4], 0)) if pose.cov else math.nan
-    counts = serve.get("counts", {})
+    shown = f"{100 * err:5.1f} cm" if math.isfinite(err) else "   —   "
     return (
         f"t={t:6.1f} s  x={pose.x:7.2f} y={pose.y:6.2f} yaw={math.degrees(pose.yaw):7.1f}°  "
-        f"σxy={100 * sig:5.1f} cm  err={100 * err:5.1f} cm  "
-        f"fixes used {counts.get('fixes_used', 0)}"
+        f"σxy={100 * sig:5.1f} cm  err={shown}  fixes used {view.fixes_used_at(t)}"
     )
 
 
@@ -139,6 +166,12 @@ def _stop(procs: list[subprocess.Popen[bytes]]) -> None:
             p.wait(timeout=10)
         except subprocess.TimeoutExpired:
             p.kill()
+
+
+def _status_period(rate: float) -> float:
+    """The service's status period for the demo: one status per simulated second (at most one
+    a second, at least twenty), so that each line's fixes-used count is that second's."""
+    return min(1.0, max(0.05, 1.0 / rate))
 
 
 def _sim_args(scenario: str, duration: float, rate: float, robot: str, endpoint: str) -> list[str]:
@@ -160,10 +193,27 @@ def _drain(recorder: Recorder, view: LiveView, timeout: float = 120.0) -> None:
         time.sleep(0.02)
 
 
+LINE_WAIT = 2.0
+"""Wall seconds a status line waits for the service's pose and status of its time."""
+
+
+def _has_reached(view: LiveView, t: float) -> bool:
+    """Whether the service's poses and its status have reached simulated time `t` (before the
+    first pose there is nothing to wait for)."""
+    if not view.poses:
+        return True
+    newest = view.poses[-1]
+    status_t = view.fixes_used[-1][0] if view.fixes_used else -math.inf
+    return newest.t >= t - 0.05 and status_t >= t - 0.05
+
+
 def _follow(sim: subprocess.Popen[bytes], recorder: Recorder, view: LiveView, wait: float) -> None:
-    """Print one status line per simulated second until the simulator exits (or `wait` s)."""
+    """Print one status line per simulated second until the simulator exits (or `wait` s):
+    each once the truth, the pose and the service's status of that second have arrived (or
+    LINE_WAIT s have passed), so that its numbers are those of that second."""
     next_t = 1.0
     deadline = time.monotonic() + wait
+    waiting_since: float | None = None
     while time.monotonic() < deadline:
         done = sim.poll() is not None
         if done:
@@ -171,9 +221,13 @@ def _follow(sim: subprocess.Popen[bytes], recorder: Recorder, view: LiveView, wa
         truth = recorder.latest.get("sim/truth")
         t_now = truth.t if truth else 0.0
         while next_t <= t_now + 0.05:  # sensor clocks carry small offsets
-            pose = view.poses[-1] if view.poses else None
-            print(_status_line(next_t, pose, view, view.status.get("serve", {})), flush=True)
+            now = time.monotonic()
+            waiting_since = now if waiting_since is None else waiting_since
+            if not (done or _has_reached(view, next_t) or now - waiting_since > LINE_WAIT):
+                break
+            print(_status_line(next_t, view), flush=True)
             next_t += 1.0
+            waiting_since = None
         if done:
             return
         time.sleep(0.02)
@@ -236,7 +290,10 @@ def run_demo(
 
     log_path = out_dir / "recorded.jsonl"
     serve = vitagloc_process(
-        ["serve", "--robot", robot, "--listen", endpoint, *extra, *secure("serve")],
+        [
+            *("serve", "--robot", robot, "--listen", endpoint, *extra, *secure("serve")),
+            *("--status-period", f"{_status_period(rate):g}"),
+        ],
         out_dir / "serve.log",
     )
     procs = [serve]

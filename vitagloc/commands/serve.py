@@ -107,6 +107,13 @@ def register(sub: Subparsers) -> None:
         help="free a robot's estimator after S seconds without a message (default: %(default)s)",
     )
     p.add_argument(
+        "--status-period",
+        type=Number(0.05, 60.0, "s"),
+        default=1.0,
+        metavar="S",
+        help="publish each robot's status every S wall seconds (default: %(default)s)",
+    )
+    p.add_argument(
         "--idle-exit",
         type=SECONDS,
         default=None,
@@ -196,6 +203,7 @@ def run(args: argparse.Namespace) -> int:
         max_robots=args.max_robots,
         forget_after=args.forget_after,
         standby=args.standby,
+        status_period=args.status_period,
     )
     session = open_session(settings_from_args(args), rendezvous=True)
     service = SmoothingService(session, make_robot, settings, map_doc)

@@ -108,9 +108,9 @@ def _size_of(image: np.ndarray) -> tuple[int, int]:
     return int(image.shape[1]), int(image.shape[0])
 
 
-def common_size(views: Sequence[tuple[str, np.ndarray | None]]) -> tuple[int, int] | None:
+def common_size(views: Sequence[tuple[str, np.ndarray | str]]) -> tuple[int, int] | None:
     """The (width, height) most of the readable photos have (the first such on a tie)."""
-    counts = Counter(_size_of(image) for _, image in views if image is not None)
+    counts = Counter(_size_of(image) for _, image in views if not isinstance(image, str))
     return max(counts, key=lambda size: counts[size]) if counts else None
 
 
@@ -128,10 +128,11 @@ def _fit(
 
 
 def calibrate(
-    views: Sequence[tuple[str, np.ndarray | None]], board: Board, min_views: int = MIN_VIEWS
+    views: Sequence[tuple[str, np.ndarray | str]], board: Board, min_views: int = MIN_VIEWS
 ) -> CalibrationResult:
     """Fit fx, fy, cx, cy and k1 k2 p1 p2 k3 to named grey views. A photo that could not be
-    read (None), is not the size most photos have, or shows no board is skipped, and so is a
+    read (given as the reason, a string), is not the size most photos have, or shows no board
+    is skipped, and so is a
     view whose reprojection error is an outlier (over OUTLIER_FACTOR × the median and
     OUTLIER_FLOOR_PX), one at a time, worst first; fewer than `min_views` left is a UserError
     that says which photos were skipped and why."""
@@ -141,10 +142,10 @@ def calibrate(
     skipped: list[Skipped] = []
     names: list[str] = []
     points: list[np.ndarray] = []
-    same = sum(1 for _, image in views if image is not None and _size_of(image) == size)
+    same = sum(1 for _, image in views if not isinstance(image, str) and _size_of(image) == size)
     for name, image in views:
-        if image is None:
-            skipped.append(Skipped(name, "cannot read it as an image"))
+        if isinstance(image, str):
+            skipped.append(Skipped(name, image))
         elif _size_of(image) != size:
             w, h = _size_of(image)
             assert size is not None

@@ -189,3 +189,32 @@ def test_the_issue_examples_in_a_process_of_their_own(
     assert r.stderr.count("\n") == 1 and fragment in r.stderr, r.stderr
     assert "Traceback" not in r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.jsonl", "v2.jsonl"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "dest", "value"),
+    [
+        (["replay", "LOG", "--method", "Fixed_Lag"], "method", "fixed-lag"),
+        (["serve", "--robust", "HUBER"], "robust", "huber"),
+        (["sim", "--camera", "Render"], "camera", "render"),
+        (["tag", "7", "--page", "LETTER"], "page", "letter"),
+        (["tag", "7", "--page", "a4"], "page", "A4"),
+        (["tag", "7", "--size", "15cm"], "size", pytest.approx(0.15)),
+        (["tag", "7", "--size", "150 mm"], "size", pytest.approx(0.15)),
+        (["tag", "7", "--size", "6in"], "size", pytest.approx(0.1524)),
+        (["tag", "0-3,7"], "ids", [(0, 1, 2, 3, 7)]),
+        (["tag", "7", "--family", "ArUco:4x4_50"], "family", "aruco:DICT_4X4_50"),
+        (["calibrate", "camera", "x.png", "--square", "25mm"], "square", pytest.approx(0.025)),
+        (["calibrate", "camera", "x.png", "--board", "9 x 6"], "board", (9, 6)),
+        (["drive", "IMU"], "device", "imu"),
+        (["serve", "--initial", "1,2.5,-0.3"], "initial", (1.0, 2.5, -0.3)),
+        (["serve", "--connect", "tcp/[::1]:7447"], "connect", ["tcp/[::1]:7447"]),
+        (["replay", "LOG", "--json"], "json", "-"),
+    ],
+)
+def test_what_a_newcomer_types_for_a_good_value_is_taken(
+    argv: list[str], dest: str, value: object, tmp_path: Path
+) -> None:
+    log = _log(tmp_path / "run.jsonl")
+    args = cli.build_parser().parse_args([str(log) if a == "LOG" else a for a in argv])
+    assert getattr(args, dest) == value

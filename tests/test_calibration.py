@@ -104,20 +104,21 @@ def test_views_without_a_board_are_listed(views):
 
 def test_photos_of_another_size_or_unreadable_are_skipped_with_the_reason(views):
     other = np.full((459, 612), 128, np.uint8)  # OpenCV's left.jpg: another size, no board
-    result = calibrate([("left.jpg", other), ("broken.jpg", None), *views[:6]], BOARD)
+    result = calibrate([("left.jpg", other), ("broken.jpg", "cannot read it"), *views[:6]], BOARD)
     assert [s.name for s in result.skipped] == ["left.jpg", "broken.jpg"]
     assert result.skipped[0].reason == "612×459 px, not the 640×480 px of 6 other photos"
-    assert result.skipped[1].reason == "cannot read it as an image"
+    assert result.skipped[1].reason == "cannot read it"
     assert (result.intrinsics.width, result.intrinsics.height) == (640, 480)
     assert len(result.used) == 6
 
 
 def test_too_few_views_is_a_user_error_that_says_why(views):
     blank = np.full((480, 640), 128, np.uint8)
+    given = [*views[:4], ("blank", blank), ("gone.png", "no such file")]
     with pytest.raises(UserError, match=r"usable in 4 of 6 photos; a calibration needs at least 5"):
-        calibrate([*views[:4], ("blank", blank), ("gone.png", None)], BOARD)
-    with pytest.raises(UserError, match=r"blank: no 9x6 board found; gone.png: cannot read"):
-        calibrate([*views[:4], ("blank", blank), ("gone.png", None)], BOARD)
+        calibrate(given, BOARD)
+    with pytest.raises(UserError, match=r"blank: no 9x6 board found; gone.png: no such file"):
+        calibrate(given, BOARD)
 
 
 def test_a_view_of_another_camera_is_dropped_as_an_outlier(views):
@@ -212,7 +213,7 @@ def test_cli_unreadable_image_is_one_line_error(tmp_path, capsys):
     argv = ["calibrate", "camera", str(tmp_path / "missing.png"), "--out", str(tmp_path / "c.yaml")]
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "missing.png: cannot read it as an image" in err
+    assert err.count("\n") == 0 and "missing.png: no such file" in err
     assert not (tmp_path / "c.yaml").exists()
 
 

@@ -102,6 +102,19 @@ def test_replay_checks_its_outputs_before_it_starts(tmp_path: Path) -> None:
         assert info.value.code == 2
 
 
+def test_replay_never_writes_over_its_log_or_one_output_over_another(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = tmp_path / "run.jsonl"
+    content = json.dumps(HEADER).encode() + b"\n" + ODOM % 0
+    log.write_bytes(content)
+    assert main(["replay", str(log), "--out", str(log)]) == 2
+    assert "--out" in capsys.readouterr().err and log.read_bytes() == content
+    same = str(tmp_path / "x.tum")
+    assert main(["replay", str(log), "--out", same, "--smoothed-out", same]) == 2
+    assert "--smoothed-out" in capsys.readouterr().err
+
+
 @pytest.mark.slow
 def test_record_writes_the_live_streams_into_a_log_that_replays(
     sim60: SimRun, tmp_path: Path

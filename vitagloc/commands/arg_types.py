@@ -240,14 +240,22 @@ class Host(ArgType):
 
 @dataclass(frozen=True)
 class Choice(ArgType):
-    """One of a few words, in any case (`Letter`, `LETTER`, `letter`); returns the canonical
-    spelling."""
+    """One of a few words, in any case and with `_` for `-` (`Letter`, `LETTER`; `fixed_lag`);
+    returns the canonical spelling."""
 
     words: tuple[str, ...]
 
+    @property
+    def metavar(self) -> str:
+        """The words as argparse shows a list of choices."""
+        return "{" + ",".join(self.words) + "}"
+
     def __call__(self, text: str) -> str:
+        def fold(word: str) -> str:
+            return word.strip().lower().replace("_", "-")
+
         for word in self.words:
-            if text.strip().lower() == word.lower():
+            if fold(text) == fold(word):
                 return word
         raise _error(text, "one of " + ", ".join(self.words))
 
@@ -521,6 +529,19 @@ def add_json_argument(parser: argparse.ArgumentParser, what: str) -> None:
         metavar="FILE.json",
         help=f"{what} as JSON: to FILE.json, or to stdout with --json alone (or --json -)",
     )
+
+
+def check_outputs(inputs: Sequence[str], outputs: dict[str, str | Path | None]) -> None:
+    """A UserError when an output (by flag) is one of the inputs or another output: a run must
+    never write over the file it reads, nor two results into one file."""
+    seen: dict[Path, str] = {Path(p).resolve(): "the input" for p in inputs}
+    for flag, value in outputs.items():
+        if value is None or str(value) == STDOUT:
+            continue
+        p = Path(value).resolve()
+        if p in seen:
+            raise UserError(f"{flag} {value} is also {seen[p]}: choose another file")
+        seen[p] = flag
 
 
 def leaf_parsers(

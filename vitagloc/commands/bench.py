@@ -18,6 +18,7 @@ from vitagloc.commands import Subparsers
 from vitagloc.commands.arg_types import (
     SEED,
     SIM_DURATION,
+    Choice,
     ConfigRef,
     Integer,
     Number,
@@ -116,7 +117,8 @@ def _sim_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--camera",
         default=BOTH_CAMERAS,
-        choices=[*(c.value for c in SimCamera), BOTH_CAMERAS],
+        type=Choice((*(c.value for c in SimCamera), BOTH_CAMERAS)),
+        metavar="{model,render,both}",
         help="which camera to time: the truth-plus-noise model, rendered frames read by the "
         "real front end, or both (default: %(default)s)",
     )

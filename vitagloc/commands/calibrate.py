@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
@@ -12,12 +13,13 @@ from vitagloc.commands import Subparsers
 from vitagloc.commands.arg_types import (
     AnyPath,
     BoardCorners,
-    ConfigRef,
+    InputFile,
     Length,
     Number,
     OutputFile,
     Text,
     add_json_argument,
+    check_outputs,
 )
 from vitagloc.config.camera_file import plain_intrinsics, save_camera
 from vitagloc.config.driver_settings import ImuCalibration
@@ -117,7 +119,7 @@ def register(sub: Subparsers) -> None:
     )
     imu.add_argument(
         "--robot-config",
-        type=ConfigRef("robots"),
+        type=InputFile("robot file"),
         required=True,
         metavar="ROBOT.yaml",
         help="robot file: drivers.imu says which chip; imu_calibration is written into it",
@@ -140,9 +142,22 @@ def register(sub: Subparsers) -> None:
     imu.set_defaults(func=run_imu)
 
 
-def read_views(paths: list[str]) -> list[tuple[str, np.ndarray | None]]:
-    """Each photo in grey, or None where it cannot be read (it is skipped, with the reason)."""
-    return [(path, read_gray(path)) for path in paths]
+def read_views(paths: list[str]) -> list[tuple[str, np.ndarray | str]]:
+    """Each photo in grey, or why it cannot be read (it is skipped, with that reason)."""
+    views: list[tuple[str, np.ndarray | str]] = []
+    for path in paths:
+        p = Path(path)
+        image = read_gray(path) if p.is_file() else None
+        if image is not None:
+            views.append((path, image))
+        elif not p.exists():
+            why = (
+                "no file matches this pattern" if any(c in path for c in "*?[") else "no such file"
+            )
+            views.append((path, why))
+        else:
+            views.append((path, "cannot read it as an image"))
+    return views
 
 
 def run(args: argparse.Namespace) -> int:
@@ -150,6 +165,9 @@ def run(args: argparse.Namespace) -> int:
     cols, rows = args.board
     board = Board(cols, rows, args.square)
     report = report_stream(args.json)
+    check_outputs(
+        args.images, {"--out": args.out, "--robot-config": args.robot_config, "--json": args.json}
+    )
     result = calibrate(read_views(args.images), board)
     save_camera(replace(result.intrinsics, name=args.name), args.out)
     written = [args.out]

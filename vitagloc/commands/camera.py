@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import glob
 import signal
 
 from vitagloc.bus import open_session
@@ -92,6 +93,8 @@ def run(args: argparse.Namespace) -> int:
     from vitagloc.frontends.marker_pose import DEFAULT_PIXEL_SIGMA
     from vitagloc.nodes.camera_node import CameraNode
 
+    if args.images is not None and not glob.glob(args.images):
+        raise UserError(f"--images {args.images!r}: no file matches")
     robot = load_robot(args.robot_config)
     map_ref = args.map or robot.map
     if map_ref is None:

@@ -9,7 +9,13 @@ from pathlib import Path
 
 from vitagloc.choices import Method
 from vitagloc.commands import Subparsers
-from vitagloc.commands.arg_types import InputFile, OutputFile, WordList, add_json_argument
+from vitagloc.commands.arg_types import (
+    InputFile,
+    OutputFile,
+    WordList,
+    add_json_argument,
+    check_outputs,
+)
 from vitagloc.commands.estimator_args import (
     add_estimator_arguments,
     options_from_args,
@@ -74,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
     from vitagloc.eval.replay import run_estimator
 
     methods = list(args.methods)
+    check_outputs([args.log], {"--json": args.json, "--plot": args.plot})
     report = report_stream(args.json)
     header, items, reader = read_log(args.log)
     robot = robot_for_log(args, header)

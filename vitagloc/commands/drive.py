@@ -10,7 +10,7 @@ from typing import Any
 
 from vitagloc.bus import open_session
 from vitagloc.commands import Subparsers
-from vitagloc.commands.arg_types import RATE, SECONDS, SIM_DURATION, ConfigRef
+from vitagloc.commands.arg_types import RATE, SECONDS, SIM_DURATION, Choice, ConfigRef
 from vitagloc.commands.zenoh_args import add_zenoh_arguments, settings_from_args
 from vitagloc.config.robot import RobotConfig, load_robot
 from vitagloc.errors import UserError
@@ -37,7 +37,8 @@ def register(sub: Subparsers) -> None:
             "exposure, JPEG frames or fixes; all — every one in one process."
         ),
     )
-    p.add_argument("device", choices=[*DEVICES, "all"], help="which driver to run")
+    device = Choice((*DEVICES, "all"))
+    p.add_argument("device", type=device, metavar=device.metavar, help="which driver to run")
     p.add_argument(
         "--robot-config",
         type=ConfigRef("robots"),

@@ -7,7 +7,7 @@ import argparse
 import dataclasses
 
 from vitagloc.choices import ImuMode, Method, RobustKernel
-from vitagloc.commands.arg_types import ConfigRef, Number
+from vitagloc.commands.arg_types import Choice, ConfigRef, Number
 from vitagloc.config.marker_map import load_marker_map
 from vitagloc.config.robot import RobotConfig, load_robot
 from vitagloc.graph.estimator_options import EstimatorOptions
@@ -17,6 +17,9 @@ DEFAULTS = EstimatorOptions()
 DEFAULT_METHOD = Method.FIXED_LAG
 """The method of every command that runs one (serve, replay): what the service runs live."""
 
+METHOD = Choice(tuple(m.value for m in Method))
+ROBUST = Choice(tuple(m.value for m in RobustKernel))
+IMU_MODE = Choice(tuple(m.value for m in ImuMode))
 LAG = Number(0.0, 600.0, "s", lo_open=True)
 GATE = Number(
     0.0, 1.0, hi_open=True, hint="a probability now, e.g. 0.999, not a χ² value; 0 turns it off"
@@ -34,7 +37,8 @@ def add_estimator_arguments(
     g.add_argument(
         "--method",
         default=DEFAULT_METHOD.value,
-        choices=[m.value for m in Method],
+        type=METHOD,
+        metavar=METHOD.metavar,
         help="isam2: iSAM2 over the whole history; fixed-lag: GTSAM's incremental "
         "fixed-lag smoother; batch: Levenberg–Marquardt over everything (offline); "
         "dr: dead reckoning; kf: the reference's Kalman filter (default: %(default)s)",
@@ -50,7 +54,8 @@ def add_estimator_arguments(
     g.add_argument(
         "--robust",
         default=DEFAULTS.robust,
-        choices=[m.value for m in RobustKernel],
+        type=ROBUST,
+        metavar=ROBUST.metavar,
         help="robust kernel on marker-fix priors (default: %(default)s)",
     )
     g.add_argument(
@@ -65,7 +70,8 @@ def add_estimator_arguments(
     g.add_argument(
         "--imu-mode",
         default=DEFAULTS.imu_mode,
-        choices=[m.value for m in ImuMode],
+        type=IMU_MODE,
+        metavar=IMU_MODE.metavar,
         help="IMU heading as increments between steps, or as an absolute heading with "
         "one estimated offset (default: %(default)s)",
     )

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 import signal
+import sys
 import threading
 import time
+from collections import Counter
 from pathlib import Path
 
 from vitagloc.bus import open_session
@@ -16,6 +18,7 @@ from vitagloc.config.marker_map import map_document
 from vitagloc.logfile import LogHeader
 
 RECORDED_BY = "vitagloc record"
+PROGRESS_PERIOD = 10.0  # wall seconds between two progress lines
 
 
 def register(sub: Subparsers) -> None:
@@ -73,6 +76,13 @@ def register(sub: Subparsers) -> None:
     p.set_defaults(func=run)
 
 
+def _progress(counts: Counter[str]) -> str:
+    """What has been recorded so far, stream by stream."""
+    if not counts:
+        return "no message yet (is the robot publishing, and --connect right?)"
+    return ", ".join(f"{stream} {n}" for stream, n in sorted(counts.items()))
+
+
 def default_out(robot: str) -> Path:
     """R-YYYYmmdd-HHMMSS.jsonl: a new name for every recording."""
     return Path(f"{robot}-{time.strftime('%Y%m%d-%H%M%S')}.jsonl")
@@ -96,12 +106,15 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     session = open_session(settings_from_args(args))
     recorder = Recorder(session, args.robot, str(out), header)
-    started = time.monotonic()
+    started = reported = time.monotonic()
     print(f"vitagloc record: recording robot '{args.robot}' into {out} (Ctrl-C stops)", flush=True)
     try:
         while not stop.wait(0.2):
             now = time.monotonic()
             recorder.flush()
+            if now - reported >= PROGRESS_PERIOD:
+                reported = now
+                print(f"vitagloc record: {_progress(recorder.counts)}", file=sys.stderr, flush=True)
             if args.duration is not None and now - started >= args.duration:
                 break
             last = recorder.last_message

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from vitagloc.commands import Subparsers
-from vitagloc.commands.arg_types import InputFile, OutputFile, add_json_argument
+from vitagloc.commands.arg_types import InputFile, OutputFile, add_json_argument, check_outputs
 from vitagloc.commands.estimator_args import (
     add_estimator_arguments,
     options_from_args,
@@ -98,6 +98,15 @@ def run(args: argparse.Namespace) -> int:
     from vitagloc.nodes.run_recorder import RECORDED_BY
 
     out = Path(args.out) if args.out else default_out(args.log, args.method)
+    check_outputs(
+        [args.log],
+        {
+            "--out": out,
+            "--smoothed-out": args.smoothed_out,
+            "--poses-out": args.poses_out,
+            "--json": args.json,
+        },
+    )
     if not os.access(out.parent, os.W_OK):
         raise UserError(f"cannot write '{out}' (its directory is not writable): use --out")
     reader = LogReader(args.log)

@@ -11,7 +11,15 @@ from typing import TYPE_CHECKING
 from vitagloc.bus import open_session
 from vitagloc.choices import SimCamera
 from vitagloc.commands import Subparsers
-from vitagloc.commands.arg_types import RATE, ROBOT, SEED, SIM_DURATION, ConfigRef, OutputFile
+from vitagloc.commands.arg_types import (
+    RATE,
+    ROBOT,
+    SEED,
+    SIM_DURATION,
+    Choice,
+    ConfigRef,
+    OutputFile,
+)
 from vitagloc.commands.zenoh_args import add_zenoh_arguments, settings_from_args
 from vitagloc.config.marker_map import MarkerMap, load_marker_map, map_document
 from vitagloc.config.paths import available
@@ -24,6 +32,9 @@ from vitagloc.sim.scenario_file import load_scenario
 if TYPE_CHECKING:  # the simulator itself is imported when a run starts
     from vitagloc.sim.scenario import Scenario
     from vitagloc.sim.simulator import SimRun
+
+
+CAMERA = Choice(tuple(c.value for c in SimCamera))
 
 
 def register(sub: Subparsers) -> None:
@@ -70,7 +81,8 @@ def register(sub: Subparsers) -> None:
     p.add_argument(
         "--camera",
         default=SimCamera.MODEL.value,
-        choices=[c.value for c in SimCamera],
+        type=CAMERA,
+        metavar=CAMERA.metavar,
         help=(
             "model: truth-plus-noise marker fixes (fast, for long sweeps); render: draw every "
             "frame of the warehouse and read it with the real VITag front end (default: model)"

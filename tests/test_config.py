@@ -80,6 +80,18 @@ def test_default_units_are_metres(tmp_path: Path) -> None:
         ("markers: {7: {x: 0, y: 0, yaw: 0}\n", "invalid YAML"),
         ("markers: {7: {x: 0, y: 0, yaw: 0, family: qr}}\n", "markers.7.family"),
         ("markers: []\n", "markers: expected a mapping"),
+        (
+            "markers:\n  7: {x: 0, y: 0, yaw: 0}\n  99999: {x: 1, y: 0, yaw: 0}\n",
+            "line 3: markers.99999: id 99999 does not exist in family vitag (its ids are 0..2186)",
+        ),
+        (
+            "defaults: {family: 'aruco:DICT_4X4_50'}\nmarkers:\n  50: {x: 0, y: 0, yaw: 0}\n",
+            "line 3: markers.50: id 50 does not exist in family aruco:DICT_4X4_50 (its ids are "
+            "0..49)",
+        ),
+        ("markers: {7: {x: 0, y: 0, yaw: 0, family: 'aruco:DICT_FOO'}}\n", "markers.7.family"),
+        ("markers:\n  [1, 2]: {x: 0, y: 0, yaw: 0}\n", "line 2, column 3: invalid YAML: a key"),
+        ("markers:\n  7: {x: 0, y: 0, yaw: 0, colour: red}\n", "line 2: markers.7.colour"),
     ],
 )
 def test_bad_map_is_one_line_naming_file_and_key(tmp_path: Path, text: str, fragment: str) -> None:
@@ -114,6 +126,12 @@ def test_robot_bad_value(tmp_path: Path) -> None:
     p = write(tmp_path, "camera: {T_base_camera: {matrix: [[1, 0], [0, 1]]}}\n")
     with pytest.raises(ConfigError, match="matrix: expected a 4×4"):
         load_robot(p)
+
+
+def test_a_robot_name_is_one_key_chunk(tmp_path: Path) -> None:
+    for name in ("a/b", "r 1", "''", "'*'"):
+        with pytest.raises(ConfigError, match=r"line 1: name: expected 1–64 letters"):
+            load_robot(write(tmp_path, f"name: {name}\n"))
 
 
 def test_unknown_scenario_lists_shipped_ones() -> None:

@@ -57,7 +57,7 @@ def test_help_needs_no_solver() -> None:
         "--help",
         *(
             f"{c} --help"
-            for c in ("sim", "camera", "drive", "serve", "replay", "detect", "tag", "calibrate")
+            for c in ("sim", "camera", "drive", "serve", "record", "replay", "detect", "tag")
         ),
     ]
     out = subprocess.run(

@@ -51,7 +51,8 @@ def register(sub: Subparsers) -> None:
         type=ConfigRef("maps"),
         default=None,
         metavar="NAME|FILE",
-        help="marker map, for drivers.camera.output fixes (the front end runs on the Pi)",
+        help="marker map, for drivers.camera.output fixes (the front end runs on the Pi) "
+        "(default: the robot file's `map`)",
     )
     p.add_argument(
         "--emulate",
@@ -142,7 +143,8 @@ def run(args: argparse.Namespace) -> int:
 
     devices = list(DEVICES) if args.device == "all" else [args.device]
     robot = load_robot(args.robot_config)
-    markers = load_marker_map(args.map) if args.map else None
+    map_ref = args.map or robot.map
+    markers = load_marker_map(map_ref) if map_ref else None
     if args.emulate:
         clock, sources, duration = _emulated(args, robot)
     else:

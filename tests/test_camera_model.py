@@ -4,6 +4,7 @@ and camera files (ROS camera_info, and the plain form a robot file embeds, by on
 from __future__ import annotations
 
 import pickle
+import re
 from pathlib import Path
 
 import numpy as np
@@ -78,10 +79,14 @@ def test_robot_intrinsics_and_a_camera_file_share_one_parser(tmp_path: Path) -> 
         with pytest.raises(ConfigError) as in_file:
             load_camera(camera)
         robot_prefix, file_prefix = f"{robot}: camera.intrinsics.", f"camera file {camera}: "
-        assert str(in_robot.value).startswith(robot_prefix)
-        assert str(in_file.value).startswith(file_prefix)
-        assert str(in_robot.value)[len(robot_prefix) :] == str(in_file.value)[len(file_prefix) :]
-        assert str(in_file.value)[len(file_prefix) :].startswith(f"{key}: expected")
+        # each names the line in its own file; past that, the same message
+        in_robot_text = re.sub(r"line \d+: ", "", str(in_robot.value))
+        in_file_text = re.sub(r"line \d+: ", "", str(in_file.value))
+        assert re.search(r": line \d+: ", str(in_robot.value))
+        assert in_robot_text.startswith(robot_prefix)
+        assert in_file_text.startswith(file_prefix)
+        assert in_robot_text[len(robot_prefix) :] == in_file_text[len(file_prefix) :]
+        assert in_file_text[len(file_prefix) :].startswith(f"{key}: expected")
 
 
 def test_robot_intrinsics_defaults(tmp_path: Path) -> None:

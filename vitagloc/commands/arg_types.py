@@ -11,6 +11,7 @@ import argparse
 import ipaddress
 import math
 import re
+from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,7 +27,8 @@ ROBOT_GLOB = re.compile(r"[A-Za-z0-9_*?\[\]!-]{1,64}\Z")
 
 ZENOH_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws", "unixsock-stream", "unixpipe", "serial")
 _HOST_PORT = re.compile(r"(\[[0-9A-Fa-f:.]+\]|[^:\[\]/\s]+):(\d{1,5})\Z")
-_HOST_NAME = re.compile(r"(?=.{1,253}\Z)([A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?\.?)+\Z")
+_LABEL = r"[A-Za-z0-9](?:[A-Za-z0-9-]{0,61}[A-Za-z0-9])?"
+_HOST_NAME = re.compile(rf"(?=.{{1,253}}\Z){_LABEL}(?:\.{_LABEL})*\.?\Z")
 
 
 def _error(text: str, accepted: str, hint: str = "") -> argparse.ArgumentTypeError:
@@ -40,11 +42,12 @@ def _num(v: float) -> str:
     return f"{v:g}"
 
 
-class ArgType:
+class ArgType(ABC):
     """An argparse type: turns the typed text into a value or refuses it in one line."""
 
+    @abstractmethod
     def __call__(self, text: str) -> Any:
-        raise NotImplementedError
+        """The value of `text`; argparse.ArgumentTypeError (one line) if it has none."""
 
     def bad_examples(self) -> tuple[str, ...]:
         """Values this type must refuse (what a newcomer might type)."""
@@ -156,6 +159,9 @@ class Length(ArgType):
 
 
 def _mm(metres: float) -> str:
+    """A length as a person writes it: 1 m, 15 cm, 1 mm."""
+    if metres >= 1.0:
+        return f"{metres:g} m"
     return f"{metres * 100:g} cm" if metres >= 0.01 else f"{metres * 1000:g} mm"
 
 

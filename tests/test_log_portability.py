@@ -3,6 +3,7 @@ map travels in its header, and `vitagloc record` writes one from live Zenoh stre
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import signal
@@ -15,7 +16,9 @@ from waiting import wait_until
 
 from vitagloc.bus import ZenohSettings, open_session
 from vitagloc.cli import main
+from vitagloc.commands.estimator_args import robot_for_log
 from vitagloc.config.marker_map import load_map_reference, load_marker_map, map_document
+from vitagloc.config.robot import load_robot
 from vitagloc.demo import free_port
 from vitagloc.errors import UserError
 from vitagloc.logfile import LogHeader, LogWriter, read_log
@@ -167,3 +170,17 @@ def test_record_writes_the_live_streams_into_a_log_that_replays(
     )
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["ate_rmse_m"] < 0.05
+
+
+def test_a_robot_file_from_another_machine_falls_back_to_the_installed_one_of_its_name(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    args = argparse.Namespace(robot_config=None, command="replay")
+    elsewhere = LogHeader(extra={"robot_config": "/home/someone/config/robots/deadwheel.yaml"})
+    assert robot_for_log(args, elsewhere).source == load_robot("deadwheel").source
+    assert "is not on this machine; using the installed 'deadwheel'" in capsys.readouterr().err
+    custom = LogHeader(extra={"robot_config": "/home/someone/robots/forklift-7.yaml"})
+    with pytest.raises(UserError, match="give --robot-config FILE"):
+        robot_for_log(args, custom)
+    args.robot_config = "default"
+    assert robot_for_log(args, custom).source == load_robot("default").source

@@ -241,7 +241,7 @@ class Host(ArgType):
         return text
 
     def bad_examples(self) -> tuple[str, ...]:
-        return ("", "a b", "-bad-", "x" * 300, "a/b")
+        return ("", "a b", "-bad-", "x" * 300, "a/b", "a" * 60 + "!")
 
 
 @dataclass(frozen=True)

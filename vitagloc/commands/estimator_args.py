@@ -5,11 +5,15 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
+from pathlib import Path
 
 from vitagloc.choices import ImuMode, Method, RobustKernel
 from vitagloc.commands.arg_types import Choice, ConfigRef, Number
 from vitagloc.config.marker_map import load_marker_map
+from vitagloc.config.paths import resolve
 from vitagloc.config.robot import RobotConfig, load_robot
+from vitagloc.errors import UserError
 from vitagloc.graph.estimator_options import EstimatorOptions
 from vitagloc.logfile import LogHeader
 
@@ -109,6 +113,24 @@ def options_from_args(args: argparse.Namespace, **overrides: object) -> Estimato
 
 
 def robot_for_log(args: argparse.Namespace, header: LogHeader) -> RobotConfig:
-    """The robot of a log: --robot-config, else the header's robot_config, else 'default'."""
+    """The robot of a log: --robot-config, else the header's robot_config, else 'default'. A
+    header's path from another machine falls back to the installed robot file of its name,
+    with a warning; without one it is a UserError asking for --robot-config."""
+    if args.robot_config is not None:
+        return load_robot(args.robot_config)
     named = header.extra.get("robot_config")
-    return load_robot(args.robot_config or (named if isinstance(named, str) else "default"))
+    if not isinstance(named, str) or not named:
+        return load_robot("default")
+    if resolve(named, "robots").is_file():
+        return load_robot(named)
+    installed = resolve(Path(named).stem, "robots")
+    if not installed.is_file():
+        raise UserError(
+            f"the log's robot file {named} is not on this machine: give --robot-config FILE"
+        )
+    print(
+        f"vitagloc {args.command}: the log's robot file {named} is not on this machine; using "
+        f"the installed '{installed.stem}' (--robot-config FILE to choose)",
+        file=sys.stderr,
+    )
+    return load_robot(installed)

@@ -26,8 +26,14 @@ V4L2_MANUAL_EXPOSURE = 1  # V4L2 exposure_auto menu: 1 = manual, 3 = aperture pr
 
 
 def device_frames(device: str, clock: Any = time.monotonic) -> Iterator[tuple[float, np.ndarray]]:
-    """(time, grey frame) from a camera index ("0") or a video file, timed by `clock` on grab."""
-    cap = cv2.VideoCapture(int(device) if device.isdigit() else device)
+    """(time, grey frame) from a camera index ("0") or a video file, timed by `clock` on grab.
+    A device that does not open is one UserError (OpenCV's own warnings about it are muted)."""
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
+    try:
+        cap = cv2.VideoCapture(int(device) if device.isdigit() else device)
+    finally:
+        cv2.utils.logging.setLogLevel(level)
     if not cap.isOpened():
         raise UserError(f"cannot open camera or video {device!r}")
     try:

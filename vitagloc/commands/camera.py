@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import glob
 import signal
+from pathlib import Path
 
 from vitagloc.bus import open_session
 from vitagloc.commands import Subparsers
@@ -95,6 +96,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.images is not None and not glob.glob(args.images):
         raise UserError(f"--images {args.images!r}: no file matches")
+    if args.device is not None and not args.device.isdigit() and not Path(args.device).exists():
+        raise UserError(f"--device {args.device}: no such camera device or video file")
     robot = load_robot(args.robot_config)
     map_ref = args.map or robot.map
     if map_ref is None:

@@ -13,10 +13,13 @@ from vitagloc.planar_pose import PlanarPose
 
 
 def isam2_params() -> gtsam.ISAM2Params:
-    """iSAM2 settings: relinearize on small changes, every update (poses move little per step)."""
+    """iSAM2 settings: relinearize on small changes, every update (poses move little per step);
+    QR factorization, because Cholesky squares the condition number and calls a metre of
+    uncertainty next to 0.1 mm odometry steps (encoder-only, standing or turning) indeterminate."""
     p = gtsam.ISAM2Params()
     p.setRelinearizeThreshold(0.01)
     p.relinearizeSkip = 1
+    p.setFactorization("QR")
     return p
 
 

@@ -21,8 +21,9 @@ SENSORS = ("odom", "imu", "camera")
 
 @dataclass(frozen=True)
 class PathSpec:
-    """How the robot moves: `follow` a waypoint polyline by pure pursuit, `rotate` in place, or
-    stand `still`; speed, turn and acceleration limits apply to all three."""
+    """How the robot moves: `follow` a waypoint polyline by pure pursuit, `shuttle` back and
+    forth along it (turning in place at each end), `rotate` in place, or stand `still`; speed,
+    turn and acceleration limits apply to all."""
 
     waypoints: tuple[tuple[float, float], ...] = ()
     loop: bool = True
@@ -34,12 +35,14 @@ class PathSpec:
     max_yaw_accel: float = 3.0  # rad/s²
     control_rate: float = 50.0  # Hz of the path controller (commands held in between)
     reverse_every: float = 0.0  # rotate: s between changes of direction (0: never)
+    dwell: float = 0.0  # shuttle: s standing at each end before turning in place
 
 
 @dataclass(frozen=True)
 class EncoderErrors:
     """Truth of the wheels: radius errors (fraction; left/right, or x/y for dead wheels),
-    wheel-base error, travel noise, slip of driven wheels, dead-wheel misalignment."""
+    wheel-base error, travel noise, slip of driven wheels (steady, random and skids), the
+    platform's slide in turns, dead-wheel misalignment."""
 
     radius_error: tuple[float, float] = (0.002, -0.001)
     wheel_base_error: float = 0.01
@@ -47,6 +50,14 @@ class EncoderErrors:
     slip_accel: float = 0.0  # extra wheel travel, fraction per m/s² of forward acceleration
     slip_turn: float = 0.0  # wheels overstate the turn by this fraction per rad/s of yaw rate
     misalignment: tuple[float, float] = (0.0, 0.0)  # rad, dead wheels' axes off x and y
+    # Random slip of each driven wheel, a fraction of its travel: sigma per rad/s of yaw rate
+    # and per m/s² of acceleration, correlated over `slip_tau` s (a Gauss–Markov process).
+    slip_sigma: tuple[float, float] = (0.0, 0.0)
+    slip_tau: float = 1.0
+    skid_rate: float = 0.0  # skids per metre of wheel travel: a driven wheel spins or locks
+    skid_size: float = 0.0  # m, sigma of the travel a skidding wheel counts wrongly
+    skid_duration: float = 0.3  # s over which a skid's wrong travel is counted
+    slide: float = 0.0  # m/√rad: the platform slides sideways and on in turns, unseen by wheels
 
 
 @dataclass(frozen=True)
@@ -91,7 +102,8 @@ class CameraErrors:
     Range sigma = (range_sigma[0] + range_sigma[1]·r²)/cos(view), bearing sigma constant,
     relative-orientation sigma = orient_sigma[0] + orient_sigma[1]·r. Views within
     `ambiguity_deg` of frontal carry the mirrored second hypothesis as `alt`; `flip_rate` of
-    those report the wrong one as the fix.
+    those report the wrong one as the fix. `misid_rate` of the fixes read the wrong id: the
+    pose is computed from that other marker's place in the map.
     """
 
     max_range: float = 5.0
@@ -105,6 +117,8 @@ class CameraErrors:
     ambiguity_deg: float = 0.0
     flip_rate: float = 0.0
     blind: tuple[Blind, ...] = ()
+    misid_rate: float = 0.0  # probability a fix names another marker of the map (a misread id)
+    latency_jitter: float = 0.0  # s, mean of an exponential extra delay (model camera)
 
 
 @dataclass(frozen=True)

@@ -53,6 +53,7 @@ def _parse_path(p: Node, default: PathSpec | None = None) -> PathSpec:
             "lookahead",
             "control_rate",
             "reverse_every",
+            "dwell",
         }
     )
     mode = p.choice("mode", PathMode, d.mode)
@@ -75,8 +76,8 @@ def _parse_path(p: Node, default: PathSpec | None = None) -> PathSpec:
         waypoints = tuple((float(w[0]), float(w[1])) for w in wps)
     else:
         p.fail("waypoints", "a list of at least two [x, y] points", wps)
-    if mode is PathMode.FOLLOW and len(waypoints) < 2:
-        p.fail("waypoints", "a list of at least two [x, y] points (mode follow)", wps)
+    if mode in (PathMode.FOLLOW, PathMode.SHUTTLE) and len(waypoints) < 2:
+        p.fail("waypoints", f"a list of at least two [x, y] points (mode {mode})", wps)
     return PathSpec(
         waypoints=waypoints,
         loop=p.boolean("loop", d.loop),
@@ -88,14 +89,31 @@ def _parse_path(p: Node, default: PathSpec | None = None) -> PathSpec:
         max_yaw_accel=p.number("max_yaw_accel", d.max_yaw_accel, positive=True),
         control_rate=p.number("control_rate", d.control_rate, positive=True),
         reverse_every=p.number("reverse_every", d.reverse_every, minimum=0.0),
+        dwell=p.number("dwell", d.dwell, minimum=0.0),
     )
 
 
 def _parse_encoders(e: Node) -> EncoderErrors:
     d = EncoderErrors()
     e.check_unknown(
-        {"radius_error", "wheel_base_error", "noise", "slip_accel", "slip_turn", "misalignment"}
+        {
+            "radius_error",
+            "wheel_base_error",
+            "noise",
+            "slip_accel",
+            "slip_turn",
+            "misalignment",
+            "slip_sigma",
+            "slip_tau",
+            "skid_rate",
+            "skid_size",
+            "skid_duration",
+            "slide",
+        }
     )
+    slip_sigma = e.pair("slip_sigma", d.slip_sigma)
+    if min(slip_sigma) < 0:
+        e.fail("slip_sigma", "two numbers ≥ 0 (per rad/s, per m/s²)", list(slip_sigma))
     return EncoderErrors(
         radius_error=e.pair("radius_error", d.radius_error),
         wheel_base_error=e.number("wheel_base_error", d.wheel_base_error),
@@ -103,6 +121,12 @@ def _parse_encoders(e: Node) -> EncoderErrors:
         slip_accel=e.number("slip_accel", d.slip_accel),
         slip_turn=e.number("slip_turn", d.slip_turn),
         misalignment=e.pair("misalignment", d.misalignment),
+        slip_sigma=slip_sigma,
+        slip_tau=e.number("slip_tau", d.slip_tau, positive=True),
+        skid_rate=e.number("skid_rate", d.skid_rate, minimum=0.0),
+        skid_size=e.number("skid_size", d.skid_size, minimum=0.0),
+        skid_duration=e.number("skid_duration", d.skid_duration, positive=True),
+        slide=e.number("slide", d.slide, minimum=0.0),
     )
 
 
@@ -143,6 +167,8 @@ def _parse_camera(c: Node) -> CameraErrors:
             "ambiguity_deg",
             "flip_rate",
             "blind",
+            "misid_rate",
+            "latency_jitter",
         }
     )
     raw = c.data.get("blind") or []
@@ -168,6 +194,8 @@ def _parse_camera(c: Node) -> CameraErrors:
         ambiguity_deg=c.number("ambiguity_deg", d.ambiguity_deg, minimum=0.0),
         flip_rate=c.number("flip_rate", d.flip_rate, minimum=0.0, maximum=1.0),
         blind=tuple(blind),
+        misid_rate=c.number("misid_rate", d.misid_rate, minimum=0.0, maximum=1.0),
+        latency_jitter=c.number("latency_jitter", d.latency_jitter, minimum=0.0),
     )
 
 

@@ -8,7 +8,7 @@ stream, derived from the seed, so a run is deterministic for a seed.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -25,13 +25,22 @@ from vitagloc.sim.sensors.imu_chip import chip_yaw
 from vitagloc.sim.sensors.marker_camera import camera_fixes
 from vitagloc.sim.sensors.sample_clock import Samples, sample_times, stamp_times
 from vitagloc.sim.world.moved_markers import world_markers
-from vitagloc.sim.world.trajectory import Trajectory, follow_path
+from vitagloc.sim.world.trajectory import Trajectory, follow_path, slid
 
 # Ties at the same publish time go in this order: odometry first, so a consumer has the motion
 # up to t before the other readings of t.
 _ORDER = {"odom": 0, "imu_yaw": 1, "fix": 2, "truth": 3}
 # Random stream of each sensor: default_rng([seed, robot index, stream]).
-_STREAM = {"odom_clock": 0, "imu_clock": 1, "camera_clock": 2, "odom": 3, "imu": 4, "camera": 5}
+_STREAM = {
+    "odom_clock": 0,
+    "imu_clock": 1,
+    "camera_clock": 2,
+    "odom": 3,
+    "imu": 4,
+    "camera": 5,
+    "wheel_slip": 6,
+    "slide": 7,
+}
 
 
 @dataclass
@@ -177,13 +186,19 @@ def _robot_run(r: _Robot, camera: SimCamera = SimCamera.MODEL) -> SimRun:
     with the real front end (sim/render/rendered_camera.py).
     """
     sc = r.scenario
+    if sc.encoders.slide > 0 and r.robot.kinematics.model is KinematicModel.DIFF_DRIVE:
+        trajs = list(r.trajs)
+        trajs[r.index] = slid(r.traj, sc.encoders.slide, r.rng("slide"))
+        r = replace(r, trajs=trajs)
     streams: list[Stream] = []
     imu = None
     if sc.rates["imu"] > 0:
         imu_stream, imu = _imu_stream(r)
         streams.append(imu_stream)
     to = _odometry_samples(r, imu)
-    odom = encoder_odometry(r.traj, to.true, r.robot, sc.encoders, r.rng("odom"), to.stamp, imu)
+    odom = encoder_odometry(
+        r.traj, to.true, r.robot, sc.encoders, r.rng("odom"), to.stamp, imu, r.rng("wheel_slip")
+    )
     streams.append((to.true, list(odom)))
     frames, rendered = None, None
     if sc.rates["camera"] > 0:

@@ -29,9 +29,20 @@ DURATIONS = {
     "rotate_in_place": 30.0,
     "standing_still": 60.0,
     "two_robots": 30.0,
+    "long_corridor": 90.0,
+    "long_corridor_5m": 30.0,
+    "long_corridor_10m": 30.0,
+    "long_corridor_20m": 30.0,
+    "long_corridor_dark": 130.0,
 }
 # ATE bound for iSAM2 on that stretch (generous: this checks that the replay is sane).
-ATE_MAX = {"moved_marker": 0.15, "dark_aisle": 0.15}
+ATE_MAX = {
+    "moved_marker": 0.15,
+    "dark_aisle": 0.15,
+    "long_corridor_10m": 0.15,
+    "long_corridor_20m": 1.0,
+    "long_corridor_dark": 1.0,
+}
 
 
 def test_every_shipped_scenario_is_tested() -> None:
@@ -128,6 +139,26 @@ def test_dark_aisle_has_no_fixes_in_the_dark(runs) -> None:
     assert 28.0 < gap < 34.0  # the camera is blind about 30 s
     assert ts.min() < 5.0 and ts.max() > 40.0  # but sees before and after
     assert metrics["fixes_used"] == len(fixes)
+
+
+@pytest.mark.slow
+def test_long_corridor_dark_has_80_s_without_fixes(runs) -> None:
+    records, _ = runs["long_corridor_dark"]["r1"]
+    ts = np.array([f.t for f in of(records, Fix)])
+    x, _ = truth_at(records, ts)
+    assert not np.any((x > 60.0) & (x < 100.0))
+    assert 75.0 < np.diff(ts).max() < 90.0
+
+
+@pytest.mark.slow
+def test_long_corridor_turns_in_place_at_its_end(runs) -> None:
+    records, _ = runs["long_corridor"]["r1"]
+    tr = of(records, Truth)
+    yaw = np.unwrap([m.yaw for m in tr])
+    x = np.array([m.x for m in tr])
+    assert abs(yaw[-1] - yaw[0]) == pytest.approx(math.pi, abs=0.02)  # one 180° turn …
+    turning = np.abs(np.diff(yaw)) > 1e-4
+    assert np.ptp(x[1:][turning]) < 0.05  # … on the spot
 
 
 @pytest.mark.slow

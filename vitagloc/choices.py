@@ -48,6 +48,7 @@ class PathMode(StrEnum):
     FOLLOW = "follow"
     ROTATE = "rotate"
     STILL = "still"
+    SHUTTLE = "shuttle"
 
 
 class SimCamera(StrEnum):

@@ -18,7 +18,8 @@ clocks:                # each sensor samples at k/rate + N(0, jitter) s of true 
   imu: {offset: 0.002, jitter: 0.0005, drift_ppm: 20}   # chip timestamps, 2 ms late, 20 ppm fast
   camera: {offset: 0.003, jitter: 0.001, drift_ppm: 0}  # exposure time estimate 3 ms late
 path:
-  mode: follow         # follow (pure pursuit along waypoints) | rotate (in place) | still
+  mode: follow         # follow (pure pursuit along waypoints) | shuttle (back and forth,
+                       # turning in place at each end) | rotate (in place) | still
   waypoints: [[0, 0], [40, 0], [42.5, 0], [42.5, 4], [40, 4], [0, 4], [-2.5, 4], [-2.5, 8], [0, 8],
               [40, 8], [43.5, 8], [43.5, 12], [-3.5, 12], [-3.5, 0]]
   loop: true
@@ -29,6 +30,7 @@ path:
   lookahead: 0.8       # m, pure pursuit
   control_rate: 50     # Hz, the controller's tick; (v, ω) are held in between
   reverse_every: 0     # s, rotate only: change direction this often (0: never)
+  dwell: 0             # s, shuttle only: stand this long at each end before turning in place
 encoders:              # how the simulated wheels differ from the robot file's nominal geometry
   radius_error: [0.002, -0.001]   # fraction; left and right wheel (dead wheels: x and y wheel)
   wheel_base_error: 0.01          # fraction (diff drive)
@@ -36,6 +38,12 @@ encoders:              # how the simulated wheels differ from the robot file's n
   slip_accel: 0.01                # driven wheels spin (brake: skid) by this fraction per m/s²
   slip_turn: 0.005                # wheel differential overstates a turn, fraction per rad/s
   misalignment: [0.0, 0.0]        # rad, dead wheels only: x and y wheel axes off base_link axes
+  slip_sigma: [0.0, 0.0]          # random slip per wheel: fraction per rad/s of turn, per m/s²
+  slip_tau: 1.0                   # s, correlation time of the random slip
+  skid_rate: 0.0                  # per metre of wheel travel: a wheel spins or locks briefly
+  skid_size: 0.0                  # m, sigma of the travel a skidding wheel counts wrongly
+  skid_duration: 0.3              # s over which a skid is counted
+  slide: 0.0                      # m/√rad: the base slides in turns, unseen by the wheels
 imu:                   # a chip that fuses gyro, accelerometer and magnetometer into a yaw
   offset: 0.5          # rad, heading of the chip's reference to the map (any constant is fine)
   white: 0.0005        # rad, white noise on each reported yaw
@@ -63,6 +71,8 @@ camera:
   ambiguity_deg: 25    # views within this of frontal also carry the mirrored hypothesis as `alt`
   flip_rate: 0.0       # probability such a fix reports the wrong hypothesis, the right one as alt
   blind: []            # [{t: [from, to]}, {x: [x0, x1], y: [y0, y1]}]: no fixes there (dark)
+  misid_rate: 0.0      # probability a fix names another marker of the map (a misread id)
+  latency_jitter: 0.0  # s, mean exponential extra delay of a fix (model camera)
 render:                # the rendered camera (--camera render); every key optional, defaults shown
   shelf_height: 2.5    # m, racks are taller than anything the camera looks at
   wall_margin: 6.0     # m, perimeter walls this far outside the shelves and markers

@@ -195,6 +195,16 @@ def _observations(
     return meas, mirrored, sig, ambiguous
 
 
+def _misread(seen: np.ndarray, n_markers: int, rate: float, rng: np.random.Generator) -> np.ndarray:
+    """The marker each sighting's fix names: the one seen, or with probability `rate` another
+    marker of the map drawn at random (a misread id)."""
+    if rate <= 0 or n_markers < 2:
+        return seen
+    wrong = rng.random(len(seen)) < rate
+    other = (seen + rng.integers(1, n_markers, len(seen))) % n_markers
+    return np.where(wrong, other, seen)
+
+
 def camera_fixes(
     traj: Trajectory,
     times: np.ndarray,
@@ -225,8 +235,9 @@ def camera_fixes(
         return []
     meas, mirrored, sig, ambiguous = _observations(seen, mk, err, rng)
     cam_in_base, _ = camera_mount(robot)
-    pose, jac = fixes_from_observations(mk.mapped[seen.marker], meas, cam_in_base)
-    alt, _ = fixes_from_observations(mk.mapped[seen.marker], mirrored, cam_in_base)
+    named = _misread(seen.marker, len(mk.specs), err.misid_rate, rng)
+    pose, jac = fixes_from_observations(mk.mapped[named], meas, cam_in_base)
+    alt, _ = fixes_from_observations(mk.mapped[named], mirrored, cam_in_base)
     cov = np.einsum("nij,nj,nkj->nik", jac, sig**2, jac)
     cov = 0.5 * (cov + np.swapaxes(cov, 1, 2)) + np.eye(3) * 1e-12
     n = len(seen)
@@ -236,9 +247,11 @@ def camera_fixes(
         pose[:, 0] += np.where(jump, dist * np.cos(ang), 0.0)
         pose[:, 1] += np.where(jump, dist * np.sin(ang), 0.0)
     publish = times[seen.frame] + err.latency
+    if err.latency_jitter > 0:
+        publish = publish + rng.exponential(err.latency_jitter, n)
     out: list[tuple[float, Fix]] = []
     for k, (px, py, pyaw) in enumerate(pose.tolist()):
-        spec = mk.specs[seen.marker[k]]
+        spec = mk.specs[named[k]]
         fix = Fix(
             float(stamps[seen.frame[k]]),
             px,

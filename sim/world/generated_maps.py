@@ -7,13 +7,14 @@ tests check that the files on disk agree with their generators.
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from vitagloc.config.paths import CONFIG_DIR
-from vitagloc.sim.world.corridor_layout import corridor_map
+from vitagloc.sim.world.corridor_layout import LONG_SPACINGS, corridor_map, long_corridor_map
 from vitagloc.sim.world.warehouse_layout import warehouse_map
 
 GENERATED: dict[str, Callable[[], dict[str, Any]]] = {
@@ -22,6 +23,7 @@ GENERATED: dict[str, Callable[[], dict[str, Any]]] = {
     "warehouse_5m": lambda: warehouse_map(5.0, "warehouse_5m"),
     "warehouse_10m": lambda: warehouse_map(10.0, "warehouse_10m"),
     "corridor": corridor_map,
+    **{f"long_corridor_{tag}": partial(long_corridor_map, tag) for tag in LONG_SPACINGS},
 }
 
 

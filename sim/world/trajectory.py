@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from bisect import bisect_right
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from itertools import pairwise
 
 import numpy as np
@@ -62,6 +62,20 @@ class Trajectory:
     def length(self) -> float:
         """Distance travelled, metres."""
         return float(np.sum(np.abs(np.diff(self.s))))
+
+
+def slid(traj: Trajectory, per_sqrt_rad: float, rng: np.random.Generator) -> Trajectory:
+    """`traj` with the platform's slide in turns: at each tick the base moves forward and
+    sideways by N(0, per_sqrt_rad²·|dθ|) each, |dθ| the tick's turn (a random walk in the
+    angle turned). Wheels that roll along the heading do not see it."""
+    if per_sqrt_rad == 0.0:
+        return traj
+    turn = np.abs(np.diff(traj.yaw))
+    fwd, side = rng.normal(0.0, 1.0, (2, len(turn))) * per_sqrt_rad * np.sqrt(turn)
+    c, s = np.cos(traj.yaw[:-1]), np.sin(traj.yaw[:-1])
+    x = traj.x + np.concatenate([[0.0], np.cumsum(c * fwd - s * side)])
+    y = traj.y + np.concatenate([[0.0], np.cumsum(s * fwd + c * side)])
+    return replace(traj, x=x, y=y)
 
 
 class _Polyline:
@@ -149,6 +163,40 @@ def _pursuit(path: PathSpec) -> Command:
     return command
 
 
+def _shuttle(path: PathSpec) -> Command:
+    """Back and forth along the waypoints: pure pursuit to the last one, stop, stand `dwell`
+    seconds, turn in place to face the way back, and drive the polyline reversed; repeat."""
+    legs = (path.waypoints, tuple(reversed(path.waypoints)))
+    state: dict[str, float] = {"leg": 0.0, "stopped_at": -1.0}
+    pursuit = [_pursuit(replace(path, waypoints=legs[0], loop=False))]
+
+    def command(x: float, y: float, yaw: float, t: float) -> tuple[float, float, float | None]:
+        leg = int(state["leg"])
+        ex, ey = legs[leg % 2][-1]
+        if state["stopped_at"] < 0.0:
+            if math.hypot(ex - x, ey - y) > ARRIVED:
+                return pursuit[0](x, y, yaw, t)
+            state["stopped_at"] = t
+        if t - state["stopped_at"] < path.dwell:
+            return 0.0, 0.0, 0.0
+        (ax, ay), (bx, by) = legs[(leg + 1) % 2][:2]
+        err = (math.atan2(by - ay, bx - ax) - yaw + math.pi) % (2 * math.pi) - math.pi
+        if abs(err) > ALIGNED:
+            return 0.0, 0.0, max(-path.max_yaw_rate, min(path.max_yaw_rate, TURN_GAIN * err))
+        state["leg"], state["stopped_at"] = leg + 1.0, -1.0
+        pursuit[0] = _pursuit(replace(path, waypoints=legs[(leg + 1) % 2], loop=False))
+        return pursuit[0](x, y, yaw, t)
+
+    return command
+
+
+# Shuttle: the end of a leg is reached within ARRIVED m; the turn in place at the end is a
+# proportional yaw controller (TURN_GAIN 1/s, capped at max_yaw_rate) done within ALIGNED rad.
+ARRIVED = 0.03
+ALIGNED = 0.005
+TURN_GAIN = 3.0
+
+
 def _rotation(path: PathSpec) -> Command:
     """Turn in place at max_yaw_rate, changing direction every `reverse_every` seconds."""
 
@@ -168,6 +216,7 @@ _COMMANDS: dict[PathMode, Callable[[PathSpec], Command]] = {
     PathMode.FOLLOW: _pursuit,
     PathMode.ROTATE: _rotation,
     PathMode.STILL: lambda _: _still,
+    PathMode.SHUTTLE: _shuttle,
 }
 
 

@@ -44,13 +44,39 @@ def register(sub: Subparsers) -> None:
             "estimate, update latency and fix counts; optionally a JSON file and a PNG plot."
         ),
     )
-    p.add_argument("log", metavar="LOG")
+    p.add_argument("log", metavar="LOG", nargs="?", help="measurement log (not with --sweep)")
     p.add_argument(
         "--methods",
-        default=",".join(Method),
+        default=None,
         metavar="M,M,…",
-        help="comma-separated methods (default: %(default)s)",
+        help=f"comma-separated methods (default: {','.join(Method)}; with --sweep: "
+        f"{','.join(SWEEP_METHODS)})",
     )
+    s = p.add_argument_group("sweep (instead of LOG)")
+    s.add_argument(
+        "--sweep",
+        choices=["marker-spacing"],
+        default=None,
+        help="simulate the long-corridor scenarios at each marker spacing and replay them "
+        "through each method, encoder-only and with the IMU: RMSE, max, recovery after gaps, "
+        "NEES in turns and on straights",
+    )
+    s.add_argument(
+        "--spacings",
+        default="2.5,5,10,20",
+        metavar="M,M,…",
+        help="marker spacings in metres (default: %(default)s)",
+    )
+    s.add_argument(
+        "--sensors",
+        default="encoders,imu",
+        metavar="S,S",
+        help="encoders (encoder-only) and/or imu (default: %(default)s)",
+    )
+    s.add_argument(
+        "--duration", type=float, default=None, metavar="S", help="simulated seconds (default: 600)"
+    )
+    s.add_argument("--seed", type=int, default=None, help="simulator seed (default: 1)")
     p.add_argument("--json", metavar="OUT", help="write every method's metrics as JSON")
     p.add_argument("--plot", metavar="PNG", help="plot truth and each method's online estimate")
     add_estimator_arguments(p, Method.FIXED_LAG)
@@ -63,16 +89,27 @@ def _cell(v: object, fmt: str) -> str:
     return fmt.format(v)
 
 
-def run(args: argparse.Namespace) -> int:
-    from vitagloc.eval.replay import run_estimator
-
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+def _methods(text: str) -> list[str]:
+    methods = [m.strip() for m in text.split(",") if m.strip()]
     unknown = [m for m in methods if m not in set(Method)]
     if unknown or not methods:
         raise UserError(
             f"--methods: unknown {', '.join(unknown) or '(none given)'} "
             f"(known: {', '.join(Method)})"
         )
+    return methods
+
+
+def run(args: argparse.Namespace) -> int:
+    from vitagloc.eval.replay import run_estimator
+
+    if args.sweep is not None:
+        if args.log is not None:
+            raise UserError("give either LOG or --sweep, not both")
+        return run_sweep(args)
+    if args.log is None:
+        raise UserError("compare needs a LOG (or --sweep marker-spacing)")
+    methods = _methods(args.methods or ",".join(Method))
     header, items, reader = read_log(args.log)
     robot = robot_for_log(args, header)
     opts = options_from_args(args, covariance=True, covariance_every=10)
@@ -111,4 +148,75 @@ def run(args: argparse.Namespace) -> int:
             title=f"vitagloc compare: {Path(args.log).name}",
         )
         print(f"plot: {args.plot}")
+    return 0
+
+
+SWEEP_METHODS = ("fixed-lag", "kf")
+SWEEP_COLUMNS = (
+    ("online_ate_rmse_m", "RMSE", "{:.3f}"),
+    ("online_ate_max_m", "max", "{:.3f}"),
+    ("gap_worst_after_3_fixes_m", "3rd fix", "{:.3f}"),
+    ("gaps_recovered", "recov", "{}"),
+    ("gaps", "gaps", "{}"),
+    ("nees_turns", "NEES tn", "{:.2f}"),
+    ("nees_straights", "NEES st", "{:.2f}"),
+    ("fixes_used", "used", "{}"),
+    ("fixes_rejected", "rejected", "{}"),
+)
+
+
+def _numbers(text: str, flag: str) -> list[float]:
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise UserError(f"{flag}: expected numbers separated by commas, got '{text}'") from None
+
+
+def run_sweep(args: argparse.Namespace) -> int:
+    """`compare --sweep marker-spacing`: simulate, replay, one table (and JSON)."""
+    from vitagloc.config.robot import load_robot
+    from vitagloc.eval.sweep import SENSORS, SPACING_SCENARIOS, marker_spacing_sweep
+
+    methods = _methods(args.methods or ",".join(SWEEP_METHODS))
+    spacings = _numbers(args.spacings, "--spacings")
+    bad = [s for s in spacings if s not in SPACING_SCENARIOS]
+    if bad or not spacings:
+        raise UserError(
+            f"--spacings: no scenario for {', '.join(f'{s:g}' for s in bad) or '(none given)'} m "
+            f"(known: {', '.join(f'{s:g}' for s in SPACING_SCENARIOS)})"
+        )
+    sensors = [s.strip() for s in args.sensors.split(",") if s.strip()]
+    if not sensors or any(s not in SENSORS for s in sensors):
+        raise UserError(f"--sensors: expected some of {', '.join(SENSORS)}, got '{args.sensors}'")
+    if args.duration is not None and not args.duration > 0:
+        raise UserError("--duration must be positive")
+    robot = load_robot(args.robot_config) if args.robot_config else None
+    rows = marker_spacing_sweep(
+        methods,
+        options_from_args(args, covariance=True, covariance_every=10),
+        spacings,
+        sensors,
+        args.duration,
+        args.seed,
+        robot,
+        lambda what: print(f"vitagloc compare: {what} …", file=sys.stderr, flush=True),
+    )
+    widths = [max(len(title), 7) for _, title, _ in SWEEP_COLUMNS]
+    print(
+        f"{'spacing':>7} {'sensors':<8} {'method':<10} "
+        + " ".join(f"{t:>{w}}" for (_, t, _), w in zip(SWEEP_COLUMNS, widths, strict=True))
+    )
+    for r in rows:
+        cells = [_cell(r[k], f) for k, _, f in SWEEP_COLUMNS]
+        print(
+            f"{r['spacing_m']:>6g}m {r['sensors']:<8} {r['method']:<10} "
+            + " ".join(f"{c:>{w}}" for c, w in zip(cells, widths, strict=True))
+        )
+    print(
+        "(online ATE, m; 3rd fix: worst error at the third fix after a gap of 5 s or more; "
+        "recov: gaps after which it was under 0.10 m; NEES of x, y, yaw, 3 = honest, in turns "
+        "and on straights)"
+    )
+    if args.json:
+        write_json(args.json, rows)
     return 0

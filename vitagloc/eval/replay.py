@@ -10,10 +10,12 @@ from typing import Any
 import numpy as np
 
 from vitagloc.config.robot import RobotConfig
+from vitagloc.eval.gap_recovery import gap_recovery
 from vitagloc.eval.metrics import ate, nees, rpe
+from vitagloc.eval.motion_nees import nees_by_motion
 from vitagloc.graph.estimator_options import EstimatorOptions
 from vitagloc.graph.methods import make_estimator
-from vitagloc.messages import InitialPose, Measurement, PoseEstimate, Truth
+from vitagloc.messages import Fix, InitialPose, Measurement, Odom, PoseEstimate, Truth
 
 
 @dataclass
@@ -39,12 +41,18 @@ def run_estimator(
     online: list[PoseEstimate] = []
     truth: list[Truth] = []
     update_ms: list[float] = []
+    fixes: list[tuple[float, float]] = []  # (stamp, robot time it arrived at)
+    now = -float("inf")
     last_report = -1e9
     wall0 = time.perf_counter()
     for m in measurements:
         if isinstance(m, Truth):
             truth.append(m)
             continue
+        if isinstance(m, Odom):
+            now = max(now, m.t)
+        elif isinstance(m, Fix):
+            fixes.append((m.t, max(now, m.t)))
         t0 = time.perf_counter()
         out = est.feed(m)
         if out:
@@ -86,5 +94,7 @@ def run_estimator(
         "fixes_used": int(stats.get("fixes_used", 0)),
         "fixes_rejected": int(sum(v for k, v in stats.items() if k.startswith("fixes_rejected"))),
         "counts": stats,
+        **gap_recovery(online, truth, fixes).to_json(),
+        **nees_by_motion(online, truth),
     }
     return ReplayResult(method, online, smoothed, metrics)

@@ -44,22 +44,38 @@ class Kinematics:
 class OdomNoise:
     """Sigma of one odometry increment, a random walk in distance and turn angle.
 
-    sigma_i = sqrt(floor_i² + per_sqrt_m_i²·|d| + [yaw only] per_sqrt_rad²·|dθ|), so the
-    variance over a stretch grows with its length, not with how often the encoders are read.
+    sigma_x,y = sqrt(floor² + per_sqrt_m²·|d| + per_sqrt_rad_xy²·θ) and sigma_yaw =
+    sqrt(floor² + per_sqrt_m²·|d| + per_sqrt_rad²·θ): the variance over a stretch grows with
+    its length and with the angle turned, not with how often the encoders are read. The
+    per-metre yaw term and per_sqrt_rad_xy are the α motion model's cross terms: driving costs
+    heading, turning costs position. θ is the turn beyond `turn_deadband` rad/s over the
+    increment's duration: the wheels' noise and their quantisation make every increment turn a
+    little, which at 100 Hz adds up to a radian a minute on a straight, and is not a turn.
     """
 
     floor: tuple[float, float, float] = (1e-4, 1e-4, 1e-4)
-    per_sqrt_m: tuple[float, float, float] = (0.003, 0.003, 0.004)
-    per_sqrt_rad: float = 0.02
+    per_sqrt_m: tuple[float, float, float] = (0.0025, 0.0025, 0.013)
+    per_sqrt_rad: float = 0.106
+    per_sqrt_rad_xy: float = 0.020
+    turn_deadband: float = 0.2  # rad/s
 
-    def sigma(self, dx: float, dy: float, dyaw: float) -> tuple[float, float, float]:
-        """Per-axis sigma (x, y, yaw) for an increment."""
+    def turned(self, dyaw: float, dt: float) -> float:
+        """The turn of an increment that counts as one (rad)."""
+        return max(abs(dyaw) - self.turn_deadband * max(dt, 0.0), 0.0)
+
+    def sigma(
+        self, dx: float, dy: float, dyaw: float, dt: float = 0.0
+    ) -> tuple[float, float, float]:
+        """Per-axis sigma (x, y, yaw) for an increment lasting `dt` s (0: the whole turn
+        counts)."""
         d = math.hypot(dx, dy)
         f, k = self.floor, self.per_sqrt_m
+        theta = self.turned(dyaw, dt)
+        turn = self.per_sqrt_rad_xy**2 * theta
         return (
-            math.sqrt(f[0] ** 2 + k[0] ** 2 * d),
-            math.sqrt(f[1] ** 2 + k[1] ** 2 * d),
-            math.sqrt(f[2] ** 2 + k[2] ** 2 * d + self.per_sqrt_rad**2 * abs(dyaw)),
+            math.sqrt(f[0] ** 2 + k[0] ** 2 * d + turn),
+            math.sqrt(f[1] ** 2 + k[1] ** 2 * d + turn),
+            math.sqrt(f[2] ** 2 + k[2] ** 2 * d + self.per_sqrt_rad**2 * theta),
         )
 
 
@@ -206,12 +222,14 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
     noise = root.child("noise")
     noise.check_unknown({"odom", "imu_yaw", "fix"})
     o = noise.child("odom")
-    o.check_unknown({"floor", "per_sqrt_m", "per_sqrt_rad"})
+    o.check_unknown({"floor", "per_sqrt_m", "per_sqrt_rad", "per_sqrt_rad_xy", "turn_deadband"})
     do = OdomNoise()
     odom = OdomNoise(
         o.triple("floor", do.floor, positive=True),
         o.triple("per_sqrt_m", do.per_sqrt_m),
         o.number("per_sqrt_rad", do.per_sqrt_rad, minimum=0.0),
+        o.number("per_sqrt_rad_xy", do.per_sqrt_rad_xy, minimum=0.0),
+        o.number("turn_deadband", do.turn_deadband, minimum=0.0),
     )
     i = noise.child("imu_yaw")
     i.check_unknown({"white", "random_walk", "absolute"})

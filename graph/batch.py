@@ -1,4 +1,12 @@
-"""Batch smoothing: Levenberg–Marquardt over the whole graph at the end — the offline reference."""
+"""Batch smoothing: Levenberg–Marquardt over the whole graph at the end — the offline answer.
+
+It runs the fixed-lag smoother online first and keeps its decisions: every factor the online
+smoother took (odometry, IMU, the fixes its gate passed, and the fixes of each consensus it
+re-localized on), but not the priors a re-anchored solver starts from. LM then starts from the
+online estimate of every key (each as it left the window), not from dead reckoning: after
+hundreds of metres of drift, dead reckoning is far enough away for LM to settle in a local
+minimum, and without the online gate a misread marker would pull on the answer.
+"""
 
 from __future__ import annotations
 
@@ -6,64 +14,80 @@ import gtsam
 import numpy as np
 
 from vitagloc.choices import Method
-from vitagloc.graph.factor_graph import FactorGraphEstimator
-from vitagloc.graph.factors import planar_pose
+from vitagloc.graph.estimator import PlacedFix
+from vitagloc.graph.factors import robust_fix_prior_factor
+from vitagloc.graph.fixed_lag import FixedLagSmoother
 from vitagloc.messages import PoseEstimate
 from vitagloc.planar_pose import PlanarPose
 
 
-class BatchSmoother(FactorGraphEstimator):
-    """Collects every factor; solves once in `trajectory`. Online it reports dead reckoning
-    through the same factors' initial values (there is no online estimate offline)."""
+class BatchSmoother(FixedLagSmoother):
+    """The fixed-lag smoother online; at the end LM over every factor it took, started from its
+    final estimates."""
 
     name = Method.BATCH
     offline = True
 
     def _setup_solver(self) -> None:
+        super()._setup_solver()
         self.all_graph = gtsam.NonlinearFactorGraph()
         self.all_values = gtsam.Values()
-        self._guesses: dict[int, PlanarPose] = {}
+        self._anchoring = False
         self._solution: gtsam.Values | None = None
 
     def _solve(
         self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, times: dict[int, float]
     ) -> None:
+        super()._solve(graph, values, times)
+        if self._anchoring:  # a re-anchored solver's prior is not a measurement
+            return
         self.all_graph.push_back(graph)
         for k in values.keys():  # noqa: SIM118 - gtsam.Values is not a dict
-            p = values.atPose2(k)
-            self.all_values.insert(k, p)
-            self._guesses[k] = planar_pose(p)
+            if not self.all_values.exists(k):
+                self.all_values.insert(k, values.atPose2(k))
         self._solution = None
 
-    def _reset_solver(self, first_key: int) -> None:
-        """Batch solves once at the end: nothing is solved online that could fail."""
+    def _reanchor(self, key: int, pose: PlanarPose, cov: np.ndarray) -> None:
+        self._anchoring = True
+        try:
+            super()._reanchor(key, pose, cov)
+        finally:
+            self._anchoring = False
 
-    def _solved_poses(self) -> dict[int, PlanarPose]:
-        return dict(self._guesses)
+    def _relocalize(self, group: list[PlacedFix]) -> PlacedFix:
+        o = self.options
+        for f in group[:-1]:  # the newest goes in as any fix does; offline, all of them count
+            self.all_graph.add(
+                robust_fix_prior_factor(f.key, f.x, f.y, f.yaw, f.cov, o.robust, o.robust_k)
+            )
+        return super()._relocalize(group)
 
-    def _solved_pose(self, key: int) -> gtsam.Pose2:
-        return gtsam.Pose2(*self._guesses[key])
-
-    def _solved_cov(self, key: int) -> np.ndarray:
-        return np.diag([1e2, 1e2, 1e1])  # offline method: no online covariance
-
-    def _prediction(self, key: int) -> None:
-        return None  # no online estimate to gate against; the robust kernel does the work
+    def _initial(self) -> gtsam.Values:
+        """LM's starting point: the online smoother's final estimate of each key."""
+        start = gtsam.Values(self.all_values)
+        online = super().trajectory()
+        by_time = {p.t: p for p in online}
+        for k, t in enumerate(self.key_times):
+            p = by_time.get(t)
+            if p is not None and start.exists(k):
+                start.update(k, gtsam.Pose2(p.x, p.y, p.yaw))
+        return start
 
     def solve(self) -> gtsam.Values:
-        """Levenberg–Marquardt from the dead-reckoned initial values."""
+        """Levenberg–Marquardt from the online estimate."""
         if self._solution is None:
             params = gtsam.LevenbergMarquardtParams()
             params.setRelativeErrorTol(1e-10)
             params.setAbsoluteErrorTol(1e-10)
             params.setMaxIterations(100)
+            start = self._initial()
             try:
                 self._solution = gtsam.LevenbergMarquardtOptimizer(
-                    self.all_graph, self.all_values, params
+                    self.all_graph, start, params
                 ).optimize()
-            except RuntimeError:  # an indeterminate system: keep the dead-reckoned values
+            except RuntimeError:  # an indeterminate system: keep the online estimate
                 self.counts["solver_failures"] += 1
-                self._solution = self.all_values
+                self._solution = start
         return self._solution
 
     def trajectory(self) -> list[PoseEstimate]:
@@ -73,4 +97,5 @@ class BatchSmoother(FactorGraphEstimator):
         return [
             PoseEstimate(t, est.atPose2(k).x(), est.atPose2(k).y(), est.atPose2(k).theta())
             for k, t in enumerate(self.key_times)
+            if est.exists(k)
         ]

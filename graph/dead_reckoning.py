@@ -37,7 +37,9 @@ class DeadReckoning(Estimator):
         use_imu = step.imu_dyaw is not None
         dyaw = step.imu_dyaw if step.imu_dyaw is not None else step.dyaw
         self._poses.append(prev.compose((step.dx, step.dy, dyaw)))
-        sx, sy, syaw = step.sigma or self.robot.odom_noise.sigma(step.dx, step.dy, step.dyaw)
+        sx, sy, syaw = step.sigma or self.robot.odom_noise.sigma(
+            step.dx, step.dy, step.dyaw, step.t1 - step.t0
+        )
         if use_imu:
             syaw = step.imu_sigma or self.robot.imu_noise.sigma(step.t1 - step.t0)
         c, s = math.cos(prev[2]), math.sin(prev[2])

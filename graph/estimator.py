@@ -28,6 +28,7 @@ from vitagloc.geometry import wrap
 from vitagloc.graph.admission import Admission
 from vitagloc.graph.estimator_options import EstimatorOptions
 from vitagloc.graph.gate import MahalanobisGate, Verdict
+from vitagloc.graph.relocalize import Consensus, odometry_covariance
 from vitagloc.graph.timeline import OdomImuSync, Step
 from vitagloc.messages import Fix, ImuYaw, InitialPose, Measurement, Odom, PoseEstimate
 from vitagloc.planar_pose import ORIGIN, PlanarPose
@@ -78,8 +79,8 @@ class Estimator(ABC):
         self._waiting: list[tuple[float, int, Fix]] = []  # fixes ahead of the last key
         self._seq = 0
         self.started = False
-        self.gate = MahalanobisGate(3, self.options.gate_probability, self.options.gate_reset)
-        self._last_rejected: PlacedFix | None = None
+        self.gate = MahalanobisGate(3, self.options.gate_probability)
+        self.consensus: Consensus[PlacedFix] = Consensus(robot.odom_noise, self.gate.threshold)
         self._latest: tuple[int, PlanarPose] = (-1, ORIGIN)  # the newest key's last estimate
         self.counts: Counter[str] = Counter()
         self.admission = Admission(robot.limits)
@@ -171,6 +172,7 @@ class Estimator(ABC):
             if not self.key_times:
                 self.key_times.append(step.t0)
                 self._local.append(ORIGIN)
+                self.consensus.on_key(0, step.t0, ORIGIN)
                 if self.initial is not None:
                     i = self.initial
                     self._begin(i.pose, i.sigma)
@@ -178,6 +180,7 @@ class Estimator(ABC):
             self.key_times.append(step.t1)
             self._increments.append(PlanarPose(step.dx, step.dy, step.dyaw))
             key = self.last_key
+            self.consensus.on_key(key, step.t1, self._motion(step))
             if self.started:
                 self._add_step(key, step, self._guess(step))
                 self._update()
@@ -269,8 +272,9 @@ class Estimator(ABC):
         """Keep the fix (or its `alt` hypothesis) that agrees with the estimate, else None.
 
         The test is the Mahalanobis distance of the fix from the key's current marginal, with
-        both covariances (3 dof). After `gate_reset` rejections in a row the next fix is
-        trusted, so a robot whose own estimate went wrong can be re-localized.
+        both covariances (3 dof). A refused fix is kept as evidence: when the refused fixes of
+        two markers agree with one another, the prediction is what was wrong, and the backend
+        re-localizes on the newest of them (graph/relocalize.py).
         """
         pred = self._prediction(placed.key) if self.gate.enabled else None
         if pred is None:
@@ -287,23 +291,38 @@ class Estimator(ABC):
         d2, best = min(scored, key=lambda s: s[0])
         if best is not placed:
             self.counts["fixes_alt_chosen"] += 1
-        verdict = self.gate.judge(d2)
-        if verdict is Verdict.RESET:
-            # Re-localize only on fixes that agree with each other: a burst of absurd fixes
-            # must not get through by wearing the gate down.
-            last, self._last_rejected = self._last_rejected, best
-            if last is None or not self._agree(last, best, self._odometry(last.key, best.key)):
-                self.counts["gate_resets_refused"] += 1
-                self.gate.misses = self.gate.reset_after
-                return None
-            self.counts["gate_resets"] += 1
-            self._last_rejected = None
-            return best
-        if verdict is Verdict.REJECT:
-            self._last_rejected = best
+        return self._judged(best, self.gate.judge(d2))
+
+    def _judged(self, fix: PlacedFix, verdict: Verdict) -> PlacedFix | None:
+        """The fix to add after the gate's verdict on it: itself if it passed; if it was
+        refused, None, or the fix to re-localize on when it completes a consensus."""
+        if verdict is Verdict.PASS:
+            self.consensus.passed()
+            return fix
+        group = self.consensus.refused(fix, self.key_times[-1])
+        if group is None:
             return None
-        self._last_rejected = None
-        return best
+        self.counts["relocalizations"] += 1
+        self.counts["fixes_in_consensus"] += len(group)
+        return self._relocalize(group)
+
+    def _relocalize(self, group: list[PlacedFix]) -> PlacedFix:
+        """Make the backend ready to take the newest fix of a consensus (`group`, in key
+        order) against its own prediction; return the fix to add (a backend that re-anchors
+        may move it)."""
+        return group[-1]
+
+    def _moved_to(self, placed: PlacedFix, key: int) -> PlacedFix:
+        """A fix moved along the odometry from its key to a later `key`, its covariance grown by
+        the odometry's noise over that motion."""
+        if placed.key >= key:
+            return placed
+        motion = self._odometry(placed.key, key)
+        along = self.consensus.trail.between(placed.key, key)
+        path, turned = (along[1], along[2]) if along is not None else (0.0, 0.0)
+        noise = odometry_covariance(self.robot.odom_noise, path, turned, 0.0)
+        pose = PlanarPose(placed.x, placed.y, placed.yaw).compose(motion)
+        return PlacedFix(key, pose.x, pose.y, pose.yaw, placed.cov + noise, placed.fix)
 
     def _odometry(self, a: int, b: int) -> PlanarPose:
         """The odometry's motion from key `a` to key `b` (a ≤ b), composed step by step."""

@@ -21,7 +21,6 @@ class EstimatorOptions:
     robust: RobustKernel = RobustKernel.HUBER  # kernel on fix priors
     robust_k: float | None = None  # kernel width in sigmas; None: 1.345 (Huber), 2.385 (Cauchy)
     gate_probability: float = 0.999  # Mahalanobis gate on fixes (graph/gate.py); 0: off
-    gate_reset: int = 30  # after this many fixes in a row fail the gate, trust the next one
     lag: float = 3.0  # fixed-lag window, seconds of robot time
     imu_mode: ImuMode = ImuMode.INCREMENTS  # or ABSOLUTE: IMU heading + an estimated offset
     known_markers: frozenset[tuple[str, int]] | None = None  # reject fixes of other markers

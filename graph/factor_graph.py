@@ -14,6 +14,7 @@ from vitagloc.choices import ImuMode
 from vitagloc.geometry import rotate_cov, wrap
 from vitagloc.graph.estimator import Estimator, PlacedFix
 from vitagloc.graph.factors import (
+    fix_prior_factor,
     imu_heading_factor,
     imu_yaw_factor,
     odom_factor,
@@ -21,6 +22,7 @@ from vitagloc.graph.factors import (
     pose_prior_factor,
     robust_fix_prior_factor,
 )
+from vitagloc.graph.relocalize import FLOOR, INFLATION
 from vitagloc.graph.timeline import Step
 from vitagloc.planar_pose import PlanarPose
 
@@ -80,18 +82,39 @@ class FactorGraphEstimator(Estimator):
         """Rebuild the solver from the newest key's last good estimate with a loose prior: the
         failed update's factors are dropped, the keys before it keep their last estimates in
         the trajectory, and the stream goes on."""
+        self._reanchor(self.last_key, self._latest[1], np.diag(np.square(RESTART_SIGMA)))
+        self.counts["solver_restarts"] += 1
+
+    def _reanchor(self, key: int, pose: PlanarPose, cov: np.ndarray) -> None:
+        """A new solver whose first key is `key`, at `pose` with a prior of covariance `cov`
+        (map axes); the keys before it keep their last estimates in the trajectory."""
         with contextlib.suppress(RuntimeError):  # a solver that gives nothing: keep nothing
             self._kept.update(self._solved_poses())
-        key = self.last_key
-        pose = self._latest[1]
         self._reset_solver(key)
         self._restart_key = key
         self._offset_ready = False
         self._insert(key, pose)
-        self.graph.add(pose_prior_factor(key, *pose, RESTART_SIGMA))
+        self.graph.add(self._anchor_factor(key, pose, cov))
         graph, values, times = self._take_pending()
         self._solve(graph, values, times)
-        self.counts["solver_restarts"] += 1
+
+    def _anchor_factor(self, key: int, pose: PlanarPose, cov: np.ndarray) -> gtsam.PriorFactorPose2:
+        """The prior a re-anchored solver starts from."""
+        return fix_prior_factor(key, *pose, cov)
+
+    def _relocalize(self, group: list[PlacedFix]) -> PlacedFix:
+        """Re-anchor on a consensus: the newest key keeps its estimate, its covariance inflated
+        by the innovation of the newest fix moved to that key, so that the fix decides where
+        the robot is and the prediction the consensus refuted does not hold it back."""
+        if self.graph.size() or self.values.size():
+            self._update()
+        key = self.last_key
+        moved = self._moved_to(group[-1], key)
+        pose, cov = self._estimate(key, covariance=True)
+        e = np.array([moved.x - pose.x, moved.y - pose.y, wrap(moved.yaw - pose.yaw)])
+        inflated = INFLATION * np.outer(e, e) + np.diag(np.square(FLOOR))
+        self._reanchor(key, pose, inflated + (cov if cov is not None else 0.0))
+        return moved
 
     def _refuse(self, key: int) -> str | None:
         if key < self._restart_key:
@@ -110,7 +133,9 @@ class FactorGraphEstimator(Estimator):
         self._pending[key] = pose
 
     def _add_step(self, key: int, step: Step, guess: PlanarPose) -> None:
-        sigma = step.sigma or self.robot.odom_noise.sigma(step.dx, step.dy, step.dyaw)
+        sigma = step.sigma or self.robot.odom_noise.sigma(
+            step.dx, step.dy, step.dyaw, step.t1 - step.t0
+        )
         self.graph.add(odom_factor(key - 1, key, step.dx, step.dy, step.dyaw, sigma))
         if step.imu_dyaw is not None:
             imu_sigma = step.imu_sigma or self.robot.imu_noise.sigma(step.t1 - step.t0)
@@ -176,7 +201,16 @@ class FactorGraphEstimator(Estimator):
         pose = PlanarPose(p.x(), p.y(), p.theta())
         if not covariance:
             return pose, None
-        return pose, rotate_cov(self._solved_cov(key), pose[2])
+        cov = self._solved_cov(key)
+        if not np.all(np.isfinite(cov)):
+            # QR solves a system with a direction nothing constrains (a step of a kilometre's
+            # sigma) and leaves that direction's covariance NaN: rebuild as after a failure.
+            if key != self.last_key:
+                return pose, None
+            self.counts["solver_failures"] += 1
+            self._restart()
+            return self._estimate(key, covariance)
+        return pose, rotate_cov(cov, pose[2])
 
     def _prediction(self, key: int) -> tuple[PlanarPose, np.ndarray] | None:
         if key in self._pending or self._refuse(key) is not None:

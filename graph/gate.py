@@ -4,8 +4,8 @@ filter with 2).
 
 A measurement z with covariance R is tested against a prediction x̂ with covariance P by
 d² = eᵀ(P + R)⁻¹e, e = z − x̂; it passes when d² is within the χ² quantile of `probability`.
-After `reset_after` rejections in a row the next measurement passes anyway, so that an
-estimator whose own estimate went wrong can be re-localized.
+The gate never gives way by itself: an estimator whose own estimate went wrong is re-localized
+by a consensus of the fixes it refused (graph/relocalize.py), never by wearing the gate down.
 """
 
 from __future__ import annotations
@@ -55,7 +55,6 @@ class Verdict(Enum):
 
     PASS = "pass"
     REJECT = "reject"
-    RESET = "reset"  # failed, but passed because too many in a row had failed
 
 
 @dataclass
@@ -64,8 +63,6 @@ class MahalanobisGate:
 
     dof: int
     probability: float
-    reset_after: int = 30
-    misses: int = field(default=0, init=False)
     threshold: float = field(init=False)
 
     def __post_init__(self) -> None:
@@ -82,12 +79,5 @@ class MahalanobisGate:
         return float(residual @ np.linalg.solve(cov, residual))
 
     def judge(self, d2: float) -> Verdict:
-        """Pass, reject, or pass after `reset_after` rejections in a row (counting them)."""
-        if d2 <= self.threshold:
-            self.misses = 0
-            return Verdict.PASS
-        self.misses += 1
-        if self.misses > self.reset_after:
-            self.misses = 0
-            return Verdict.RESET
-        return Verdict.REJECT
+        """Pass or reject."""
+        return Verdict.PASS if d2 <= self.threshold else Verdict.REJECT

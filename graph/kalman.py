@@ -18,7 +18,8 @@ import numpy as np
 from vitagloc.choices import Method
 from vitagloc.geometry import wrap
 from vitagloc.graph.estimator import Estimator, PlacedFix
-from vitagloc.graph.gate import MahalanobisGate, Verdict
+from vitagloc.graph.gate import MahalanobisGate
+from vitagloc.graph.relocalize import FLOOR, INFLATION
 from vitagloc.graph.timeline import Step
 from vitagloc.messages import PoseEstimate
 from vitagloc.planar_pose import PlanarPose
@@ -39,8 +40,9 @@ class KalmanFilter(Estimator):
         self._offset: float | None = None
         self._heading_var = 0.0
         # The filter gates a fix on position only, moved to the present (2 dof), in _add_fix;
-        # it has no `_prediction`, so the base class's 3-dof gate never runs for it.
-        self.gate = MahalanobisGate(2, self.options.gate_probability, self.options.gate_reset)
+        # it has no `_prediction`, so the base class's 3-dof gate never runs for it. What the
+        # gate refuses goes to the same consensus as the graphs' (the base class's `_judged`).
+        self.gate = MahalanobisGate(2, self.options.gate_probability)
 
     def _begin(self, pose0: PlanarPose, sigma: tuple[float, float, float] | None) -> None:
         s = np.asarray(sigma if sigma is not None else self.robot.fix_sigma, dtype=float)
@@ -61,12 +63,12 @@ class KalmanFilter(Estimator):
             self._heading_var = self.robot.imu_noise.absolute**2
         else:
             yaw = wrap(prev_yaw + step.dyaw)
-            self._heading_var += self.robot.odom_noise.sigma(step.dx, step.dy, step.dyaw)[2] ** 2
+            self._heading_var += self._odom_sigma(step)[2] ** 2
         mid = prev_yaw + 0.5 * wrap(yaw - prev_yaw)
         c, s = math.cos(mid), math.sin(mid)
         R = np.array([[c, -s], [s, c]])
         D = R @ np.array([step.dx, step.dy])
-        sx, sy, _ = step.sigma or self.robot.odom_noise.sigma(step.dx, step.dy, step.dyaw)
+        sx, sy, _ = step.sigma or self._odom_sigma(step)
         d = math.hypot(step.dx, step.dy)
         perp = R @ np.array([0.0, 1.0])
         # A heading error is systematic over many steps, so its lever arm grows with distance,
@@ -78,19 +80,31 @@ class KalmanFilter(Estimator):
         self._P = self._P + Q
         self._P_hist.append(self._P.copy())
 
-    def _add_fix(self, placed: PlacedFix) -> bool:
-        # Move the fix from its key to the present along the filter's own track.
+    def _odom_sigma(self, step: Step) -> tuple[float, float, float]:
+        """The robot file's sigma of an odometry step (the same model the graphs use)."""
+        return self.robot.odom_noise.sigma(step.dx, step.dy, step.dyaw, step.t1 - step.t0)
+
+    def _innovation(self, placed: PlacedFix) -> tuple[np.ndarray, np.ndarray]:
+        """The fix moved from its key to the present along the filter's own track: its
+        innovation and the innovation's covariance."""
         z = np.array([placed.x, placed.y]) + (self._xy[-1] - self._xy[placed.key])
-        Rm = placed.cov[:2, :2]
-        S = self._P + Rm
-        innov = z - self._xy[-1]
+        return z - self._xy[-1], self._P + placed.cov[:2, :2]
+
+    def _relocalize(self, group: list[PlacedFix]) -> PlacedFix:
+        """Inflate P by the innovation of the consensus's newest fix, so that it decides."""
+        placed = group[-1]
+        innov, _ = self._innovation(placed)
+        self._P = self._P + INFLATION * np.outer(innov, innov) + np.diag(np.square(FLOOR[:2]))
+        return placed
+
+    def _add_fix(self, placed: PlacedFix) -> bool:
+        innov, S = self._innovation(placed)
         if self.gate.enabled:
-            verdict = self.gate.judge(self.gate.distance2(innov, S))
-            if verdict is Verdict.REJECT:
+            chosen = self._judged(placed, self.gate.judge(self.gate.distance2(innov, S)))
+            if chosen is None:
                 self.counts["fixes_rejected_gate"] += 1
                 return False
-            if verdict is Verdict.RESET:
-                self.counts["gate_resets"] += 1
+            innov, S = self._innovation(chosen)
         K = self._P @ np.linalg.inv(S)
         self._xy[-1] = self._xy[-1] + K @ innov
         self._P = (np.eye(2) - K) @ self._P

@@ -1,5 +1,5 @@
-"""The one Mahalanobis gate: its χ² threshold from the degrees of freedom and a probability,
-and its reset after a run of rejections."""
+"""The one Mahalanobis gate: its χ² threshold from the degrees of freedom and a probability;
+it never gives way by itself (re-localization is the consensus's, tests/test_relocalize.py)."""
 
 from __future__ import annotations
 
@@ -22,19 +22,16 @@ def test_threshold_is_the_chi2_quantile(dof: int, p: float, table: float) -> Non
 def test_the_threshold_passes_the_stated_share_of_gaussian_residuals() -> None:
     rng = np.random.default_rng(1)
     cov = np.array([[0.04, 0.01, 0.0], [0.01, 0.09, 0.0], [0.0, 0.0, 0.01]])
-    gate = MahalanobisGate(3, 0.99, reset_after=10**9)
+    gate = MahalanobisGate(3, 0.99)
     e = rng.multivariate_normal(np.zeros(3), cov, 20000)
     passed = np.mean([gate.judge(gate.distance2(x, cov)) is Verdict.PASS for x in e])
     assert passed == pytest.approx(0.99, abs=0.003)
 
 
-def test_after_reset_after_rejections_in_a_row_the_next_passes() -> None:
-    gate = MahalanobisGate(2, 0.999, reset_after=3)
-    far = 1e6
-    assert [gate.judge(far) for _ in range(3)] == [Verdict.REJECT] * 3
-    assert gate.judge(far) is Verdict.RESET
-    assert gate.judge(far) is Verdict.REJECT  # the count starts again
-    assert gate.judge(0.0) is Verdict.PASS and gate.misses == 0
+def test_no_run_of_rejections_wears_it_down() -> None:
+    gate = MahalanobisGate(2, 0.999)
+    assert [gate.judge(1e6) for _ in range(1000)] == [Verdict.REJECT] * 1000
+    assert gate.judge(0.0) is Verdict.PASS
 
 
 def test_probability_zero_turns_it_off() -> None:

@@ -113,6 +113,6 @@ def test_a_burst_of_absurd_fixes_never_gets_past_the_gate(method: str) -> None:
             x, y, yaw = rng.uniform(-50, 50), rng.uniform(-50, 50), rng.uniform(-3, 3)
             out += est.feed(Fix(m.t, x, y, yaw, cov(0.01)))
     stats = est.stats()
-    assert stats.get("fixes_used", 0) == 0 and stats.get("gate_resets", 0) == 0
-    assert stats["gate_resets_refused"] >= 5
+    assert stats.get("fixes_used", 0) == 0 and stats.get("relocalizations", 0) == 0
+    assert stats["fixes_rejected_gate"] >= 300
     assert abs(out[-1].x - 3.99) < 0.05 and abs(out[-1].y) < 0.05  # odometry kept the pose

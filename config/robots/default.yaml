@@ -7,13 +7,15 @@ kinematics:
   wheel_base: 0.40         # m, distance between the wheel contact points
   ticks_per_rev: 4096      # encoder ticks per wheel revolution
 noise:                     # what the estimator assumes when a measurement carries no sigma.
-  # Matched to the simulated robot (online NEES of fixed-lag ≈ 3 on warehouse_loop, dark_aisle,
-  # spacing_10m: `vitagloc replay LOG --method fixed-lag --json M` reports online_nees_mean).
-  # A real robot needs its own values: replay a log with truth and adjust until NEES ≈ 3.
-  odom:                    # sigma of one increment: sqrt(floor² + per_sqrt_m²·|d| + per_sqrt_rad²·|dyaw|)
+  # odom: fitted by `vitagloc calibrate noise --horizons 1,3,10` to the long-corridor scenarios'
+  # realistic wheels (seed 2, 2.5 m and 10 m spacing; evaluated on seed 1): the window NEES is
+  # 3 on straights and in turns. A real robot needs its own: run the same command on its logs.
+  odom:                    # sigma of one increment, see docs/config.md
     floor: [0.0001, 0.0001, 0.0001]   # m, m, rad
-    per_sqrt_m: [0.003, 0.003, 0.004]  # m/√m, m/√m, rad/√m
-    per_sqrt_rad: 0.02                # rad/√rad (yaw only)
+    per_sqrt_m: [0.0025, 0.0025, 0.013]  # m/√m, m/√m, rad/√m: growth with the distance
+    per_sqrt_rad: 0.106               # rad/√rad: yaw's growth with the turn
+    per_sqrt_rad_xy: 0.020            # m/√rad: position's growth with the turn
+    turn_deadband: 0.2                # rad/s: turning slower than this is not a turn (noise)
   imu_yaw:                 # sigma of a yaw increment over dt: sqrt(white² + random_walk²·dt)
     white: 0.0001          # rad
     random_walk: 0.0015    # rad/√s

@@ -16,15 +16,15 @@ path:
   dwell: 10
 encoders:                         # calibrated so that the estimators of before issue 18 err as
                                   # much here as on the reference robot's log (docs/simulator.md)
-  radius_error: [0.002, 0.0]      # left wheel 0.2 % large: the heading drifts 5 mrad a metre
+  radius_error: [0.003, 0.0]      # left wheel 0.3 % large: the heading drifts 7.5 mrad a metre
   wheel_base_error: 0.015
   noise: 0.002                    # m/√m
   slip_accel: 0.02                # per m/s²
   slip_turn: 0.005                # per rad/s
-  slip_sigma: [0.05, 0.02]        # random slip: per rad/s of turn, per m/s² of acceleration
+  slip_sigma: [0.15, 0.02]        # random slip: per rad/s of turn, per m/s² of acceleration
   slip_tau: 1.0                   # s
   skid_rate: 0.01                 # per metre of wheel travel
-  skid_size: 0.03                 # m
+  skid_size: 0.015                # m
   skid_duration: 0.3              # s
   slide: 0.01                     # m/√rad: the base slides in turns
 camera:

@@ -14,6 +14,7 @@ from vitagloc.config.robot_file_edit import update_robot_file
 from vitagloc.drivers.clock import Clock
 from vitagloc.drivers.imu_chip import ImuChip, ImuSample, read_for
 from vitagloc.errors import UserError
+from vitagloc.eval.noise_calibration import HORIZONS
 from vitagloc.frontends.calibration import CalibrationResult, calibrate, parse_board
 from vitagloc.frontends.image_io import read_gray
 from vitagloc.frontends.imu_calibration import (
@@ -93,6 +94,35 @@ def register(sub: Subparsers) -> None:
     )
     imu.add_argument("--json", action="store_true", help="print the fit reports as JSON")
     imu.set_defaults(func=run_imu)
+    noise = targets.add_parser(
+        "noise",
+        help="odometry noise model (noise.odom) from logs with truth, NEES-matched",
+        description=(
+            "Compose the odometry of each log over windows of a few horizons and compare it "
+            "with the truth's motion over the same windows; fit noise.odom (per_sqrt_m, "
+            "per_sqrt_rad, per_sqrt_rad_xy) by maximum likelihood, then scale the distance and "
+            "the turn terms so that the mean window NEES is 3 both on straights and in turns. "
+            "Prints the NEES per horizon before and after, and writes the values into "
+            "--robot-config if given."
+        ),
+    )
+    noise.add_argument("logs", nargs="+", metavar="LOG", help="measurement logs with truth")
+    noise.add_argument(
+        "--robot-config",
+        default=None,
+        metavar="ROBOT.yaml",
+        help="robot file to start from and to write noise.odom into, keeping its other keys "
+        "and comments (default: the first log's robot, only printed)",
+    )
+    noise.add_argument(
+        "--horizons",
+        default=",".join(f"{h:g}" for h in HORIZONS),
+        metavar="S,S,…",
+        help="window lengths in seconds: the gaps between fixes the odometry must bridge "
+        "(default: %(default)s)",
+    )
+    noise.add_argument("--json", action="store_true", help="print the fit as JSON")
+    noise.set_defaults(func=run_noise)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -206,3 +236,84 @@ def measure_imu(
             prompt(f"accelerometer offsets left as they were: {exc}")
             level = None
     return calibration_from(resting, field if mag > 0 else None, level, base=base)
+
+
+def run_noise(args: argparse.Namespace) -> int:
+    """Fit noise.odom to the logs' odometry against their truth; report and write it."""
+    from vitagloc.config.paths import resolve
+    from vitagloc.config.robot import load_robot
+    from vitagloc.eval.noise_calibration import (
+        fit_noise,
+        nees_table,
+        overall_nees,
+        windows_of,
+    )
+    from vitagloc.logfile import read_log
+    from vitagloc.messages import Odom, Truth
+
+    try:
+        horizons = [float(h) for h in args.horizons.split(",") if h.strip()]
+    except ValueError:
+        raise UserError(
+            f"--horizons: expected seconds separated by commas, got {args.horizons!r}"
+        ) from None
+    if not horizons or min(horizons) <= 0:
+        raise UserError("--horizons: give positive window lengths in seconds")
+    path = resolve(args.robot_config, "robots") if args.robot_config else None
+    windows = None
+    robot = None
+    for log in args.logs:
+        header, items, _ = read_log(log)
+        if robot is None:
+            named = header.extra.get("robot_config")
+            robot = load_robot(path or (named if isinstance(named, str) else "default"))
+        records = list(items)
+        w = windows_of(
+            [m for m in records if isinstance(m, Odom)],
+            [m for m in records if isinstance(m, Truth)],
+            robot.odom_noise,
+            horizons,
+            source=log,
+        )
+        windows = w if windows is None else windows.joined(w)
+    assert windows is not None and robot is not None  # argparse: at least one log
+    before = robot.odom_noise
+    after = fit_noise(windows, before)
+    values = {
+        "floor": list(after.floor),
+        "per_sqrt_m": [round(v, 6) for v in after.per_sqrt_m],
+        "per_sqrt_rad": round(after.per_sqrt_rad, 6),
+        "per_sqrt_rad_xy": round(after.per_sqrt_rad_xy, 6),
+        "turn_deadband": after.turn_deadband,
+    }
+    if path is not None:
+        update_robot_file(path, "noise.odom", values)
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "noise_odom": values,
+                    "windows": len(windows),
+                    "nees_before": nees_table(windows, before),
+                    "nees_after": nees_table(windows, after),
+                    "robot_config": None if path is None else str(path),
+                },
+                indent=2,
+            )
+        )
+        return 0
+    print(f"{len(windows)} windows from {len(args.logs)} log(s)")
+    print(f"{'horizon':>8} {'motion':<9} {'windows':>7} {'NEES before':>11} {'NEES after':>10}")
+    for b, a in zip(nees_table(windows, before), nees_table(windows, after), strict=True):
+        print(
+            f"{b['horizon_s']:>7g}s {b['motion']:<9} {b['windows']:>7} "
+            f"{b['nees']:>11.2f} {a['nees']:>10.2f}"
+        )
+    o = overall_nees(windows, after)
+    print(f"mean NEES after (3 = honest): straight {o['straight']:.2f}, turn {o['turn']:.2f}")
+    print("noise:\n  odom:")
+    for k, v in values.items():
+        print(f"    {k}: {v}")
+    if path is not None:
+        print(f"wrote {path} (noise.odom)")
+    return 0

@@ -1,0 +1,192 @@
+"""Re-localisation by consensus: when fixes keep failing the gate but agree with one another, the
+prediction is wrong, not the fixes, and the estimator must take them (issue 18: no lock-out).
+
+Every fix the gate refuses is kept for `window` seconds of robot time. A consensus is the newest
+refused fix with the kept ones that agree with it (moved along the odometry between them, with
+both fixes' covariances and the odometry's own noise over that motion), when they come from at
+least `min_markers` different markers with at least `per_marker` fixes each. One marker alone
+never makes one, however often it is seen: a marker that has moved, or a burst of misreads
+naming one id, agrees with itself and with nothing else; a lone misread agrees with nothing. A
+fix that passes the gate clears the kept ones: the prediction was right after all.
+
+The odometry between fixes is kept here too (`on_key`, a bounded trail of the last `window`
+seconds), so that the test costs the same however many keys lie between two fixes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Generic, Protocol, TypeVar
+
+import numpy as np
+
+from vitagloc.config.robot import OdomNoise
+from vitagloc.geometry import wrap
+from vitagloc.messages import Fix
+from vitagloc.planar_pose import ORIGIN, PlanarPose
+
+WINDOW_S = 60.0  # s of robot time a refused fix stays evidence (two gaps at 20 m spacing)
+MIN_MARKERS = 2
+PER_MARKER = 2
+MAX_KEPT = 500  # refused fixes held at most (10 Hz × 60 s is 600: the oldest go first)
+# Re-localizing, a backend inflates its prediction's covariance by INFLATION times the outer
+# product of the innovation (2 sigma along it) plus FLOOR² (m, m, rad), then takes the fix.
+INFLATION = 4.0
+FLOOR = (0.02, 0.02, 0.02)
+
+
+class Placed(Protocol):
+    """A fix placed at a key (graph/estimator.py's PlacedFix): what the consensus reads."""
+
+    @property
+    def key(self) -> int: ...
+    @property
+    def x(self) -> float: ...
+    @property
+    def y(self) -> float: ...
+    @property
+    def yaw(self) -> float: ...
+    @property
+    def cov(self) -> np.ndarray: ...
+    @property
+    def fix(self) -> Fix: ...
+
+
+P = TypeVar("P", bound=Placed)
+
+
+@dataclass(frozen=True)
+class _Mark:
+    """The odometry chain at one key: dead-reckoned pose (in the trail's own frame), the
+    distance driven and the angle turned since the trail began."""
+
+    key: int
+    t: float
+    pose: PlanarPose
+    path: float
+    turned: float
+
+
+class OdometryTrail:
+    """The odometry of the last `window` seconds, key by key, for motions between any two."""
+
+    def __init__(self, window: float) -> None:
+        self.window = window
+        self._marks: deque[_Mark] = deque()
+
+    def on_key(self, key: int, t: float, increment: PlanarPose, noise: OdomNoise) -> None:
+        """Key `key` at time `t`, reached from the previous key by `increment` (its turn
+        counted as the noise model counts it)."""
+        if not self._marks:
+            self._marks.append(_Mark(key, t, ORIGIN, 0.0, 0.0))
+            return
+        last = self._marks[-1]
+        self._marks.append(
+            _Mark(
+                key,
+                t,
+                last.pose.compose(increment),
+                last.path + math.hypot(increment.x, increment.y),
+                last.turned + noise.turned(increment.yaw, t - last.t),
+            )
+        )
+        while self._marks and self._marks[0].t < t - self.window:
+            self._marks.popleft()
+
+    def _mark(self, key: int) -> _Mark | None:
+        if not self._marks:
+            return None
+        k = key - self._marks[0].key
+        return self._marks[k] if 0 <= k < len(self._marks) else None
+
+    def between(self, a: int, b: int) -> tuple[PlanarPose, float, float] | None:
+        """(motion, distance driven, angle turned) from key a to key b (a ≤ b), None if either
+        has left the trail."""
+        ma, mb = self._mark(a), self._mark(b)
+        if ma is None or mb is None:
+            return None
+        return ma.pose.inverse().compose(mb.pose), mb.path - ma.path, mb.turned - ma.turned
+
+
+def odometry_covariance(
+    noise: OdomNoise, path: float, turned: float, displacement: float
+) -> np.ndarray:
+    """A covariance (map axes, isotropic in position) that bounds the odometry's error over a
+    motion of `path` metres turning `turned` rad in all: the noise model's random walks, plus
+    the position error the heading's own walk makes over the distance (k²·D³/3) and that a turn
+    at the start would make (r²·θ·D²)."""
+    k, r, c = noise.per_sqrt_m, noise.per_sqrt_rad, noise.per_sqrt_rad_xy
+    yaw = k[2] ** 2 * path + r**2 * turned
+    lever = k[2] ** 2 * path**3 / 3.0 + r**2 * turned * displacement**2
+    xy = (k[0] ** 2 + k[1] ** 2) * path + 2.0 * c**2 * turned + lever
+    return np.diag([xy, xy, yaw])
+
+
+def agree(
+    a: Placed,
+    b: Placed,
+    motion: tuple[PlanarPose, float, float],
+    noise: OdomNoise,
+    threshold: float,
+) -> bool:
+    """Whether fix `b` is where fix `a` moved by the odometry says it should be: the gate's χ²
+    test on the difference, with both covariances, the odometry's error over the motion and
+    the lever arm of `a`'s heading error over the displacement."""
+    step, path, turned = motion
+    pred = PlanarPose(a.x, a.y, a.yaw).compose(step)
+    e = np.array([b.x - pred.x, b.y - pred.y, wrap(b.yaw - pred.yaw)])
+    d = math.hypot(step.x, step.y)
+    lever = a.cov[2, 2] * d * d
+    cov = a.cov + b.cov + odometry_covariance(noise, path, turned, d) + np.diag([lever, lever, 0])
+    return float(e @ np.linalg.solve(cov, e)) <= threshold
+
+
+class Consensus(Generic[P]):
+    """The refused fixes of the last `window` seconds and the test for a consensus among them."""
+
+    def __init__(
+        self,
+        noise: OdomNoise,
+        threshold: float,
+        window: float = WINDOW_S,
+        min_markers: int = MIN_MARKERS,
+        per_marker: int = PER_MARKER,
+    ) -> None:
+        self.noise = noise
+        self.threshold = threshold
+        self.window = window
+        self.min_markers = min_markers
+        self.per_marker = per_marker
+        self.trail = OdometryTrail(window)
+        self._kept: deque[tuple[float, P]] = deque(maxlen=MAX_KEPT)
+
+    def on_key(self, key: int, t: float, increment: PlanarPose) -> None:
+        """The odometry reached a new key (see OdometryTrail.on_key)."""
+        self.trail.on_key(key, t, increment, self.noise)
+
+    def passed(self) -> None:
+        """A fix passed the gate: the refused ones are no evidence against the prediction."""
+        self._kept.clear()
+
+    def _agree(self, a: P, b: P) -> bool:
+        first, second = (a, b) if a.key <= b.key else (b, a)
+        motion = self.trail.between(first.key, second.key)
+        return motion is not None and agree(first, second, motion, self.noise, self.threshold)
+
+    def refused(self, fix: P, t: float) -> list[P] | None:
+        """Take a fix the gate refused at robot time `t`; return the consensus it completes (in
+        key order, `fix` among them), or None (it is kept as evidence)."""
+        while self._kept and self._kept[0][0] < t - self.window:
+            self._kept.popleft()
+        group = [f for _, f in self._kept if self._agree(f, fix)] + [fix]
+        per: dict[tuple[str | None, int | None], int] = {}
+        for f in group:
+            name = (f.fix.family, f.fix.marker)
+            per[name] = per.get(name, 0) + 1
+        if sum(n >= self.per_marker for n in per.values()) >= self.min_markers:
+            self._kept.clear()
+            return sorted(group, key=lambda f: (f.key, f.fix.t))
+        self._kept.append((t, fix))
+        return None

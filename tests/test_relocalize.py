@@ -1,0 +1,126 @@
+"""No lock-out: a run of refused fixes that agree with one another re-localizes the estimator,
+while a lone misread, a burst of absurd fixes on one id and a marker that has moved never get
+in by the same door (graph/relocalize.py, issue 18)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from vitagloc.config.robot import load_robot
+from vitagloc.graph.methods import make_estimator
+from vitagloc.messages import Fix, InitialPose, Measurement, Odom
+from vitagloc.planar_pose import PlanarPose
+
+ROBOT = load_robot("default")
+RATE = 100.0
+SPEED = 0.5  # m/s along +x
+SPACING = 2.5  # m between markers
+COV = (1e-4, 0, 0, 0, 1e-4, 0, 0, 0, 1e-4)
+
+
+def truth(t: float, push_at: float | None) -> PlanarPose:
+    """The robot drives along x; if pushed, it is 0.4 m to the side from then on."""
+    side = 0.4 if push_at is not None and t >= push_at else 0.0
+    return PlanarPose(SPEED * t, side, 0.0)
+
+
+def stream(
+    duration: float,
+    push_at: float | None = None,
+    skid_at: float | None = None,
+    extra: list[Fix] | None = None,
+    moved: int | None = None,
+) -> list[Measurement]:
+    """Odometry at 100 Hz (with a 0.2 rad skid of one wheel at `skid_at`: the encoders turn, the
+    robot does not) and fixes at 10 Hz of the marker 0.3–1.5 m ahead, 1 cm from the truth
+    (marker `moved` is 0.5 m from where the map says), plus `extra` fixes, in time order."""
+    rng = np.random.default_rng(7)
+    out: list[tuple[float, Measurement]] = []
+    n = int(duration * RATE)
+    for k in range(n + 1):
+        t = k / RATE
+        dyaw = 0.0
+        if skid_at is not None and skid_at <= t < skid_at + 0.3:
+            dyaw = 0.2 / (0.3 * RATE)
+        out.append((t, Odom(t, 0.0 if k == 0 else SPEED / RATE, 0.0, dyaw)))
+        if k % 10 == 5:
+            p = truth(t, push_at)
+            ahead = [m for m in range(1, 1000) if 0.3 <= m * SPACING - p.x <= 1.5]
+            if ahead:
+                e = rng.normal(0.0, 0.01, 3)
+                off = 0.5 if ahead[0] == moved else 0.0
+                out.append((t + 0.05, Fix(t, p.x + e[0] + off, p.y + e[1], e[2], COV, ahead[0])))
+    out += [(f.t + 0.05, f) for f in extra or []]
+    return [m for _, m in sorted(out, key=lambda tm: tm[0])]
+
+
+def run(method: str, measurements: list[Measurement]) -> tuple[dict[str, int], list]:
+    est = make_estimator(method, ROBOT, InitialPose(0.0, 0.0, 0.0))
+    out = []
+    for m in measurements:
+        out += est.feed(m)
+    return est.stats(), out
+
+
+def error_at(out: list, t: float, push_at: float | None = None) -> float:
+    p = min(out, key=lambda e: abs(e.t - t))
+    tr = truth(p.t, push_at)
+    return math.hypot(p.x - tr.x, p.y - tr.y)
+
+
+@pytest.mark.parametrize("method", ["fixed-lag", "isam2", "kf"])
+def test_a_robot_pushed_aside_is_relocalized_by_two_markers(method: str) -> None:
+    # Pushed 0.4 m sideways at 11 s, unseen by the wheels: every fix after it is 0.4 m from a
+    # prediction that is sure to a centimetre. The fixes of the next two markers agree with one
+    # another along the odometry: the estimator takes them.
+    stats, out = run(method, stream(40.0, push_at=11.0))
+    assert stats["relocalizations"] >= 1
+    assert stats["fixes_rejected_gate"] >= 10  # it did refuse them first
+    assert error_at(out, 11.5, 11.0) > 0.3  # …and was off meanwhile
+    assert error_at(out, 25.0, 11.0) < 0.05 and error_at(out, 39.9, 11.0) < 0.05
+
+
+@pytest.mark.parametrize("method", ["fixed-lag", "isam2"])
+def test_a_skid_that_turned_the_odometry_is_relocalized(method: str) -> None:
+    # One wheel skids at 10 s: the odometry turns 0.2 rad, the robot does not, and the error
+    # grows with every metre. Two markers later the estimator has its heading back.
+    stats, out = run(method, stream(40.0, skid_at=10.0))
+    assert stats["relocalizations"] >= 1
+    assert error_at(out, 14.0) > 0.1
+    assert error_at(out, 30.0) < 0.05 and error_at(out, 39.9) < 0.05
+    assert abs(out[-1].yaw) < 0.03
+
+
+@pytest.mark.parametrize("method", ["fixed-lag", "isam2", "kf"])
+def test_a_lone_misread_is_refused(method: str) -> None:
+    # One fix names marker 900 and lands 3 m from the robot: refused, and nothing follows it.
+    misread = Fix(20.0, 13.0, 0.5, 0.3, COV, 900)
+    stats, out = run(method, stream(40.0, extra=[misread]))
+    assert stats.get("relocalizations", 0) == 0
+    assert stats["fixes_rejected_gate"] == 1
+    assert max(error_at(out, t) for t in np.arange(19.0, 40.0, 0.5)) < 0.03
+
+
+@pytest.mark.parametrize("method", ["fixed-lag", "isam2", "kf"])
+def test_a_burst_of_absurd_fixes_on_one_id_never_gets_in(method: str) -> None:
+    # Fifty fixes naming marker 900, all 5 m off and agreeing with one another along the
+    # odometry (a copy of a marker hung elsewhere, read again and again): one marker alone is
+    # never a consensus.
+    burst = [Fix(t, SPEED * t + 5.0, 1.0, 0.0, COV, 900) for t in np.arange(20.0, 25.0, 0.1)]
+    stats, out = run(method, stream(40.0, extra=burst))
+    assert stats.get("relocalizations", 0) == 0
+    assert stats["fixes_rejected_gate"] >= 50
+    assert max(error_at(out, t) for t in np.arange(19.0, 40.0, 0.5)) < 0.03
+
+
+@pytest.mark.parametrize("method", ["fixed-lag", "isam2", "kf"])
+def test_a_marker_that_has_moved_never_gets_in(method: str) -> None:
+    # Marker 6 hangs 0.5 m from where the map says: its fixes agree with one another, not with
+    # the markers before and after it, which pass the gate and clear the evidence.
+    stats, out = run(method, stream(40.0, moved=6))
+    assert stats.get("relocalizations", 0) == 0
+    assert stats["fixes_rejected_gate"] >= 15
+    assert max(error_at(out, t) for t in np.arange(5.0, 40.0, 0.5)) < 0.03

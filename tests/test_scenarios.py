@@ -38,7 +38,10 @@ DURATIONS = {
 # ATE bound for iSAM2 on that stretch (generous: this checks that the replay is sane).
 ATE_MAX = {
     "moved_marker": 0.15,
-    "dark_aisle": 0.15,
+    # 30 s in the dark on the IMU's heading: the robot file's odometry noise is that of realistic
+    # wheels (issue 18), worse than this scenario's, so the heading leans on the IMU, which the
+    # racks pull (it was within 0.15 m before the noise model was refitted)
+    "dark_aisle": 0.3,
     "long_corridor_10m": 0.15,
     "long_corridor_20m": 1.0,
     "long_corridor_dark": 1.0,

@@ -15,7 +15,7 @@ import numpy as np
 
 from vitagloc.choices import Method
 from vitagloc.graph.estimator import PlacedFix
-from vitagloc.graph.factors import robust_fix_prior_factor
+from vitagloc.graph.factors import planar_pose, robust_fix_prior_factor
 from vitagloc.graph.fixed_lag import FixedLagSmoother
 from vitagloc.messages import PoseEstimate
 from vitagloc.planar_pose import PlanarPose
@@ -27,6 +27,7 @@ class BatchSmoother(FixedLagSmoother):
 
     name = Method.BATCH
     offline = True
+    holds_history = True
 
     def _setup_solver(self) -> None:
         super()._setup_solver()
@@ -62,15 +63,18 @@ class BatchSmoother(FixedLagSmoother):
             )
         return super()._relocalize(group)
 
+    def _current(self, key: int) -> PlanarPose | None:
+        if self._solution is not None and self._solution.exists(key):
+            return planar_pose(self._solution.atPose2(key))
+        return super()._current(key)
+
     def _initial(self) -> gtsam.Values:
         """LM's starting point: the online smoother's final estimate of each key."""
         start = gtsam.Values(self.all_values)
-        online = super().trajectory()
-        by_time = {p.t: p for p in online}
-        for k, t in enumerate(self.key_times):
-            p = by_time.get(t)
+        for k, _ in self.key_times():
+            p = self.kept.pose(k) if k < self.keys.first else super()._current(k)
             if p is not None and start.exists(k):
-                start.update(k, gtsam.Pose2(p.x, p.y, p.yaw))
+                start.update(k, gtsam.Pose2(*p))
         return start
 
     def solve(self) -> gtsam.Values:
@@ -95,7 +99,7 @@ class BatchSmoother(FixedLagSmoother):
             return []
         est = self.solve()
         return [
-            PoseEstimate(t, est.atPose2(k).x(), est.atPose2(k).y(), est.atPose2(k).theta())
-            for k, t in enumerate(self.key_times)
+            PoseEstimate(t, *planar_pose(est.atPose2(k)))
+            for k, t in self.key_times()
             if est.exists(k)
         ]

@@ -174,6 +174,7 @@ class Estimator(ABC):
             "fixes_waiting": len(self._waiting),
             "local_poses": len(self._local),
             "imu_samples": self.sync.held(),
+            **self.consensus.held(),
         }
 
     # ------------------------------------------------------------------ stream

@@ -95,6 +95,9 @@ class OdometryTrail:
         while self._marks and self._marks[0].t < t - self.window:
             self._marks.popleft()
 
+    def __len__(self) -> int:
+        return len(self._marks)
+
     def _mark(self, key: int) -> _Mark | None:
         if not self._marks:
             return None
@@ -165,6 +168,10 @@ class Consensus(Generic[P]):
     def on_key(self, key: int, t: float, increment: PlanarPose) -> None:
         """The odometry reached a new key (see OdometryTrail.on_key)."""
         self.trail.on_key(key, t, increment, self.noise)
+
+    def held(self) -> dict[str, int]:
+        """What the consensus holds: refused fixes and odometry marks (bounded by time)."""
+        return {"refused_fixes_kept": len(self._kept), "trail_keys": len(self.trail)}
 
     def passed(self) -> None:
         """A fix passed the gate: the refused ones are no evidence against the prediction."""

@@ -41,6 +41,7 @@ from vitagloc.graph.kept_poses import KeptPoses
 from vitagloc.graph.key_window import KeyWindow
 from vitagloc.graph.keyframes import Keyframer, KeyframeRule, KeyStep, motion_between
 from vitagloc.graph.pose_cov import Cov
+from vitagloc.graph.relocalize import Consensus, odometry_covariance
 from vitagloc.graph.timeline import OdomImuSync, Step
 from vitagloc.messages import Fix, ImuYaw, InitialPose, Measurement, Odom, PoseEstimate
 from vitagloc.planar_pose import ORIGIN, PlanarPose
@@ -112,8 +113,8 @@ class Estimator(ABC):
         self._published = 0
         self._t_start: float | None = None  # time of key 0
         self.started = False
-        self.gate = MahalanobisGate(3, o.gate_probability, o.gate_reset)
-        self._last_rejected: PlacedFix | None = None
+        self.gate = MahalanobisGate(3, o.gate_probability)
+        self.consensus: Consensus[PlacedFix] = Consensus(robot.odom_noise, self.gate.threshold)
         self._latest: tuple[int, PlanarPose] = (-1, ORIGIN)  # the newest key's last estimate
         self._cache: tuple[int, PlanarPose, Cov | None] | None = None  # …until an update
         self.counts: Counter[str] = Counter()
@@ -173,6 +174,7 @@ class Estimator(ABC):
             "fixes_waiting": len(self._waiting),
             "local_poses": len(self._local),
             "imu_samples": self.sync.held(),
+            **self.consensus.held(),
         }
 
     # ------------------------------------------------------------------ stream
@@ -254,7 +256,9 @@ class Estimator(ABC):
 
     # ------------------------------------------------------------------ internals
     def _odom_sigma(self, step: Step) -> tuple[float, float, float]:
-        return step.sigma or self.robot.odom_noise.sigma(step.dx, step.dy, step.dyaw)
+        return step.sigma or self.robot.odom_noise.sigma(
+            step.dx, step.dy, step.dyaw, step.t1 - step.t0
+        )
 
     def _imu_sigma(self, step: Step) -> float:
         return step.imu_sigma or self.robot.imu_noise.sigma(step.t1 - step.t0)
@@ -279,6 +283,7 @@ class Estimator(ABC):
         """Key 0 at the first odometry time; with a known start pose the chain starts there."""
         self._t_start = t
         self.keys.append(t, None)
+        self.consensus.on_key(0, t, ORIGIN)
         self._local[0] = ORIGIN
         self.frames.start(t)
         if self.initial is not None:
@@ -292,6 +297,7 @@ class Estimator(ABC):
         """The first `n` pending odometry steps (all by default) become the next key."""
         step = self.frames.cut(n)
         key = self.keys.append(step.t1, step)
+        self.consensus.on_key(key, step.t1, step.motion)
         if self.started:
             self._add_step(key, step, self._guess(step))
             self._run_update()
@@ -423,8 +429,9 @@ class Estimator(ABC):
         """Keep the fix (or its `alt` hypothesis) that agrees with the estimate, else None.
 
         The test is the Mahalanobis distance of the fix from the key's current marginal, with
-        both covariances (3 dof). After `gate_reset` rejections in a row the next fix is
-        trusted, so a robot whose own estimate went wrong can be re-localized.
+        both covariances (3 dof). A refused fix is kept as evidence: when the refused fixes of
+        two markers agree with one another, the prediction is what was wrong, and the backend
+        re-localizes on the newest of them (graph/relocalize.py).
         """
         pred = self._prediction(placed.key) if self.gate.enabled else None
         if pred is None:
@@ -441,27 +448,38 @@ class Estimator(ABC):
         d2, best = min(scored, key=lambda s: s[0])
         if best is not placed:
             self.counts["fixes_alt_chosen"] += 1
-        verdict = self.gate.judge(d2)
-        if verdict is Verdict.RESET:
-            # Re-localize only on fixes that agree with each other: a burst of absurd fixes
-            # must not get through by wearing the gate down.
-            last, self._last_rejected = self._last_rejected, best
-            if (
-                last is None
-                or last.key < self.keys.first  # its key left the window: nothing to compare
-                or not self._agree(last, best, self._odometry(last.key, best.key))
-            ):
-                self.counts["gate_resets_refused"] += 1
-                self.gate.misses = self.gate.reset_after
-                return None
-            self.counts["gate_resets"] += 1
-            self._last_rejected = None
-            return best
-        if verdict is Verdict.REJECT:
-            self._last_rejected = best
+        return self._judged(best, self.gate.judge(d2))
+
+    def _judged(self, fix: PlacedFix, verdict: Verdict) -> PlacedFix | None:
+        """The fix to add after the gate's verdict on it: itself if it passed; if it was
+        refused, None, or the fix to re-localize on when it completes a consensus."""
+        if verdict is Verdict.PASS:
+            self.consensus.passed()
+            return fix
+        group = self.consensus.refused(fix, self.keys.last_time)
+        if group is None:
             return None
-        self._last_rejected = None
-        return best
+        self.counts["relocalizations"] += 1
+        self.counts["fixes_in_consensus"] += len(group)
+        return self._relocalize(group)
+
+    def _relocalize(self, group: list[PlacedFix]) -> PlacedFix:
+        """Make the backend ready to take the newest fix of a consensus (`group`, in key
+        order) against its own prediction; return the fix to add (a backend that re-anchors
+        may move it)."""
+        return group[-1]
+
+    def _moved_to(self, placed: PlacedFix, key: int) -> PlacedFix:
+        """A fix moved along the odometry from its key to a later held `key`, its covariance
+        grown by the odometry's noise over that motion."""
+        if placed.key >= key or placed.key < self.keys.first:
+            return placed
+        motion = self._odometry(placed.key, key)
+        along = self.consensus.trail.between(placed.key, key)
+        path, turned = (along[1], along[2]) if along is not None else (0.0, 0.0)
+        noise = odometry_covariance(self.robot.odom_noise, path, turned, 0.0)
+        pose = PlanarPose(placed.x, placed.y, placed.yaw).compose(motion)
+        return PlacedFix(key, pose.x, pose.y, pose.yaw, placed.cov + noise, placed.fix)
 
     def _odometry(self, a: int, b: int) -> PlanarPose:
         """The odometry's motion from key `a` to key `b` (a ≤ b, both held), key by key."""

@@ -19,8 +19,9 @@ import numpy as np
 from vitagloc.choices import Method
 from vitagloc.geometry import wrap
 from vitagloc.graph.estimator import Estimator, PlacedFix
-from vitagloc.graph.gate import MahalanobisGate, Verdict
+from vitagloc.graph.gate import MahalanobisGate
 from vitagloc.graph.keyframes import KeyStep
+from vitagloc.graph.relocalize import FLOOR, INFLATION
 from vitagloc.planar_pose import PlanarPose
 
 LEVER_STEPS = 30.0
@@ -40,8 +41,9 @@ class KalmanFilter(Estimator):
         self._offset: float | None = None
         self._heading_var = 0.0
         # The filter gates a fix on position only, moved to the present (2 dof), in _add_fix;
-        # it has no `_prediction`, so the base class's 3-dof gate never runs for it.
-        self.gate = MahalanobisGate(2, self.options.gate_probability, self.options.gate_reset)
+        # it has no `_prediction`, so the base class's 3-dof gate never runs for it. What the
+        # gate refuses goes to the same consensus as the graphs' (the base class's `_judged`).
+        self.gate = MahalanobisGate(2, self.options.gate_probability)
 
     def _begin(self, key: int, pose: PlanarPose, sigma: tuple[float, float, float] | None) -> None:
         s = np.asarray(sigma if sigma is not None else self.robot.fix_sigma, dtype=float)
@@ -80,20 +82,29 @@ class KalmanFilter(Estimator):
         self._P = self._P + Q
         self._P_hist[key] = self._P.copy()
 
-    def _add_fix(self, placed: PlacedFix) -> bool:
-        # Move the fix from its key to the present along the filter's own track.
+    def _innovation(self, placed: PlacedFix) -> tuple[np.ndarray, np.ndarray]:
+        """The fix moved from its key to the present along the filter's own track: its
+        innovation and the innovation's covariance."""
         last = self.last_key
         z = np.array([placed.x, placed.y]) + (self._xy[last] - self._xy[placed.key])
-        Rm = placed.cov[:2, :2]
-        S = self._P + Rm
-        innov = z - self._xy[last]
+        return z - self._xy[last], self._P + placed.cov[:2, :2]
+
+    def _relocalize(self, group: list[PlacedFix]) -> PlacedFix:
+        """Inflate P by the innovation of the consensus's newest fix, so that it decides."""
+        placed = group[-1]
+        innov, _ = self._innovation(placed)
+        self._P = self._P + INFLATION * np.outer(innov, innov) + np.diag(np.square(FLOOR[:2]))
+        return placed
+
+    def _add_fix(self, placed: PlacedFix) -> bool:
+        last = self.last_key
+        innov, S = self._innovation(placed)
         if self.gate.enabled:
-            verdict = self.gate.judge(self.gate.distance2(innov, S))
-            if verdict is Verdict.REJECT:
+            chosen = self._judged(placed, self.gate.judge(self.gate.distance2(innov, S)))
+            if chosen is None:
                 self.counts["fixes_rejected_gate"] += 1
                 return False
-            if verdict is Verdict.RESET:
-                self.counts["gate_resets"] += 1
+            innov, S = self._innovation(chosen)
         K = self._P @ np.linalg.inv(S)
         self._xy[last] = self._xy[last] + K @ innov
         self._P = (np.eye(2) - K) @ self._P

@@ -21,7 +21,9 @@ class EstimatorOptions:
     robust: RobustKernel = RobustKernel.HUBER  # kernel on fix priors
     robust_k: float | None = None  # kernel width in sigmas; None: 1.345 (Huber), 2.385 (Cauchy)
     gate_probability: float = 0.999  # Mahalanobis gate on fixes (graph/gate.py); 0: off
-    gate_reset: int = 30  # after this many fixes in a row fail the gate, trust the next one
     lag: float = 3.0  # fixed-lag window, seconds of robot time
     imu_mode: ImuMode = ImuMode.INCREMENTS  # or ABSOLUTE: IMU heading + an estimated offset
     known_markers: frozenset[tuple[str, int]] | None = None  # reject fixes of other markers
+    keyframe_period: float = 0.1  # s between graph keys at most (0: one key per odometry step)
+    keyframe_distance: float = 0.25  # m of motion since the last key makes a key sooner
+    keyframe_angle: float = 0.1  # rad of turn since the last key makes a key sooner

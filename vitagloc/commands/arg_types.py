@@ -334,6 +334,25 @@ class Numbers(ArgType):
 
 
 @dataclass(frozen=True)
+class NumberList(ArgType):
+    """One or more comma-separated numbers, each a `Number` (e.g. --horizons 1,3,10)."""
+
+    each: Number
+
+    def __call__(self, text: str) -> tuple[float, ...]:
+        parts = [p.strip() for p in text.split(",")]
+        try:
+            if not parts or not all(parts):
+                raise ValueError
+            return tuple(self.each(p) for p in parts)
+        except (ValueError, argparse.ArgumentTypeError):
+            raise _error(text, "comma-separated numbers, each " + self.each.accepted()) from None
+
+    def bad_examples(self) -> tuple[str, ...]:
+        return ("", ",", "1,,3", "a", "nan", "1,-1")
+
+
+@dataclass(frozen=True)
 class IdList(ArgType):
     """Marker ids: N, a range N-M, or a list of them separated by commas (0-11,20,30-32)."""
 

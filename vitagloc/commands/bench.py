@@ -13,15 +13,17 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from vitagloc.choices import SimCamera
+from vitagloc.choices import Method, SimCamera
 from vitagloc.commands import Subparsers
 from vitagloc.commands.arg_types import (
     SEED,
     SIM_DURATION,
     Choice,
     ConfigRef,
+    InputFile,
     Integer,
     Number,
+    WordList,
     add_json_argument,
 )
 from vitagloc.commands.estimator_args import LAG
@@ -42,13 +44,20 @@ class Target:
 
 
 def _detect_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--frames",
-        type=Integer(1, 100_000),
-        default=40,
-        metavar="N",
-        help="distinct rendered frames (default: %(default)s)",
+    counts = (
+        ("--frames", 30, 1, "rendered frames per distance of the range sweep"),
+        ("--clutter", 1000, 0, "frames without a VITag, for false positives"),
+        ("--hard", 200, 0, "partly occluded or steeply seen VITags, for misreads"),
+        ("--mirrors", 100, 0, "mirror images of VITags, counted by what they read as"),
     )
+    for flag, default, least, text in counts:
+        p.add_argument(
+            flag,
+            type=Integer(least, 100_000),
+            default=default,
+            metavar="N",
+            help=f"{text} (default: %(default)s)",
+        )
     p.add_argument(
         "--seconds",
         type=Number(0.0, 3600.0, "s", lo_open=True),
@@ -80,7 +89,7 @@ def bench_detect_target(args: argparse.Namespace) -> dict[str, Any]:
     """`vitagloc bench detect` from parsed arguments."""
     from vitagloc.eval.bench_detect import bench_detect
 
-    return bench_detect(args.frames, args.seconds, args.seed)
+    return bench_detect(args.frames, args.seconds, args.seed, args.clutter, args.hard, args.mirrors)
 
 
 def bench_smoother_target(args: argparse.Namespace) -> dict[str, Any]:
@@ -172,9 +181,49 @@ def bench_wire_target(args: argparse.Namespace) -> dict[str, Any]:
     return bench_wire(args.duration, args.seed, robots=args.robots)
 
 
+ENDURANCE_METHODS = ("fixed-lag", "kf", "dr")
+ONLINE_METHODS = tuple(m.value for m in Method if m is not Method.BATCH)
+
+
+def _endurance_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of `vitagloc bench endurance`."""
+    p.add_argument(
+        "--hours",
+        type=Number(0.0, 1000.0, "h", lo_open=True),
+        default=2.0,
+        metavar="H",
+        help="hours of robot time of the default scenario, simulated (default: %(default)s)",
+    )
+    p.add_argument(
+        "--methods",
+        type=WordList(ONLINE_METHODS),
+        default=",".join(ENDURANCE_METHODS),
+        metavar="M,M,…",
+        help="methods, each in its own process (default: %(default)s)",
+    )
+    p.add_argument(
+        "--log",
+        type=InputFile("measurement log"),
+        default=None,
+        metavar="LOG",
+        help="a measurement log to feed instead of simulating --hours (default: simulate)",
+    )
+    p.add_argument("--seed", type=SEED, default=1, help="simulator seed (default: %(default)s)")
+    p.add_argument("--quiet", action="store_true", help="no progress line per robot minute")
+
+
+def bench_endurance_target(args: argparse.Namespace) -> dict[str, Any]:
+    """Hours through one robot's service pipeline per method (eval/bench_endurance.py)."""
+    from vitagloc.eval.bench_endurance import bench_endurance
+
+    methods = list(args.methods)
+    return bench_endurance(methods, args.hours, args.log, args.seed, progress=not args.quiet)
+
+
 TARGETS: dict[str, Target] = {
     "detect": Target(
-        "VITag detector vs cv2.aruco on rendered 640x480 frames",
+        "VITag detector vs cv2.aruco on rendered 640x480 frames: reading range by size "
+        "class, misreads, speed",
         _detect_arguments,
         bench_detect_target,
     ),
@@ -192,6 +241,12 @@ TARGETS: dict[str, Target] = {
         "message sizes and rates per robot on every key (payload bytes, not a timing)",
         _wire_arguments,
         bench_wire_target,
+    ),
+    "endurance": Target(
+        "hours of robot time through one robot's service pipeline: cost per update and "
+        "memory, first minutes against last",
+        _endurance_arguments,
+        bench_endurance_target,
     ),
 }
 

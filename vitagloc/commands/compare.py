@@ -10,7 +10,11 @@ from pathlib import Path
 from vitagloc.choices import Method
 from vitagloc.commands import Subparsers
 from vitagloc.commands.arg_types import (
+    SEED,
+    SIM_DURATION,
     InputFile,
+    Number,
+    NumberList,
     OutputFile,
     WordList,
     add_json_argument,
@@ -27,6 +31,7 @@ from vitagloc.json_out import report_stream, write_json
 from vitagloc.logfile import read_log
 from vitagloc.messages import Truth
 
+SWEEP_SENSORS = ("encoders", "imu")  # eval/sweep.py's SENSORS, without loading the solver here
 COLUMNS = (
     ("online_ate_rmse_m", "ATE on", "{:.4f}"),
     ("online_ate_max_m", "max on", "{:.4f}"),
@@ -51,14 +56,52 @@ def register(sub: Subparsers) -> None:
             "estimate, update latency and fix counts; optionally a JSON file and a PNG plot."
         ),
     )
-    p.add_argument("log", type=InputFile("log"), metavar="LOG")
+    p.add_argument(
+        "log",
+        type=InputFile("log"),
+        metavar="LOG",
+        nargs="?",
+        help="measurement log (not with --sweep)",
+    )
     p.add_argument(
         "--methods",
         type=WordList(tuple(Method)),
-        default=",".join(Method),
+        default=None,
         metavar="M,M,…",
-        help="comma-separated methods (default: %(default)s)",
+        help=f"comma-separated methods (default: {','.join(Method)}; with --sweep: "
+        f"{','.join(SWEEP_METHODS)})",
     )
+    s = p.add_argument_group("sweep (instead of LOG)")
+    s.add_argument(
+        "--sweep",
+        choices=["marker-spacing"],
+        default=None,
+        help="simulate the long-corridor scenarios at each marker spacing and replay them "
+        "through each method, encoder-only and with the IMU: RMSE, max, recovery after gaps, "
+        "NEES in turns and on straights",
+    )
+    s.add_argument(
+        "--spacings",
+        type=NumberList(Number(0.0, 1000.0, "m", lo_open=True)),
+        default="2.5,5,10,20",
+        metavar="M,M,…",
+        help="marker spacings in metres (default: %(default)s)",
+    )
+    s.add_argument(
+        "--sensors",
+        type=WordList(SWEEP_SENSORS),
+        default=",".join(SWEEP_SENSORS),
+        metavar="S,S",
+        help="encoders (encoder-only) and/or imu (default: %(default)s)",
+    )
+    s.add_argument(
+        "--duration",
+        type=SIM_DURATION,
+        default=None,
+        metavar="S",
+        help="simulated seconds (default: 600)",
+    )
+    s.add_argument("--seed", type=SEED, default=None, help="simulator seed (default: 1)")
     add_json_argument(p, "every method's metrics")
     p.add_argument(
         "--plot",
@@ -79,7 +122,13 @@ def _cell(v: object, fmt: str) -> str:
 def run(args: argparse.Namespace) -> int:
     from vitagloc.eval.replay import run_estimator
 
-    methods = list(args.methods)
+    if args.sweep is not None:
+        if args.log is not None:
+            raise UserError("give either LOG or --sweep, not both")
+        return run_sweep(args)
+    if args.log is None:
+        raise UserError("compare needs a LOG (or --sweep marker-spacing)")
+    methods = list(args.methods or Method)
     check_outputs([args.log], {"--json": args.json, "--plot": args.plot})
     report = report_stream(args.json)
     header, items, reader = read_log(args.log)
@@ -123,4 +172,66 @@ def run(args: argparse.Namespace) -> int:
             title=f"vitagloc compare: {Path(args.log).name}",
         )
         print(f"plot: {args.plot}", file=report)
+    return 0
+
+
+SWEEP_METHODS = ("fixed-lag", "kf")
+SWEEP_COLUMNS = (
+    ("online_ate_rmse_m", "RMSE", "{:.3f}"),
+    ("online_ate_max_m", "max", "{:.3f}"),
+    ("gap_worst_after_3_fixes_m", "3rd fix", "{:.3f}"),
+    ("gaps_recovered", "recov", "{}"),
+    ("gaps", "gaps", "{}"),
+    ("nees_turns", "NEES tn", "{:.2f}"),
+    ("nees_straights", "NEES st", "{:.2f}"),
+    ("fixes_used", "used", "{}"),
+    ("fixes_rejected", "rejected", "{}"),
+)
+
+
+def run_sweep(args: argparse.Namespace) -> int:
+    """`compare --sweep marker-spacing`: simulate, replay, one table (and JSON)."""
+    from vitagloc.config.robot import load_robot
+    from vitagloc.eval.sweep import SENSORS, SPACING_SCENARIOS, marker_spacing_sweep
+
+    methods = list(args.methods or SWEEP_METHODS)
+    spacings = list(args.spacings)
+    bad = [s for s in spacings if s not in SPACING_SCENARIOS]
+    if bad or not spacings:
+        raise UserError(
+            f"--spacings: no scenario for {', '.join(f'{s:g}' for s in bad) or '(none given)'} m "
+            f"(known: {', '.join(f'{s:g}' for s in SPACING_SCENARIOS)})"
+        )
+    sensors = list(args.sensors)
+    if set(sensors) - set(SENSORS):  # SWEEP_SENSORS is the parser's copy of SENSORS
+        raise UserError(f"--sensors: the sweep knows {', '.join(SENSORS)}")
+    robot = load_robot(args.robot_config) if args.robot_config else None
+    rows = marker_spacing_sweep(
+        methods,
+        options_from_args(args, covariance=True, covariance_every=10),
+        spacings,
+        sensors,
+        args.duration,
+        args.seed,
+        robot,
+        lambda what: print(f"vitagloc compare: {what} …", file=sys.stderr, flush=True),
+    )
+    widths = [max(len(title), 7) for _, title, _ in SWEEP_COLUMNS]
+    print(
+        f"{'spacing':>7} {'sensors':<8} {'method':<10} "
+        + " ".join(f"{t:>{w}}" for (_, t, _), w in zip(SWEEP_COLUMNS, widths, strict=True))
+    )
+    for r in rows:
+        cells = [_cell(r[k], f) for k, _, f in SWEEP_COLUMNS]
+        print(
+            f"{r['spacing_m']:>6g}m {r['sensors']:<8} {r['method']:<10} "
+            + " ".join(f"{c:>{w}}" for c, w in zip(cells, widths, strict=True))
+        )
+    print(
+        "(online ATE, m; 3rd fix: worst error at the third fix after a gap of 5 s or more; "
+        "recov: gaps after which it was under 0.10 m; NEES of x, y, yaw, 3 = honest, in turns "
+        "and on straights)"
+    )
+    if args.json:
+        write_json(args.json, rows)
     return 0

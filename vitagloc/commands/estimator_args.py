@@ -25,6 +25,7 @@ METHOD = Choice(tuple(m.value for m in Method))
 ROBUST = Choice(tuple(m.value for m in RobustKernel))
 IMU_MODE = Choice(tuple(m.value for m in ImuMode))
 LAG = Number(0.0, 600.0, "s", lo_open=True)
+KEYFRAME_PERIOD = Number(0.0, 10.0, "s", hint="0 makes a key per odometry step")
 GATE = Number(
     0.0, 1.0, hi_open=True, hint="a probability now, e.g. 0.999, not a χ² value; 0 turns it off"
 )
@@ -35,8 +36,8 @@ def add_estimator_arguments(
     robot_config_help: str | None = None,
     robot_config_dirs: bool = False,
 ) -> None:
-    """--method, --lag, --robust, --gate, --imu-mode, --map, --robot-config (a directory of
-    robot files too with `robot_config_dirs`)."""
+    """--method, --lag, --keyframe-period, --robust, --gate, --imu-mode, --map, --robot-config
+    (a directory of robot files too with `robot_config_dirs`)."""
     g = parser.add_argument_group("estimator")
     g.add_argument(
         "--method",
@@ -54,6 +55,16 @@ def add_estimator_arguments(
         metavar="SECONDS",
         help="fixed-lag window in robot time (default: %(default)s s: covers the camera's "
         "latency many times over and two or three markers at 1 m/s, 2.5 m spacing)",
+    )
+    g.add_argument(
+        "--keyframe-period",
+        type=KEYFRAME_PERIOD,
+        default=DEFAULTS.keyframe_period,
+        metavar="SECONDS",
+        help="a graph key at most this often in robot time, sooner on "
+        f"{DEFAULTS.keyframe_distance:g} m or {DEFAULTS.keyframe_angle:g} rad of motion or at a "
+        "fix's time; the odometry between keys is composed and the pose is still published "
+        "at every odometry step; 0: one key per odometry step (default: %(default)s s)",
     )
     g.add_argument(
         "--robust",
@@ -104,6 +115,7 @@ def options_from_args(args: argparse.Namespace, **overrides: object) -> Estimato
         known = frozenset(load_marker_map(args.map).markers)
     opts = EstimatorOptions(
         lag=args.lag,
+        keyframe_period=args.keyframe_period,
         robust=RobustKernel(args.robust),
         gate_probability=args.gate,
         imu_mode=ImuMode(args.imu_mode),

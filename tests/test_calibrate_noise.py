@@ -89,4 +89,6 @@ def test_calibrate_noise_writes_the_robot_file(tmp_path: Path) -> None:
         "\n".join(line for line in log.read_text().splitlines() if '"truth"' not in line)
     )
     assert main(["calibrate", "noise", str(no_truth)]) == 2
-    assert main(["calibrate", "noise", str(log), "--horizons", "x"]) == 2
+    with pytest.raises(SystemExit) as refused:  # argparse refuses it, one line, exit code 2
+        main(["calibrate", "noise", str(log), "--horizons", "x"])
+    assert refused.value.code == 2

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -11,14 +12,14 @@ import numpy as np
 
 from vitagloc.camera_model import CameraModel
 from vitagloc.choices import KinematicModel
-from vitagloc.config.camera_file import parse_intrinsics
+from vitagloc.config.camera_file import load_camera, parse_intrinsics
 from vitagloc.config.driver_settings import (
     DriverSettings,
     ImuCalibration,
     parse_driver_settings,
     parse_imu_calibration,
 )
-from vitagloc.config.paths import resolve
+from vitagloc.config.paths import resolve, resolve_beside
 from vitagloc.config.yamlio import Node, load_yaml
 
 
@@ -44,22 +45,38 @@ class Kinematics:
 class OdomNoise:
     """Sigma of one odometry increment, a random walk in distance and turn angle.
 
-    sigma_i = sqrt(floor_i² + per_sqrt_m_i²·|d| + [yaw only] per_sqrt_rad²·|dθ|), so the
-    variance over a stretch grows with its length, not with how often the encoders are read.
+    sigma_x,y = sqrt(floor² + per_sqrt_m²·|d| + per_sqrt_rad_xy²·θ) and sigma_yaw =
+    sqrt(floor² + per_sqrt_m²·|d| + per_sqrt_rad²·θ): the variance over a stretch grows with
+    its length and with the angle turned, not with how often the encoders are read. The
+    per-metre yaw term and per_sqrt_rad_xy are the α motion model's cross terms: driving costs
+    heading, turning costs position. θ is the turn beyond `turn_deadband` rad/s over the
+    increment's duration: the wheels' noise and their quantisation make every increment turn a
+    little, which at 100 Hz adds up to a radian a minute on a straight, and is not a turn.
     """
 
     floor: tuple[float, float, float] = (1e-4, 1e-4, 1e-4)
-    per_sqrt_m: tuple[float, float, float] = (0.003, 0.003, 0.004)
-    per_sqrt_rad: float = 0.02
+    per_sqrt_m: tuple[float, float, float] = (0.0025, 0.0025, 0.013)
+    per_sqrt_rad: float = 0.106
+    per_sqrt_rad_xy: float = 0.020
+    turn_deadband: float = 0.2  # rad/s
 
-    def sigma(self, dx: float, dy: float, dyaw: float) -> tuple[float, float, float]:
-        """Per-axis sigma (x, y, yaw) for an increment."""
+    def turned(self, dyaw: float, dt: float) -> float:
+        """The turn of an increment that counts as one (rad)."""
+        return max(abs(dyaw) - self.turn_deadband * max(dt, 0.0), 0.0)
+
+    def sigma(
+        self, dx: float, dy: float, dyaw: float, dt: float = 0.0
+    ) -> tuple[float, float, float]:
+        """Per-axis sigma (x, y, yaw) for an increment lasting `dt` s (0: the whole turn
+        counts)."""
         d = math.hypot(dx, dy)
         f, k = self.floor, self.per_sqrt_m
+        theta = self.turned(dyaw, dt)
+        turn = self.per_sqrt_rad_xy**2 * theta
         return (
-            math.sqrt(f[0] ** 2 + k[0] ** 2 * d),
-            math.sqrt(f[1] ** 2 + k[1] ** 2 * d),
-            math.sqrt(f[2] ** 2 + k[2] ** 2 * d + self.per_sqrt_rad**2 * abs(dyaw)),
+            math.sqrt(f[0] ** 2 + k[0] ** 2 * d + turn),
+            math.sqrt(f[1] ** 2 + k[1] ** 2 * d + turn),
+            math.sqrt(f[2] ** 2 + k[2] ** 2 * d + self.per_sqrt_rad**2 * theta),
         )
 
 
@@ -87,6 +104,9 @@ class PhysicalLimits:
     sigma_max: float = 100.0
     map_extent: float = 1e5  # m: |x| and |y| of a fix
 
+
+ROBOT_NAME = re.compile(r"[A-Za-z0-9_-]{1,64}\Z")
+"""A robot's name is one key chunk of vitagloc/<robot>/…"""
 
 DEFAULT_INTRINSICS = CameraModel(600.0, 600.0, 320.0, 240.0, (0.0, 0.0, 0.0, 0.0, 0.0), 640, 480)
 """What a robot file's `camera.intrinsics` gives for every key it leaves out."""
@@ -154,6 +174,7 @@ class RobotConfig:
     drivers: DriverSettings = field(default_factory=DriverSettings)
     imu_calibration: ImuCalibration = field(default_factory=ImuCalibration)
     limits: PhysicalLimits = PhysicalLimits()
+    map: str | None = None  # the robot's site: the marker map its camera node uses
 
 
 def _extrinsic(n: Node) -> np.ndarray:
@@ -187,6 +208,7 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
             "drivers",
             "imu_calibration",
             "limits",
+            "map",
         }
     )
     k = root.child("kinematics")
@@ -206,12 +228,14 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
     noise = root.child("noise")
     noise.check_unknown({"odom", "imu_yaw", "fix"})
     o = noise.child("odom")
-    o.check_unknown({"floor", "per_sqrt_m", "per_sqrt_rad"})
+    o.check_unknown({"floor", "per_sqrt_m", "per_sqrt_rad", "per_sqrt_rad_xy", "turn_deadband"})
     do = OdomNoise()
     odom = OdomNoise(
         o.triple("floor", do.floor, positive=True),
         o.triple("per_sqrt_m", do.per_sqrt_m),
         o.number("per_sqrt_rad", do.per_sqrt_rad, minimum=0.0),
+        o.number("per_sqrt_rad_xy", do.per_sqrt_rad_xy, minimum=0.0),
+        o.number("turn_deadband", do.turn_deadband, minimum=0.0),
     )
     i = noise.child("imu_yaw")
     i.check_unknown({"white", "random_walk", "absolute"})
@@ -228,12 +252,18 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
     c = root.child("camera")
     c.check_unknown({"intrinsics", "T_base_camera", "rate"})
     cam = CameraConfig(
-        intrinsics=parse_intrinsics(c.child("intrinsics"), DEFAULT_INTRINSICS),
+        intrinsics=_intrinsics(c, source),
         rate=c.number("rate", d.camera.rate, positive=True),
         T_base_camera=_extrinsic(c.child("T_base_camera")),
     )
+    name = root.string("name", d.name)
+    if not ROBOT_NAME.match(name):
+        root.fail(
+            "name", "1–64 letters, digits, '_' or '-' (one key chunk of vitagloc/<robot>/…)", name
+        )
+    map_ref = root.string("map", "") or None
     return RobotConfig(
-        root.string("name", d.name),
+        name,
         kin,
         odom,
         imu,
@@ -243,7 +273,17 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
         parse_driver_settings(root.child("drivers")),
         parse_imu_calibration(root.child("imu_calibration")),
         _limits(root.child("limits")),
+        str(resolve_beside(map_ref, source, "maps")) if map_ref else None,
     )
+
+
+def _intrinsics(camera: Node, source: str) -> CameraModel:
+    """`camera.intrinsics`: the plain mapping, or the path of a camera file (ROS camera_info, as
+    `vitagloc calibrate camera` writes it) relative to the robot file."""
+    ref = camera.data.get("intrinsics")
+    if isinstance(ref, str):
+        return load_camera(resolve_beside(ref, source))
+    return parse_intrinsics(camera.child("intrinsics"), DEFAULT_INTRINSICS)
 
 
 def _limits(n: Node) -> PhysicalLimits:

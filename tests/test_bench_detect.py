@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from vitagloc.cli import main
 from vitagloc.eval import range_frames as rf
@@ -71,4 +72,6 @@ def test_bench_detect_reports_every_reader_by_size_class(tmp_path, capsys):
     assert result["read_rate_by_distance"]["vitag"][:4] == [1.0] * 4
     assert result["vitag"]["misreads"] == 0
     assert result["safety"]["clutter_frames"] == 3
-    assert main(["bench", "detect", "--frames", "0"]) == 2
+    with pytest.raises(SystemExit) as refused:  # argparse refuses it, one line, exit code 2
+        main(["bench", "detect", "--frames", "0"])
+    assert refused.value.code == 2

@@ -58,4 +58,4 @@ def test_unknown_methods_are_one_line() -> None:
         text=True,
         timeout=60,
     )
-    assert p.returncode != 0 and "unknown batch" in p.stderr and "Traceback" not in p.stderr
+    assert p.returncode == 2 and "got 'batch'" in p.stderr and "Traceback" not in p.stderr

@@ -7,16 +7,30 @@ dispatcher handles `--json OUT` for every target. Add a target by adding an entr
 from __future__ import annotations
 
 import argparse
-import math
+import contextlib
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from vitagloc.choices import SimCamera
+from vitagloc.choices import Method, SimCamera
 from vitagloc.commands import Subparsers
+from vitagloc.commands.arg_types import (
+    SEED,
+    SIM_DURATION,
+    Choice,
+    ConfigRef,
+    InputFile,
+    Integer,
+    Number,
+    OutputFile,
+    WordList,
+    add_json_argument,
+)
+from vitagloc.commands.estimator_args import LAG
 from vitagloc.errors import UserError
-from vitagloc.json_out import write_json
+from vitagloc.json_out import STDOUT, write_json
 from vitagloc.sim.scenario import DEFAULT_SCENARIO
 
 BOTH_CAMERAS = "both"  # `bench sim --camera`: time the model camera and the rendered one
@@ -33,36 +47,40 @@ class Target:
 
 def _detect_arguments(p: argparse.ArgumentParser) -> None:
     counts = (
-        ("--frames", 30, "rendered frames per distance of the range sweep"),
-        ("--clutter", 1000, "frames without a VITag, for false positives"),
-        ("--hard", 200, "partly occluded or steeply seen VITags, for misreads"),
-        ("--mirrors", 100, "mirror images of VITags, counted by what they read as"),
+        ("--frames", 30, 1, "rendered frames per distance of the range sweep"),
+        ("--clutter", 1000, 0, "frames without a VITag, for false positives"),
+        ("--hard", 200, 0, "partly occluded or steeply seen VITags, for misreads"),
+        ("--mirrors", 100, 0, "mirror images of VITags, counted by what they read as"),
     )
-    for flag, default, text in counts:
+    for flag, default, least, text in counts:
         p.add_argument(
-            flag, type=int, default=default, metavar="N", help=f"{text} (default: %(default)s)"
+            flag,
+            type=Integer(least, 100_000),
+            default=default,
+            metavar="N",
+            help=f"{text} (default: %(default)s)",
         )
     p.add_argument(
         "--seconds",
-        type=float,
+        type=Number(0.0, 3600.0, "s", lo_open=True),
         default=2.0,
         metavar="S",
         help="timing budget per detector (default: %(default)s)",
     )
-    p.add_argument("--seed", type=int, default=0, help="frame generator seed (default: 0)")
+    p.add_argument("--seed", type=SEED, default=0, help="frame generator seed (default: 0)")
 
 
 def _smoother_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--duration",
-        type=float,
+        type=SIM_DURATION,
         default=120.0,
         metavar="S",
         help="simulated seconds of the default scenario (default: %(default)s)",
     )
     p.add_argument(
         "--lag",
-        type=float,
+        type=LAG,
         default=3.0,
         metavar="SECONDS",
         help="fixed-lag window (default: %(default)s)",
@@ -73,11 +91,6 @@ def bench_detect_target(args: argparse.Namespace) -> dict[str, Any]:
     """`vitagloc bench detect` from parsed arguments."""
     from vitagloc.eval.bench_detect import bench_detect
 
-    if args.frames < 1 or min(args.clutter, args.hard, args.mirrors) < 0 or not args.seconds > 0:
-        raise UserError(
-            "--frames must be at least 1, --clutter, --hard and --mirrors at least 0, "
-            "--seconds positive"
-        )
     return bench_detect(args.frames, args.seconds, args.seed, args.clutter, args.hard, args.mirrors)
 
 
@@ -85,8 +98,6 @@ def bench_smoother_target(args: argparse.Namespace) -> dict[str, Any]:
     """Fixed-lag through vitagloc vs bare GTSAM on the same factors (eval/bench_smoother.py)."""
     from vitagloc.eval.bench_smoother import bench_smoother
 
-    if args.duration <= 0 or args.lag <= 0:
-        raise UserError("--duration and --lag must be positive")
     return bench_smoother(args.duration, args.lag)
 
 
@@ -94,21 +105,22 @@ def _sim_arguments(p: argparse.ArgumentParser) -> None:
     """The options of `vitagloc bench sim`."""
     p.add_argument(
         "--duration",
-        type=float,
+        type=SIM_DURATION,
         default=300.0,
         metavar="S",
         help="simulated seconds (default: %(default)s)",
     )
-    p.add_argument("--seed", type=int, default=1, help="random seed (default: %(default)s)")
+    p.add_argument("--seed", type=SEED, default=1, help="random seed (default: %(default)s)")
     p.add_argument(
         "--repeat",
-        type=int,
+        type=Integer(1, 100),
         default=3,
         metavar="N",
         help="runs, the best one counts (default: %(default)s)",
     )
     p.add_argument(
         "--scenario",
+        type=ConfigRef("scenarios"),
         default=DEFAULT_SCENARIO,
         metavar="NAME|FILE",
         help="scenario (default: %(default)s)",
@@ -116,13 +128,14 @@ def _sim_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--camera",
         default=BOTH_CAMERAS,
-        choices=[*(c.value for c in SimCamera), BOTH_CAMERAS],
+        type=Choice((*(c.value for c in SimCamera), BOTH_CAMERAS)),
+        metavar="{model,render,both}",
         help="which camera to time: the truth-plus-noise model, rendered frames read by the "
         "real front end, or both (default: %(default)s)",
     )
     p.add_argument(
         "--render-duration",
-        type=float,
+        type=SIM_DURATION,
         default=60.0,
         metavar="S",
         help="simulated seconds for the rendered camera (default: %(default)s)",
@@ -134,8 +147,6 @@ def bench_sim_target(args: argparse.Namespace) -> dict[str, Any]:
     from vitagloc.eval.bench_render import bench_render, print_render_report
     from vitagloc.eval.bench_sim import bench_sim
 
-    if not args.duration > 0 or not args.render_duration > 0 or args.repeat < 1:
-        raise UserError("--duration and --render-duration must be positive, --repeat at least 1")
     out: dict[str, Any] = {}
     if args.camera in (SimCamera.MODEL, BOTH_CAMERAS):
         out["model"] = bench_sim(args.duration, args.seed, args.repeat, args.scenario)
@@ -150,15 +161,15 @@ def _wire_arguments(p: argparse.ArgumentParser) -> None:
     """The options of `vitagloc bench wire`."""
     p.add_argument(
         "--duration",
-        type=float,
+        type=SIM_DURATION,
         default=60.0,
         metavar="S",
         help="simulated seconds (default: %(default)s)",
     )
-    p.add_argument("--seed", type=int, default=1, help="random seed (default: %(default)s)")
+    p.add_argument("--seed", type=SEED, default=1, help="random seed (default: %(default)s)")
     p.add_argument(
         "--robots",
-        type=int,
+        type=Integer(1, 1_000_000),
         default=1000,
         metavar="N",
         help="fleet size for the totals (default: %(default)s)",
@@ -169,68 +180,75 @@ def bench_wire_target(args: argparse.Namespace) -> dict[str, Any]:
     """`vitagloc bench wire` from parsed arguments (eval/bench_wire.py)."""
     from vitagloc.eval.bench_wire import bench_wire
 
-    if not args.duration > 0 or args.robots < 1:
-        raise UserError("--duration must be positive and --robots at least 1")
     return bench_wire(args.duration, args.seed, robots=args.robots)
 
 
 ENDURANCE_METHODS = ("fixed-lag", "kf", "dr")
+ONLINE_METHODS = tuple(m.value for m in Method if m is not Method.BATCH)
 
 
 def _endurance_arguments(p: argparse.ArgumentParser) -> None:
     """The options of `vitagloc bench endurance`."""
     p.add_argument(
         "--hours",
-        type=float,
+        type=Number(0.0, 1000.0, "h", lo_open=True),
         default=2.0,
         metavar="H",
         help="hours of robot time of the default scenario, simulated (default: %(default)s)",
     )
     p.add_argument(
         "--methods",
+        type=WordList(ONLINE_METHODS),
         default=",".join(ENDURANCE_METHODS),
         metavar="M,M,…",
         help="methods, each in its own process (default: %(default)s)",
     )
     p.add_argument(
         "--log",
+        type=InputFile("measurement log"),
         default=None,
         metavar="LOG",
         help="a measurement log to feed instead of simulating --hours (default: simulate)",
     )
-    p.add_argument("--seed", type=int, default=1, help="simulator seed (default: %(default)s)")
+    p.add_argument("--seed", type=SEED, default=1, help="simulator seed (default: %(default)s)")
     p.add_argument("--quiet", action="store_true", help="no progress line per robot minute")
 
 
 def bench_endurance_target(args: argparse.Namespace) -> dict[str, Any]:
     """Hours through one robot's service pipeline per method (eval/bench_endurance.py)."""
-    from vitagloc.choices import Method
     from vitagloc.eval.bench_endurance import bench_endurance
 
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    online = [m.value for m in Method if m is not Method.BATCH]
-    unknown = [m for m in methods if m not in online]
-    if unknown or not methods:
-        raise UserError(
-            f"--methods: unknown {', '.join(unknown) or '(none given)'} (known: "
-            f"{', '.join(online)})"
-        )
-    if not args.hours > 0 or not math.isfinite(args.hours):
-        raise UserError("--hours must be positive")
-    if args.log is not None and not Path(args.log).is_file():
-        raise UserError(f"--log {args.log}: no such file")
+    methods = list(args.methods)
     return bench_endurance(methods, args.hours, args.log, args.seed, progress=not args.quiet)
 
 
 def _view_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--robots", type=int, default=12, metavar="N", help="robots (default: 12)")
     p.add_argument(
-        "--seconds", type=float, default=10.0, metavar="S", help="each window (default: 10)"
+        "--robots", type=Integer(1, 1000), default=12, metavar="N", help="robots (default: 12)"
     )
-    p.add_argument("--repeat", type=int, default=3, metavar="N", help="windows (default: 3)")
-    p.add_argument("--chromium", default=None, metavar="PATH", help="default: chromium on PATH")
     p.add_argument(
-        "--screenshot", default=None, metavar="PNG", help="also save the page with the fleet"
+        "--seconds",
+        type=Number(0.0, 3600.0, "s", lo_open=True),
+        default=10.0,
+        metavar="S",
+        help="each window (default: 10)",
+    )
+    p.add_argument(
+        "--repeat", type=Integer(1, 100), default=3, metavar="N", help="windows (default: 3)"
+    )
+    p.add_argument(
+        "--chromium",
+        type=InputFile("chromium executable"),
+        default=None,
+        metavar="PATH",
+        help="default: chromium on PATH",
+    )
+    p.add_argument(
+        "--screenshot",
+        type=OutputFile((".png",)),
+        default=None,
+        metavar="PNG",
+        help="also save the page with the fleet",
     )
 
 
@@ -238,8 +256,6 @@ def bench_view_target(args: argparse.Namespace) -> dict[str, Any]:
     """`vitagloc bench view` from parsed arguments."""
     from vitagloc.eval.bench_view import bench_view
 
-    if args.robots < 1 or args.repeat < 1 or not args.seconds > 0:
-        raise UserError("--robots and --repeat must be at least 1, --seconds positive")
     shot = Path(args.screenshot) if args.screenshot else None
     return bench_view(args.robots, args.seconds, args.repeat, args.chromium, shot)
 
@@ -292,7 +308,7 @@ def register(sub: Subparsers) -> None:
     for name, target in TARGETS.items():
         tp = targets.add_parser(name, help=target.help, description=target.help)
         target.add_arguments(tp)
-        tp.add_argument("--json", metavar="OUT", help="also write the results as JSON to OUT")
+        add_json_argument(tp, "the results")
     p.set_defaults(func=run)
 
 
@@ -300,10 +316,9 @@ def run(args: argparse.Namespace) -> int:
     """Run the chosen target; write its results as JSON when asked."""
     if not getattr(args, "target", None):
         raise UserError(f"choose a benchmark: {', '.join(TARGETS)}")
-    out = Path(args.json) if args.json else None
-    if out is not None and not out.parent.is_dir():
-        raise UserError(f"cannot write '{args.json}': no such directory '{out.parent}'")
-    result = TARGETS[args.target].run(args)
-    if out is not None:
-        write_json(out, result)
+    report = sys.stderr if args.json == STDOUT else sys.stdout  # stdout is the JSON's
+    with contextlib.redirect_stdout(report):
+        result = TARGETS[args.target].run(args)
+    if args.json:
+        write_json(args.json, result)
     return 0

@@ -8,6 +8,7 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from vitagloc.commands.arg_types import PORT, Host, Integer
 from vitagloc.errors import UserError
 
 if TYPE_CHECKING:
@@ -20,17 +21,18 @@ def add_output_arguments(p: argparse.ArgumentParser) -> None:
     """--view, --foxglove, --mcap, --ros2 (and the address and domain they use)."""
     g = p.add_argument_group("watching the fleet (docs/live-view.md)")
     g.add_argument(
-        "--view", type=int, default=None, metavar="PORT", help="serve the live map on this port"
+        "--view", type=PORT, default=None, metavar="PORT", help="serve the live map on this port"
     )
     g.add_argument(
         "--foxglove",
-        type=int,
+        type=PORT,
         default=None,
         metavar="PORT",
         help="run a Foxglove WebSocket server on this port (poses, map, fixes, status)",
     )
     g.add_argument(
         "--view-host",
+        type=Host(),
         default="127.0.0.1",
         metavar="ADDR",
         help="address the view and the Foxglove server listen on (default: %(default)s; "
@@ -48,7 +50,7 @@ def add_output_arguments(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--ros-domain-id",
-        type=int,
+        type=Integer(0, 232, "a ROS domain id"),
         default=None,
         metavar="N",
         help="ROS_DOMAIN_ID for --ros2 (default: $ROS_DOMAIN_ID, else 0)",
@@ -68,10 +70,6 @@ def _domain(args: argparse.Namespace) -> int:
 
 def check_output_arguments(args: argparse.Namespace) -> None:
     """Refuse combinations that cannot work, in one line each."""
-    for flag in ("view", "foxglove"):
-        port = getattr(args, flag)
-        if port is not None and not 0 <= port <= 65535:
-            raise UserError(f"--{flag} {port}: not a TCP port")
     if args.mcap and not args.record:
         raise UserError("--mcap needs --record DIR (the MCAP file is DIR/fleet.mcap)")
     if args.secure is not None and (args.view is not None or args.foxglove is not None):

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from vitagloc.bus import open_session
 from vitagloc.commands import Subparsers
+from vitagloc.commands.arg_types import PORT, ConfigRef, Host
 from vitagloc.commands.zenoh_args import add_zenoh_arguments, settings_from_args
 from vitagloc.errors import UserError
 
@@ -25,15 +26,17 @@ def register(sub: Subparsers) -> None:
             "127.0.0.1 unless --host says otherwise (docs/live-view.md)."
         ),
     )
-    p.add_argument("--port", type=int, default=8080, help="HTTP port (default: %(default)s)")
+    p.add_argument("--port", type=PORT, default=8080, help="HTTP port (default: %(default)s)")
     p.add_argument(
         "--host",
+        type=Host(),
         default="127.0.0.1",
         help="address to listen on (default: %(default)s; another address shows the fleet to "
         "anyone who reaches it)",
     )
     p.add_argument(
         "--map",
+        type=ConfigRef("maps"),
         default=None,
         metavar="NAME|FILE",
         help="draw this marker map instead of asking the service for its own",

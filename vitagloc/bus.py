@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import socket
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -68,3 +69,10 @@ def open_session(settings: ZenohSettings, rendezvous: bool = False) -> zenoh.Ses
             f"cannot open a Zenoh session ({exc}); is another node already listening "
             f"on {settings.listen or settings.endpoint}? Use --listen/--connect"
         ) from None
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nobody listens on right now (for a loopback endpoint)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])

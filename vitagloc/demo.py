@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import socket
 import subprocess
 import sys
 import threading
@@ -16,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from vitagloc.bus import ZenohSettings, open_session
+from vitagloc.bus import ZenohSettings, free_port, open_session
 from vitagloc.choices import Method
 from vitagloc.config.marker_map import MarkerMap, load_marker_map
 from vitagloc.config.robot import RobotConfig, load_robot
@@ -31,13 +30,6 @@ from vitagloc.nodes.recorder import Recorder
 from vitagloc.sim.scenario_file import load_scenario
 from vitagloc.tum import write_tum
 from vitagloc.wire import decode_measurement, decode_pose, decode_status, key
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that nobody listens on right now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def vitagloc_process(args: list[str], log_path: Path) -> subprocess.Popen[bytes]:

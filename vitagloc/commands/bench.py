@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from vitagloc.choices import SimCamera
+from vitagloc.choices import Method, SimCamera
 from vitagloc.commands import Subparsers
 from vitagloc.errors import UserError
 from vitagloc.json_out import write_json
@@ -139,6 +139,59 @@ def bench_sim_target(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
+def _service_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of `vitagloc bench service`."""
+    from vitagloc.eval.bench_service_settings import ServiceBenchSettings
+
+    d = ServiceBenchSettings()
+
+    p.add_argument(
+        "--method",
+        default=d.method,
+        choices=[m.value for m in Method if m is not Method.BATCH],
+        help="the service's estimation method (default: %(default)s)",
+    )
+    for flag, dest, kind, meta, what in (
+        ("--warmup", "warmup", float, "S", "seconds before each window"),
+        ("--window", "window", float, "S", "seconds measured per N of the search"),
+        ("--latency-window", "latency_window", float, "S", "seconds measured at N = 1"),
+        ("--first", "first", int, "N", "the search's first N after N = 1"),
+        ("--max-robots", "max_robots", int, "N", "the search's largest N"),
+        ("--robots-per-load", "robots_per_load", int, "N", "robots per load process"),
+    ):
+        p.add_argument(
+            flag,
+            dest=dest,
+            type=kind,
+            default=getattr(d, dest),
+            metavar=meta,
+            help=f"{what} (default: %(default)s)",
+        )
+    p.add_argument("--no-echo", action="store_true", help="skip the bare Zenoh echo runs")
+
+
+def bench_service_target(args: argparse.Namespace) -> dict[str, Any]:
+    """`vitagloc bench service`: latency at N = 1 and robots per core (eval/bench_service.py)."""
+    from vitagloc.eval.bench_service import bench_service
+    from vitagloc.eval.bench_service_settings import ServiceBenchSettings
+
+    if not (args.warmup >= 1 and args.window >= 1 and args.latency_window >= 1):
+        raise UserError("--warmup, --window and --latency-window must be at least 1 s")
+    if args.first < 1 or args.max_robots < 1 or args.robots_per_load < 1:
+        raise UserError("--first, --max-robots and --robots-per-load must be at least 1")
+    settings = ServiceBenchSettings(
+        method=args.method,
+        warmup=args.warmup,
+        window=args.window,
+        latency_window=args.latency_window,
+        first=args.first,
+        max_robots=args.max_robots,
+        robots_per_load=args.robots_per_load,
+        echo=not args.no_echo,
+    )
+    return bench_service(settings)
+
+
 TARGETS: dict[str, Target] = {
     "detect": Target(
         "VITag detector vs cv2.aruco on rendered 640x480 frames",
@@ -154,6 +207,12 @@ TARGETS: dict[str, Target] = {
         "simulator speed, × real time, default scenario with the camera model",
         _sim_arguments,
         bench_sim_target,
+    ),
+    "service": Target(
+        "the smoothing service over Zenoh beside a bare Zenoh echo: e2e latency at N = 1, "
+        "the most robots one core keeps up with",
+        _service_arguments,
+        bench_service_target,
     ),
 }
 

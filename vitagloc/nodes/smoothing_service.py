@@ -228,22 +228,29 @@ class SmoothingService:
         while not self.stopped:
             self._work.wait(timeout=0.1)
             self._work.clear()
-            self._handle_events()
-            worked = False
-            for served in list(self.robots.values()):
-                if len(served.inbox):
-                    self._process(served)
-                    worked = True
-            self._answer_queries()
+            worked = self.serve_pending()
             now = time.monotonic()
             if worked:
                 last_msg = now
             elif idle_exit is not None and now - last_msg > idle_exit:
                 break
-            self._publish_statuses(now)
-            self._forget_silent(now)
         for served in list(self.robots.values()):
             self._publish_status(served, time.monotonic())
+
+    def serve_pending(self) -> bool:
+        """One round of the service thread: events, every robot's queued messages, queries,
+        the statuses that are due, silent robots; whether any message was processed."""
+        self._handle_events()
+        worked = False
+        for served in list(self.robots.values()):
+            if len(served.inbox):
+                self._process(served)
+                worked = True
+        self._answer_queries()
+        now = time.monotonic()
+        self._publish_statuses(now)
+        self._forget_silent(now)
+        return worked
 
     def _process(self, served: _Served) -> None:
         items = served.inbox.take_all()

@@ -1,0 +1,197 @@
+"""`vitagloc bench service`, in process: what the service's own code costs per message, with
+Zenoh replaced by direct calls (no network, no other threads, so a busy machine barely moves
+the figures: they are CPU time of this one thread).
+
+The service (nodes/smoothing_service.py, the same objects `vitagloc serve` makes) gets a
+stand-in session: its subscribers' callbacks are called with the bench's robots' payloads in
+their due order, and after each `tick` of robot time one round of the service thread
+(`serve_pending`) runs, as the live service wakes up for what arrived meanwhile. The whole
+cost is split by timing the parts again on their own over the same messages: decoding, the
+robot pipeline and estimator from decoded measurements, encoding the poses; the rest is the
+service's own (inboxes, rounds, statuses).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from vitagloc.eval.service_load import (
+    ROBOT_PREFIX,
+    STREAMS,
+    Workload,
+    phase,
+    robot_name,
+    workload,
+)
+from vitagloc.messages import PoseEstimate
+from vitagloc.nodes.robot_smoother import RobotSmoother, ServiceLimits
+from vitagloc.nodes.smoothing_service import FleetSettings, SmoothingService
+from vitagloc.wire import decode_measurement, encode_pose
+
+
+class _Payload:
+    def __init__(self, data: bytes) -> None:
+        self.data = data
+
+    def to_bytes(self) -> bytes:
+        return self.data
+
+
+class _Sample:
+    """What a subscriber's callback reads of a Zenoh sample."""
+
+    def __init__(self, key_expr: str, payload: bytes) -> None:
+        self.key_expr = key_expr
+        self.payload = _Payload(payload)
+
+
+class _Entity:
+    """A declared publisher, queryable or token of the stand-in session."""
+
+    def __init__(self, kept: list[bytes] | None = None) -> None:
+        self.kept = kept
+
+    def put(self, payload: bytes) -> None:
+        if self.kept is not None:
+            self.kept.append(payload)
+
+    def undeclare(self) -> None:
+        pass
+
+
+class StandInSession:
+    """Enough of a zenoh.Session for the service: callbacks kept by key; with `keep`, what
+    is put on each key."""
+
+    def __init__(self, keep: bool = False) -> None:
+        self.subscribers: dict[str, Callable[[Any], None]] = {}
+        self.keep = keep
+        self.published: dict[str, list[bytes]] = {}
+
+    def declare_subscriber(self, key_expr: str, callback: Callable[[Any], None]) -> _Entity:
+        self.subscribers[key_expr] = callback
+        return _Entity()
+
+    def declare_queryable(self, key_expr: str, callback: Callable[[Any], None]) -> _Entity:
+        return _Entity()
+
+    def declare_publisher(self, key_expr: str, **_: Any) -> _Entity:
+        return _Entity(self.published.setdefault(key_expr, []) if self.keep else None)
+
+    def liveliness(self) -> StandInSession:
+        return self
+
+    def declare_token(self, key_expr: str) -> _Entity:
+        return _Entity()
+
+
+def make_robot_smoother(method: str) -> Callable[[str], RobotSmoother]:
+    """Robot smoothers as `vitagloc serve` makes them with its defaults."""
+    from vitagloc.config.robot_configs import RobotConfigs
+    from vitagloc.graph.estimator_options import EstimatorOptions
+    from vitagloc.graph.methods import make_estimator
+
+    configs = RobotConfigs(None)
+    options = EstimatorOptions()
+
+    def make(name: str) -> RobotSmoother:
+        robot = configs.for_robot(name).robot
+        return RobotSmoother(
+            name, lambda init: make_estimator(method, robot, init, options), None, ServiceLimits()
+        )
+
+    return make
+
+
+def _order(w: Workload, n: int) -> tuple[list[int], list[int], list[float]]:
+    """Every robot's messages merged in due order: (robot, message index, due time)."""
+    m = len(w.payloads)
+    due = np.concatenate([w.offset + phase(r, n) for r in range(n)])
+    order = np.argsort(due, kind="stable")
+    return (order // m).tolist(), (order % m).tolist(), due[order].tolist()
+
+
+def _cpu(f: Callable[[], object]) -> float:
+    """CPU seconds of this thread spent in `f()`."""
+    t0 = time.thread_time()
+    f()
+    return time.thread_time() - t0
+
+
+def serve_in_process(
+    w: Workload, n: int, method: str, tick: float = 0.001, keep: bool = False
+) -> tuple[StandInSession, float]:
+    """The service over `n` robots sending `w`, every message in due order, one round of the
+    service thread per `tick` of it; the stand-in session (what was put, with `keep`) and the
+    CPU seconds it took."""
+    robots, events, due = _order(w, n)
+    keys = [[f"vitagloc/{robot_name(r)}/{s}" for s in STREAMS] for r in range(n)]
+    samples = [
+        _Sample(keys[r][w.stream[e]], w.payloads[e]) for r, e in zip(robots, events, strict=True)
+    ]
+    session = StandInSession(keep)
+    service = SmoothingService(
+        session,  # type: ignore[arg-type]  # the stand-in has what the service calls
+        make_robot_smoother(method),
+        FleetSettings(robots=f"{ROBOT_PREFIX}*"),
+        log=lambda _msg: None,
+    )
+    on = [session.subscribers[f"vitagloc/*/{s}"] for s in STREAMS]
+    streams = w.stream.tolist()
+
+    def whole() -> None:
+        next_round = due[0] + tick
+        for i, sample in enumerate(samples):
+            if due[i] >= next_round:
+                service.serve_pending()
+                next_round = due[i] + tick
+            on[streams[events[i]]](sample)
+        service.serve_pending()
+
+    return session, _cpu(whole)
+
+
+def service_cost(n: int, duration: float, method: str, tick: float = 0.001) -> dict[str, Any]:
+    """Microseconds of CPU per input message for `n` robots × `duration` s: the whole service
+    path and its parts."""
+    w = workload(duration)
+    _, total = serve_in_process(w, n, method, tick)
+    pairs = [(STREAMS[s], p) for s, p in zip(w.stream.tolist(), w.payloads, strict=True)]
+    measurements = [decode_measurement(s, p) for s, p in pairs]
+    decode = n * _cpu(lambda: [decode_measurement(s, p) for s, p in pairs])
+    out: list[PoseEstimate] = []
+    make = make_robot_smoother(method)
+
+    def estimate() -> None:
+        for r in range(n):
+            rs = make(robot_name(r))
+            for m in measurements:
+                out.extend(rs.feed([m]))
+
+    feed = _cpu(estimate)
+    encode = _cpu(lambda: [encode_pose(p) for p in out])
+    count = n * len(w.payloads)
+
+    def us(seconds: float) -> float:
+        return round(1e6 * seconds / count, 2)
+
+    return {
+        "robots": n,
+        "duration_s": duration,
+        "method": method,
+        "messages": count,
+        "poses": len(out),
+        "us_per_message": {
+            "whole": us(total),
+            "decode": us(decode),
+            "estimate": us(feed),
+            "encode": us(encode),
+            "service": us(total - decode - feed - encode),
+        },
+        "cores_at_real_time": round(total / duration, 3),
+        "robots_per_core_in_process": round(n * duration / total, 1),
+    }

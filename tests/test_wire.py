@@ -3,10 +3,22 @@
 from __future__ import annotations
 
 import json
+import math
 
+import numpy as np
 import pytest
 
-from vitagloc.messages import Fix, ImuYaw, Measurement, MessageError, Odom, PoseEstimate, Truth
+from vitagloc.messages import (
+    Fix,
+    ImuYaw,
+    Measurement,
+    MessageError,
+    Odom,
+    PoseEstimate,
+    Truth,
+    _opt,
+    check_covariance,
+)
 from vitagloc.wire import (
     STREAM_OF_KIND,
     decode_measurement,
@@ -82,3 +94,66 @@ def test_malformed_pose() -> None:
         decode_pose(
             b'{"v": 1, "t": 1, "x": 0, "y": 0, "yaw": 0, "cov": [0, 0, 0, 0, 0, 0, 0, 0, 0]}'
         )
+
+
+# --- the fast paths, pinned to the plain code they replace -----------------------------------
+
+
+def _plain_covariance(cov: tuple[float, ...]) -> tuple[float, ...]:
+    m = np.array(cov, dtype=float).reshape(3, 3)
+    if not np.allclose(m, m.T, rtol=1e-6, atol=1e-12):
+        raise MessageError("not symmetric")
+    np.linalg.cholesky(m)
+    return tuple(float(v) for v in ((m + m.T) / 2.0).ravel())
+
+
+def test_covariances_are_judged_as_numpy_judges_them() -> None:
+    rng = np.random.default_rng(5)
+    for k in range(6000):
+        a = rng.normal(size=(3, 3)) * 10 ** rng.uniform(-5, 2)
+        m = a @ a.T
+        if k % 3 == 0:  # slightly asymmetric: near the symmetry tolerance
+            m = m + rng.normal(size=(3, 3)) * 10 ** rng.uniform(-12, -5) * abs(m).max()
+        if k % 5 == 0:  # near singular, or not positive definite
+            m[2, 2] -= rng.uniform(0.0, 2.0) * m[2, 2]
+        if k % 11 == 0:
+            m[0, 0] = -abs(m[0, 0])
+        cov = tuple(float(v) for v in m.ravel())
+        try:
+            expected: object = _plain_covariance(cov)
+        except (MessageError, np.linalg.LinAlgError):
+            expected = "refused"
+        try:
+            got: object = check_covariance(cov)
+        except MessageError:
+            got = "refused"
+        assert got == expected, cov
+
+
+def _plain_opt(d: dict[str, object], key: str) -> float | None:
+    if key not in d or d[key] is None:
+        return None
+    v = d[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise MessageError(f"field '{key}' must be a number, got {type(v).__name__}")
+    v = float(v)
+    if not math.isfinite(v):
+        raise MessageError(f"field '{key}' is not finite ({v})")
+    return v
+
+
+@pytest.mark.parametrize(
+    "value", [1.5, -0.0, 0.0, 3, True, None, "1.0", math.inf, -math.inf, math.nan, [1.0], 10**400]
+)
+def test_number_fields_are_read_as_before(value: object) -> None:
+    d = {"t": value}
+    for fields in (d, {}):
+        try:
+            expected: object = _plain_opt(fields, "t")
+        except (MessageError, OverflowError) as exc:
+            expected = (type(exc), str(exc))
+        try:
+            got: object = _opt(fields, "t")
+        except (MessageError, OverflowError) as exc:
+            got = (type(exc), str(exc))
+        assert repr(got) == repr(expected)

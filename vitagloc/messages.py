@@ -115,9 +115,11 @@ class PoseEstimate:
 
 def _opt(d: dict[str, Any], key: str) -> float | None:
     """An optional finite number field (absent or null: None)."""
-    if key not in d or d[key] is None:
+    v = d.get(key)
+    if type(v) is float and v - v == 0.0:  # the usual case first: a finite float (inf - inf is nan)
+        return v
+    if v is None:
         return None
-    v = d[key]
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise MessageError(f"field '{key}' must be a number, got {type(v).__name__}")
     v = float(v)
@@ -160,8 +162,35 @@ def _sigma3(d: dict[str, Any]) -> tuple[float, float, float] | None:
     return (s[0], s[1], s[2])
 
 
+def _clearly_spd(c: tuple[float, ...]) -> bool:
+    """Whether nine finite floats are a 3×3 matrix that numpy's `allclose(m, m.T, rtol=1e-6,
+    atol=1e-12)` finds symmetric and whose Cholesky factor (of the lower triangle, as
+    `np.linalg.cholesky` reads it) has pivots well clear of zero: then `check_covariance`
+    accepts it, decided here in plain floats at a fraction of the cost. False means: ask
+    numpy (a matrix that is not, or only just, positive definite, or anything unusual)."""
+    if len(c) != 9 or not all(type(v) is float and v - v == 0.0 for v in c):
+        return False
+    for i, j in ((1, 3), (2, 6), (5, 7)):  # (0,1), (0,2), (1,2) and their mirrors
+        a, b = c[i], c[j]
+        if not (abs(a - b) <= 1e-12 + 1e-6 * abs(b) and abs(b - a) <= 1e-12 + 1e-6 * abs(a)):
+            return False
+    m00, m10, m11, m20, m21, m22 = c[0], c[3], c[4], c[6], c[7], c[8]
+    if not m00 > 0.0:
+        return False
+    s0 = math.sqrt(m00)
+    l10, l20 = m10 / s0, m20 / s0
+    a11 = m11 - l10 * l10
+    if not a11 > 1e-9 * m11:
+        return False
+    l21 = (m21 - l20 * l10) / math.sqrt(a11)
+    return m22 - l20 * l20 - l21 * l21 > 1e-9 * m22
+
+
 def check_covariance(cov: tuple[float, ...], key: str = "cov") -> tuple[float, ...]:
     """Return `cov` if it is a symmetric positive definite 3×3 matrix, else raise MessageError."""
+    if _clearly_spd(cov):  # the same answer as below, without numpy (a fix a tenth of a second)
+        c = cov
+        return tuple((c[i] + c[3 * (i % 3) + i // 3]) / 2.0 for i in range(9))
     m = np.array(cov, dtype=float).reshape(3, 3)
     if not np.allclose(m, m.T, rtol=1e-6, atol=1e-12):
         raise MessageError(f"field '{key}' is not symmetric")

@@ -27,20 +27,25 @@ class Inbox:
         self._lock = threading.Lock()
         self.dropped: Counter[str] = Counter()  # per stream, pushed out by newer messages
         self.received: Counter[str] = Counter()
+        self._queued = 0
 
-    def put(self, stream: str, payload: bytes) -> None:
-        """Queue one message (never blocks); a full stream loses its oldest message."""
+    def put(self, stream: str, payload: bytes) -> bool:
+        """Queue one message (never blocks); a full stream loses its oldest message. True when
+        the inbox was empty (the caller then tells the service thread there is work)."""
         with self._lock:
             q = self._queues[stream]
             q.append((next(_seq), stream, payload))
             self.received[stream] += 1
+            was_empty = self._queued == 0
             if len(q) > self.bounds[stream]:
                 q.popleft()
                 self.dropped[stream] += 1
+            else:
+                self._queued += 1
+            return was_empty
 
     def __len__(self) -> int:
-        with self._lock:
-            return sum(len(q) for q in self._queues.values())
+        return self._queued
 
     def take_all(self) -> list[tuple[str, bytes]]:
         """Everything queued, in arrival order; the inbox is empty afterwards."""
@@ -48,5 +53,7 @@ class Inbox:
             items = [item for q in self._queues.values() for item in q]
             for q in self._queues.values():
                 q.clear()
-        items.sort(key=lambda item: item[0])
+            self._queued = 0
+        if len(items) > 1:
+            items.sort(key=lambda item: item[0])
         return [(stream, payload) for _, stream, payload in items]

@@ -22,7 +22,7 @@ import re
 import sys
 import threading
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -37,6 +37,7 @@ if TYPE_CHECKING:
 
 ROBOT_NAME = re.compile(r"[A-Za-z0-9_-]{1,64}\Z")  # one key chunk
 ALIVE = "vitagloc/alive"
+HOUSEKEEPING_PERIOD = 0.05  # s between looks at every robot for statuses due and silence
 
 
 def alive_key(node: str, robot: str) -> str:
@@ -100,6 +101,8 @@ class SmoothingService:
         self.other_robots: set[str] = set()
         self._lock = threading.Lock()
         self._work = threading.Event()
+        self._ready: deque[_Served] = deque()  # robots with messages, in the order they came
+        self._next_housekeeping = -math.inf
         self._stop = threading.Event()
         self._queries: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=1000)
         self._events: queue.Queue[tuple[str, str]] = queue.Queue()
@@ -134,8 +137,8 @@ class SmoothingService:
         def on(sample: zenoh.Sample) -> None:
             name = self._robot_of(str(sample.key_expr))
             served = self._served(name) if name is not None else None
-            if served is not None:
-                served.inbox.put(stream, sample.payload.to_bytes())
+            if served is not None and served.inbox.put(stream, sample.payload.to_bytes()):
+                self._ready.append(served)  # its first message since the service took them
                 self._work.set()
 
         return on
@@ -242,14 +245,17 @@ class SmoothingService:
         the statuses that are due, silent robots; whether any message was processed."""
         self._handle_events()
         worked = False
-        for served in list(self.robots.values()):
-            if len(served.inbox):
+        for _ in range(len(self._ready)):  # those that came later wait for the next round
+            served = self._ready.popleft()
+            if len(served.inbox) and self.robots.get(served.name) is served:
                 self._process(served)
                 worked = True
         self._answer_queries()
         now = time.monotonic()
-        self._publish_statuses(now)
-        self._forget_silent(now)
+        if now >= self._next_housekeeping:
+            self._next_housekeeping = now + min(HOUSEKEEPING_PERIOD, self.settings.status_period)
+            self._publish_statuses(now)
+            self._forget_silent(now)
         return worked
 
     def _process(self, served: _Served) -> None:

@@ -32,6 +32,7 @@ from vitagloc.wire import decode_measurement
 RESTART_SIGMA_FLOOR = (0.25, 0.25, 0.1)
 RESTART_SIGMA_SCALE = 2.0
 LATENCY_WINDOW = 2000  # update costs kept for the status percentiles
+_RX = {s: f"rx_{s}" for s in ("odom", "imu", "fix")}  # the counters' names, made once
 
 
 @dataclass(frozen=True)
@@ -105,7 +106,7 @@ class RobotSmoother:
         ms: list[Measurement] = []
         now = self.clock()
         for stream, payload in items:
-            self.counts[f"rx_{stream}"] += 1
+            self.counts[_RX.get(stream) or f"rx_{stream}"] += 1
             try:
                 m = decode_measurement(stream, payload)
             except MessageError as exc:
@@ -150,6 +151,8 @@ class RobotSmoother:
 
     def _behind(self, ms: list[Measurement]) -> bool:
         """Whether this batch reaches further back than `max_lag` from its newest stamp."""
+        if len(ms) < 2:
+            return False
         last = self.last_pose.t if self.last_pose is not None else None
         odom = [m.t for m in ms if isinstance(m, Odom)]
         if len(odom) < 2:
@@ -242,7 +245,7 @@ class RobotSmoother:
                 "t": s.last_t,
             }
             s.counted_at_status = s.count
-        lat = np.array(self.latency_ms) if self.latency_ms else None
+        lat = np.percentile(self.latency_ms, [50, 99]) if self.latency_ms else None
         self.latency_ms.clear()
         p = self.last_pose
         newest = self.guard.now
@@ -262,8 +265,8 @@ class RobotSmoother:
             "latency_ms": None
             if lat is None
             else {
-                "p50": round(float(np.percentile(lat, 50)), 4),
-                "p99": round(float(np.percentile(lat, 99)), 4),
+                "p50": round(float(lat[0]), 4),
+                "p99": round(float(lat[1]), 4),
             },
             "counts": {**self.counts, **self.guard.counts, **e.stats()},
         }

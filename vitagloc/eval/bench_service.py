@@ -84,9 +84,23 @@ class ServiceBench:
             self._workloads[duration] = workload(duration, self.settings.seed)
         return self._workloads[duration]
 
+    def wait_quiet(self, idle: float = 0.9, timeout: float = 60.0) -> None:
+        """Wait (up to `timeout` s) for a second in which the node's core is `idle` idle: the
+        machine is shared, and a run on a busy core measures less than a core."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            before, t0 = core_times(self.node_cores), time.monotonic()
+            time.sleep(1.0)
+            after = core_times(self.node_cores)
+            if before is None or after is None:
+                return
+            if (after[1] - before[1]) / (time.monotonic() - t0) >= idle:
+                return
+
     def trial(self, n: int, node: str, window: float) -> dict[str, Any]:
         """One run of `n` robots against `node` (serve or echo); its results."""
         s = self.settings
+        self.wait_quiet()
         d = self.workdir / f"{node}-{n}-{len(self.trials)}"
         d.mkdir()
         duration = s.warmup + window + TAIL

@@ -139,7 +139,8 @@ class SmoothingService:
             served = self._served(name) if name is not None else None
             if served is not None and served.inbox.put(stream, sample.payload.to_bytes()):
                 self._ready.append(served)  # its first message since the service took them
-                self._work.set()
+                if not self._work.is_set():
+                    self._work.set()
 
         return on
 
@@ -243,14 +244,16 @@ class SmoothingService:
     def serve_pending(self) -> bool:
         """One round of the service thread: events, every robot's queued messages, queries,
         the statuses that are due, silent robots; whether any message was processed."""
-        self._handle_events()
+        if self.settings.standby or not self._events.empty():
+            self._handle_events()
         worked = False
         for _ in range(len(self._ready)):  # those that came later wait for the next round
             served = self._ready.popleft()
             if len(served.inbox) and self.robots.get(served.name) is served:
                 self._process(served)
                 worked = True
-        self._answer_queries()
+        if not self._queries.empty():
+            self._answer_queries()
         now = time.monotonic()
         if now >= self._next_housekeeping:
             self._next_housekeeping = now + min(HOUSEKEEPING_PERIOD, self.settings.status_period)

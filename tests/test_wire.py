@@ -99,6 +99,39 @@ def test_malformed_pose() -> None:
 # --- the fast paths, pinned to the plain code they replace -----------------------------------
 
 
+def _plain_pose(p: PoseEstimate) -> bytes:
+    cov = list(p.cov) if p.cov is not None else None
+    d = {"v": 1, "t": p.t, "x": p.x, "y": p.y, "yaw": p.yaw, "cov": cov}
+    return json.dumps(d, separators=(",", ":"), allow_nan=False).encode("utf-8")
+
+
+def test_pose_messages_are_what_json_dumps_writes() -> None:
+    rng = np.random.default_rng(3)
+    specials = [0.0, -0.0, 1e-300, -1e300, 5e-324, 1.0, 0.1, 1 / 3, 123456789.123, 1e16]
+    for k in range(3000):
+        v = [
+            specials[i % len(specials)]
+            if (k + i) % 5 == 0
+            else float(rng.normal() * 10.0 ** (k % 17 - 8))
+            for i in range(10)
+        ]
+        m01, m02, m12 = v[4], v[5], v[6]
+        if k % 3 == 0:  # symmetric, mirrors the same objects (as the graph makes them)
+            cov: tuple[float, ...] | None = (v[7], m01, m02, m01, v[8], m12, m02, m12, v[9])
+        elif k % 3 == 1:  # mirrors equal in value but other objects, or not equal at all
+            cov = (v[7], m01, m02, float(str(m01)), v[8], -m12, m02 * 2, m12, v[9])
+        else:
+            cov = None
+        p = PoseEstimate(v[0], v[1], v[2], v[3], cov)
+        assert encode_pose(p) == _plain_pose(p)
+    # anything but finite floats takes the plain path, with its result or its error
+    odd = PoseEstimate(1, 2.0, 3.0, 0.5, (1, 0, 0, 0, 1, 0, 0, 0, 1))  # type: ignore[arg-type]
+    assert encode_pose(odd) == _plain_pose(odd)
+    for bad in (math.nan, math.inf):
+        with pytest.raises(ValueError):
+            encode_pose(PoseEstimate(1.0, bad, 0.0, 0.0, (bad,) * 9))
+
+
 def _plain_covariance(cov: tuple[float, ...]) -> tuple[float, ...]:
     m = np.array(cov, dtype=float).reshape(3, 3)
     if not np.allclose(m, m.T, rtol=1e-6, atol=1e-12):

@@ -59,9 +59,28 @@ def decode_measurement(stream: str, payload: bytes) -> Measurement:
     return from_fields(kind, _loads(payload))
 
 
+def _finite_floats(values: tuple[object, ...]) -> bool:
+    return all(type(v) is float and v - v == 0.0 for v in values)  # inf - inf is nan
+
+
 def encode_pose(p: PoseEstimate) -> bytes:
     """The public pose stream message: {v, t, x, y, yaw, cov: 9 numbers row-major x-y-yaw}."""
-    cov = list(p.cov) if p.cov is not None else None
+    c = p.cov
+    if c is not None and len(c) == 9 and _finite_floats((p.t, p.x, p.y, p.yaw, *c)):
+        # What json.dumps writes for finite floats (their repr), put together here so that an
+        # entry of a symmetric covariance that is the same float object as its mirror is
+        # written once: the pose stream's cost per message (tests/test_wire.py pins this to
+        # the json.dumps below, byte for byte).
+        r = float.__repr__
+        c1, c2, c5 = r(c[1]), r(c[2]), r(c[5])
+        c3 = c1 if c[3] is c[1] else r(c[3])
+        c6 = c2 if c[6] is c[2] else r(c[6])
+        c7 = c5 if c[7] is c[5] else r(c[7])
+        return (
+            f'{{"v":{WIRE_VERSION},"t":{r(p.t)},"x":{r(p.x)},"y":{r(p.y)},"yaw":{r(p.yaw)},'
+            f'"cov":[{r(c[0])},{c1},{c2},{c3},{r(c[4])},{c5},{c6},{c7},{r(c[8])}]}}'
+        ).encode()
+    cov = list(c) if c is not None else None
     return _dumps({"v": WIRE_VERSION, "t": p.t, "x": p.x, "y": p.y, "yaw": p.yaw, "cov": cov})
 
 

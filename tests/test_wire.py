@@ -18,9 +18,12 @@ from vitagloc.messages import (
     Truth,
     _opt,
     check_covariance,
+    from_fields,
 )
 from vitagloc.wire import (
+    KIND_OF_STREAM,
     STREAM_OF_KIND,
+    _loads,
     decode_measurement,
     decode_pose,
     encode_measurement,
@@ -190,3 +193,48 @@ def test_number_fields_are_read_as_before(value: object) -> None:
         except (MessageError, OverflowError) as exc:
             got = (type(exc), str(exc))
         assert repr(got) == repr(expected)
+
+
+def _plain_decode(stream: str, payload: bytes) -> object:
+    """What the general path makes of a payload: the measurement, or its error."""
+    try:
+        return from_fields(KIND_OF_STREAM[stream], _loads(payload))
+    except MessageError as exc:
+        return ("error", str(exc))
+
+
+def _decoded(stream: str, payload: bytes) -> object:
+    try:
+        return decode_measurement(stream, payload)
+    except MessageError as exc:
+        return ("error", str(exc))
+
+
+def test_odometry_and_imu_decode_as_the_general_path_does() -> None:
+    rng = np.random.default_rng(11)
+    values = ["0.0", "-0.0", "1e-05", "1.5E+3", "-2.5e-300", "1e999", "-1e999", "0", "-0", "7"]
+    values += ["1.", ".5", "01.5", "+1.0", "NaN", "Infinity", "1e5", "2.0e", '"1.0"', "true"]
+    for k in range(4000):
+        nums = [
+            values[rng.integers(len(values))] if rng.random() < 0.3 else repr(float(rng.normal()))
+            for _ in range(7)
+        ]
+        t, a, b, c, s0, s1, s2 = nums
+        odom = f'{{"v":1,"t":{t},"dx":{a},"dy":{b},"dyaw":{c}'
+        if k % 2:
+            odom += f',"sigma":[{s0},{s1},{s2}]'
+        imu = f'{{"v":1,"t":{t},"yaw":{a}'
+        if k % 3:
+            imu += f',"sigma":{s0}'
+        for stream, text in (("odom", odom + "}"), ("imu", imu + "}")):
+            payload = text.encode()
+            if k % 7 == 0:  # not the canonical form: spaces, another order, another version
+                payload = payload.replace(b",", b", ", 1 + k % 3)
+            elif k % 11 == 0:
+                payload = payload.replace(b'"v":1', b'"v":2')
+            got, expected = _decoded(stream, payload), _plain_decode(stream, payload)
+            assert got == expected, payload
+            assert type(got) is type(expected)
+    for m in (Odom(1.0, 0.01, 0.0, 0.001, (0.001, 0.002, 0.003)), ImuYaw(2.0, -3.0, 0.01)):
+        payload = encode_measurement(m)
+        assert decode_measurement(STREAM_OF_KIND[m.kind], payload) == m

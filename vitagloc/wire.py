@@ -9,11 +9,14 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from typing import Any
 
 from vitagloc.messages import (
+    ImuYaw,
     Measurement,
     MessageError,
+    Odom,
     PoseEstimate,
     check_covariance,
     from_fields,
@@ -51,16 +54,69 @@ def encode_measurement(m: Measurement) -> bytes:
     return _dumps({"v": WIRE_VERSION, **to_fields(m)})
 
 
+def _finite_floats(values: tuple[object, ...]) -> bool:
+    return all(type(v) is float and v - v == 0.0 for v in values)  # inf - inf is nan
+
+
+# Odometry and IMU headings as vitagloc's own senders write them (json.dumps, compact, keys in
+# this order, every number a float: a JSON number with a fraction or an exponent, which the
+# JSON parser reads as float(text) too) are matched and converted directly, a few times
+# cheaper than parsing the JSON and validating its fields. Anything else, and any value the
+# checks would refuse, takes the general path: the result is the same (tests/test_wire.py).
+_F = rb"(-?(?:0|[1-9][0-9]*)(?:\.[0-9]+(?:[eE][-+]?[0-9]+)?|[eE][-+]?[0-9]+))"
+_ODOM = re.compile(
+    rb'\{"v":%d,"t":%s,"dx":%s,"dy":%s,"dyaw":%s(?:,"sigma":\[%s,%s,%s\])?\}\Z'
+    % (WIRE_VERSION, *(_F,) * 7)
+)
+_IMU = re.compile(rb'\{"v":%d,"t":%s,"yaw":%s(?:,"sigma":%s)?\}\Z' % (WIRE_VERSION, *(_F,) * 3))
+_FAST_MAX = 256  # bytes: longer payloads are not of that form anyway
+
+
+def _decode_canonical(stream: str, payload: bytes) -> Measurement | None:
+    """The odometry or IMU heading in a payload of the canonical form, or None (then the
+    general path decides, error messages included)."""
+    if len(payload) > _FAST_MAX:
+        return None
+    if stream == "odom":
+        match = _ODOM.match(payload)
+        if match is None:
+            return None
+        g = match.groups()
+        t, dx, dy, dyaw = float(g[0]), float(g[1]), float(g[2]), float(g[3])
+        if not (t - t == 0.0 and dx - dx == 0.0 and dy - dy == 0.0 and dyaw - dyaw == 0.0):
+            return None  # a number too large for a float
+        if g[4] is None:
+            return Odom(t, dx, dy, dyaw, None)
+        s = (float(g[4]), float(g[5]), float(g[6]))
+        if not min(s) > 0.0 or not max(s) < math.inf:
+            return None
+        return Odom(t, dx, dy, dyaw, s)
+    if stream == "imu":
+        match = _IMU.match(payload)
+        if match is None:
+            return None
+        g = match.groups()
+        t, yaw = float(g[0]), float(g[1])
+        if not (t - t == 0.0 and yaw - yaw == 0.0):
+            return None
+        if g[2] is None:
+            return ImuYaw(t, yaw, None)
+        sigma = float(g[2])
+        if not 0.0 < sigma < math.inf:
+            return None
+        return ImuYaw(t, yaw, sigma)
+    return None
+
+
 def decode_measurement(stream: str, payload: bytes) -> Measurement:
     """The measurement in a payload received on `stream` (odom, imu, fix, sim/truth)."""
+    fast = _decode_canonical(stream, payload)
+    if fast is not None:
+        return fast
     kind = KIND_OF_STREAM.get(stream)
     if kind is None:
         raise MessageError(f"no measurement is carried on stream '{stream}'")
     return from_fields(kind, _loads(payload))
-
-
-def _finite_floats(values: tuple[object, ...]) -> bool:
-    return all(type(v) is float and v - v == 0.0 for v in values)  # inf - inf is nan
 
 
 def encode_pose(p: PoseEstimate) -> bytes:

@@ -105,8 +105,9 @@ class RobotSmoother:
         """Decode a batch of (stream, payload) in arrival order and feed it."""
         ms: list[Measurement] = []
         now = self.clock()
+        counts, sensors = self.counts, self.sensors
         for stream, payload in items:
-            self.counts[_RX.get(stream) or f"rx_{stream}"] += 1
+            counts[_RX.get(stream) or f"rx_{stream}"] += 1
             try:
                 m = decode_measurement(stream, payload)
             except MessageError as exc:
@@ -118,7 +119,7 @@ class RobotSmoother:
                     self.counts[what],
                 )
                 continue
-            s = self.sensors.get(stream)
+            s = sensors.get(stream)
             if s is not None:
                 s.count += 1
                 s.last_wall = now
@@ -136,10 +137,11 @@ class RobotSmoother:
             self.counts.update(thinned)
             self.counts["backlogs_composed"] += 1
         out: list[PoseEstimate] = []
+        record, check = self.record, self.guard.check
         for m in ms:
-            if self.record is not None:
-                self.record(m)
-            d = self.guard.check(m)
+            if record is not None:
+                record(m)
+            d = check(m)
             if d.verdict is Verdict.ACCEPT:
                 out.extend(self._estimate(m))
             elif d.verdict is Verdict.REBASE:

@@ -248,3 +248,27 @@ def test_a_restart_pose_is_the_last_one_widened() -> None:
     i = restart_pose(p)
     assert (i.x, i.y, i.yaw) == (2.0, 3.0, 0.1)
     assert i.sigma == pytest.approx((0.25, 0.4, 0.1))
+
+
+def test_a_long_backlog_costs_a_bounded_number_of_steps(
+    run: tuple[list[Measurement], list[Truth]],
+) -> None:
+    """A service 10 s behind gets the 10 s in one batch: its odometry becomes about
+    `compose_steps` steps (not one per 0.1 s), the IMU one heading per 0.1 s, all counted; and
+    the pose stream still reaches the newest stamp, where the robot is."""
+    ms, truth = run
+    rs = smoother()
+    first = [m for m in ms if m.t < 10.0]
+    backlog = [m for m in ms if 10.0 <= m.t < 20.0]
+    feed_all(rs, first)
+    keys_before = rs.estimator.last_key
+    poses = rs.feed(backlog)
+    odom = [m for m in backlog if isinstance(m, Odom)]
+    imu = [m for m in backlog if isinstance(m, ImuYaw)]
+    c = rs.counts
+    assert c["backlogs_composed"] == 1
+    assert len(odom) - c["odom_composed_overload"] <= rs.limits.compose_steps + 2
+    assert len(imu) - c["imu_thinned_overload"] <= 10 * 10 + 1
+    assert rs.estimator.last_key - keys_before <= 2 * rs.limits.compose_steps
+    assert poses and poses[-1].t == pytest.approx(odom[-1].t)
+    assert error_at(poses[-1:], truth).max() < 0.5

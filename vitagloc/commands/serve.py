@@ -70,8 +70,8 @@ def register(sub: Subparsers) -> None:
         type=float,
         default=0.5,
         metavar="S",
-        help="a backlog further behind than this (robot time) is composed: odometry to one step "
-        "per 0.1 s, fixes thinned (default: %(default)s)",
+        help="a backlog further behind than this (robot time) is composed: its odometry into "
+        "about 5 steps (of 0.1 s at least), fixes and IMU headings thinned (default: %(default)s)",
     )
     p.add_argument(
         "--max-robots",

@@ -1,10 +1,14 @@
 """A backlog made cheaper to catch up on: what a service that fell behind feeds instead.
 
 Odometry is never dropped (it is motion): consecutive increments are composed into one per
-`period` of robot time, their standard deviations added in quadrature. Fixes are the part that
+`period` of robot time, their standard deviations added in quadrature. The caller makes the
+period longer the longer the backlog (robot_smoother.py), so that catching up costs a bounded
+number of steps, and so keys, however far behind the service is. Fixes are the part that
 matters least in a backlog (the newest say the most, and a fixed-lag smoother refuses old
-ones anyway): at most one per marker per `period` is kept, the newest. IMU headings are cheap
-and kept. The order of everything kept is the order it came in.
+ones anyway): at most one per marker per `period` is kept, the newest. IMU headings between
+them are superseded too: the newest one per `imu_period` is kept, enough to pair every
+composed step with the heading change over it. The order of everything kept is the order it
+came in.
 """
 
 from __future__ import annotations
@@ -12,7 +16,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 
-from vitagloc.messages import Fix, Measurement, Odom
+from vitagloc.messages import Fix, ImuYaw, Measurement, Odom
 from vitagloc.planar_pose import PlanarPose
 
 
@@ -29,15 +33,20 @@ def compose_odom(a: Odom, b: Odom) -> Odom:
     return Odom(b.t, p.x, p.y, p.yaw, sigma)
 
 
-def thin_backlog(ms: list[Measurement], period: float) -> tuple[list[Measurement], Counter[str]]:
-    """The backlog `ms` (arrival order) with odometry composed and fixes thinned per
-    `period` seconds; the counts of what was composed and dropped."""
+def thin_backlog(
+    ms: list[Measurement], period: float, imu_period: float | None = None
+) -> tuple[list[Measurement], Counter[str]]:
+    """The backlog `ms` (arrival order) with odometry composed and fixes thinned per `period`
+    seconds, IMU headings per `imu_period` (by default: all kept); the counts of what was
+    composed and dropped."""
     counts: Counter[str] = Counter()
-    newest_fix: dict[tuple[int, str | None, int | None], int] = {}
+    newest: dict[tuple[object, ...], int] = {}  # per marker and period (per period: IMU)
     for i, m in enumerate(ms):
         if isinstance(m, Fix):
-            newest_fix[(math.floor(m.t / period), m.family, m.marker)] = i
-    keep_fix = set(newest_fix.values())
+            newest[(math.floor(m.t / period), m.family, m.marker)] = i
+        elif imu_period is not None and isinstance(m, ImuYaw):
+            newest[("imu", math.floor(m.t / imu_period))] = i
+    keep = set(newest.values())
     out: list[Measurement] = []
     run: Odom | None = None  # odometry composed since the last one put out
     run_start = next((m.t for m in ms if isinstance(m, Odom)), 0.0)  # the last one's end
@@ -50,8 +59,11 @@ def thin_backlog(ms: list[Measurement], period: float) -> tuple[list[Measurement
                 out.append(run)
                 run_start, run = run.t, None
             continue
-        if isinstance(m, Fix) and i not in keep_fix:
+        if isinstance(m, Fix) and i not in keep:
             counts["fixes_dropped_overload"] += 1
+            continue
+        if imu_period is not None and isinstance(m, ImuYaw) and i not in keep:
+            counts["imu_thinned_overload"] += 1
             continue
         out.append(m)
     if run is not None:

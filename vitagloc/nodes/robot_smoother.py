@@ -1,7 +1,8 @@
 """One robot inside the smoothing service: its messages in, its poses out, its status.
 
 Between the wire and the estimator it decodes (a bad message is counted and reported, never
-fatal), composes a backlog when the service fell behind (`max_lag` seconds of robot time),
+fatal), composes a backlog when the service fell behind (`max_lag` seconds of robot time:
+into about `compose_steps` steps, so that catching up costs little however far behind),
 and judges every stamp (graph/stamp_guard.py): a robot that restarted gets a fresh estimator
 that starts from its last pose, with the covariance widened. Any exception out of the
 estimator is counted and handled the same way, so one robot's bad moment stays its own.
@@ -41,7 +42,9 @@ class ServiceLimits:
 
     stamps: StampLimits = field(default_factory=StampLimits)
     max_lag: float = 0.5  # a backlog reaching this far behind the newest stamp is composed
-    compose_period: float = 0.1  # odometry composed to one step per this, fixes thinned
+    compose_period: float = 0.1  # odometry composed to one step per this at least, fixes
+    # thinned alike, IMU headings to one per this
+    compose_steps: int = 5  # …and a backlog to about this many steps however long it is
     silent_after: float = 2.0  # wall seconds without a message: the sensor is flagged silent
     standby_buffer: float = 5.0  # robot seconds a standby keeps to take over from
 
@@ -132,8 +135,11 @@ class RobotSmoother:
         if not self.active:
             self._keep(ms)
             return []
-        if ms and self._behind(ms):
-            ms, thinned = thin_backlog(ms, self.limits.compose_period)
+        span = self._backlog(ms)
+        if span is not None:
+            lim = self.limits
+            period = max(lim.compose_period, span / max(lim.compose_steps, 1))
+            ms, thinned = thin_backlog(ms, period, lim.compose_period)
             self.counts.update(thinned)
             self.counts["backlogs_composed"] += 1
         out: list[PoseEstimate] = []
@@ -151,16 +157,18 @@ class RobotSmoother:
                     out.extend(self._estimate(held))
         return out
 
-    def _behind(self, ms: list[Measurement]) -> bool:
-        """Whether this batch reaches further back than `max_lag` from its newest stamp."""
+    def _backlog(self, ms: list[Measurement]) -> float | None:
+        """How far this batch's odometry reaches back from its newest stamp (robot seconds),
+        if that is further than `max_lag`; else None."""
         if len(ms) < 2:
-            return False
+            return None
         last = self.last_pose.t if self.last_pose is not None else None
         odom = [m.t for m in ms if isinstance(m, Odom)]
         if len(odom) < 2:
-            return False
+            return None
         oldest = odom[0] if last is None else max(min(odom), last)
-        return max(odom) - oldest > self.limits.max_lag
+        span = max(odom) - oldest
+        return span if span > self.limits.max_lag else None
 
     def _estimate(self, m: Measurement) -> list[PoseEstimate]:
         t0 = time.perf_counter()

@@ -34,7 +34,12 @@ SERVE, ECHO = "serve", "echo"
 TAIL = 0.5  # s the load goes on after the window, so that the window's last steps complete
 DRAIN = 1.5  # s the subscriber waits after the load for the last poses
 # Counters of the service that say it shed load (summed over the robots' last statuses).
-SHED = ("backlogs_composed", "odom_composed_overload", "fixes_dropped_overload")
+SHED = (
+    "backlogs_composed",
+    "odom_composed_overload",
+    "fixes_dropped_overload",
+    "imu_thinned_overload",
+)
 
 
 def search_largest(keeps_up: Callable[[int], bool], first: int, top: int, precision: float) -> int:

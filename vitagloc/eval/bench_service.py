@@ -339,6 +339,7 @@ def bench_service(
         "n1_e2e_p99_met": p99 is not None and p99 <= 5.0,
         "runs": sum(t["node"] == SERVE for t in trials),
         "runs_not_counted": sum(t["node"] == SERVE and not t["counts"] for t in trials),
+        "robots_per_core_by_cpu": _by_cpu(_find(trials, best, SERVE)),
     }
     progress(f"N = 1: {_pair(one, one_echo)} (asked p99 ≤ 5 ms: {_met(verdict['n1_e2e_p99_met'])})")
     progress(
@@ -346,6 +347,13 @@ def bench_service(
         f"{_met(verdict['robots_per_core_met'])}; goal ≥ 200); at {best}: "
         f"{_pair(_find(trials, best, SERVE), _find(trials, best, ECHO))}"
     )
+    at_best = _find(trials, best, SERVE)
+    if at_best is not None and verdict["robots_per_core_by_cpu"] is not None:
+        progress(
+            f"by CPU time: {best} robots took {at_best['node_cores']} core, "
+            f"so one core's worth is {verdict['robots_per_core_by_cpu']} robots at that cost per "
+            "robot (an extrapolation, less sensitive to a shared core than the search)"
+        )
     if above:
         first_fail = _find(trials, above[0], SERVE)
         assert first_fail is not None
@@ -371,6 +379,13 @@ def bench_service(
         "verdict": verdict,
         "trials": trials,
     }
+
+
+def _by_cpu(r: dict[str, Any] | None) -> int | None:
+    """Robots one core would serve at the per-robot CPU cost of a run that kept up."""
+    if r is None or not r["node_cores"]:
+        return None
+    return int(r["robots"] / r["node_cores"])
 
 
 def _met(ok: bool) -> str:

@@ -130,6 +130,11 @@ def test_pose_messages_are_what_json_dumps_writes() -> None:
     # anything but finite floats takes the plain path, with its result or its error
     odd = PoseEstimate(1, 2.0, 3.0, 0.5, (1, 0, 0, 0, 1, 0, 0, 0, 1))  # type: ignore[arg-type]
     assert encode_pose(odd) == _plain_pose(odd)
+    sub = PoseEstimate(*(np.float64(v) for v in (1.5, 2.0, -3.0, 0.5)), (np.float64(0.25),) * 9)
+    assert encode_pose(sub) == _plain_pose(sub)  # float subclasses: json.dumps writes their repr
+    assert encode_pose(PoseEstimate(1.0, 2.0, 3.0, 0.5)) == _plain_pose(
+        PoseEstimate(1.0, 2.0, 3.0, 0.5)
+    )
     for bad in (math.nan, math.inf):
         with pytest.raises(ValueError):
             encode_pose(PoseEstimate(1.0, bad, 0.0, 0.0, (bad,) * 9))

@@ -122,22 +122,33 @@ def decode_measurement(stream: str, payload: bytes) -> Measurement:
 def encode_pose(p: PoseEstimate) -> bytes:
     """The public pose stream message: {v, t, x, y, yaw, cov: 9 numbers row-major x-y-yaw}."""
     c = p.cov
-    if c is not None and len(c) == 9 and _finite_floats((p.t, p.x, p.y, p.yaw, *c)):
-        # What json.dumps writes for finite floats (their repr), put together here so that an
-        # entry of a symmetric covariance that is the same float object as its mirror is
-        # written once: the pose stream's cost per message (tests/test_wire.py pins this to
-        # the json.dumps below, byte for byte).
-        r = float.__repr__
+    if c is not None and len(c) == 9:
+        text = _pose_text(p, c)
+        if text is not None:
+            return text.encode()
+    cov = list(c) if c is not None else None
+    return _dumps({"v": WIRE_VERSION, "t": p.t, "x": p.x, "y": p.y, "yaw": p.yaw, "cov": cov})
+
+
+def _pose_text(p: PoseEstimate, c: tuple[float, ...]) -> str | None:
+    """What json.dumps writes for a pose whose numbers are all finite floats (their repr), put
+    together directly; an off-diagonal entry that is the same float object as its mirror (the
+    graph's covariances are made so) is written once. None for anything else: a number that
+    is not a float (float.__repr__ refuses it) or not finite ("nan", "inf": the only reprs
+    with an "n", which no key here has). tests/test_wire.py pins this to json.dumps."""
+    r = float.__repr__
+    try:
         c1, c2, c5 = r(c[1]), r(c[2]), r(c[5])
         c3 = c1 if c[3] is c[1] else r(c[3])
         c6 = c2 if c[6] is c[2] else r(c[6])
         c7 = c5 if c[7] is c[5] else r(c[7])
-        return (
+        text = (
             f'{{"v":{WIRE_VERSION},"t":{r(p.t)},"x":{r(p.x)},"y":{r(p.y)},"yaw":{r(p.yaw)},'
             f'"cov":[{r(c[0])},{c1},{c2},{c3},{r(c[4])},{c5},{c6},{c7},{r(c[8])}]}}'
-        ).encode()
-    cov = list(c) if c is not None else None
-    return _dumps({"v": WIRE_VERSION, "t": p.t, "x": p.x, "y": p.y, "yaw": p.yaw, "cov": cov})
+        )
+    except TypeError:
+        return None
+    return None if "n" in text else text
 
 
 def decode_pose(payload: bytes) -> PoseEstimate:

@@ -54,10 +54,6 @@ def encode_measurement(m: Measurement) -> bytes:
     return _dumps({"v": WIRE_VERSION, **to_fields(m)})
 
 
-def _finite_floats(values: tuple[object, ...]) -> bool:
-    return all(type(v) is float and v - v == 0.0 for v in values)  # inf - inf is nan
-
-
 # Odometry and IMU headings as vitagloc's own senders write them (json.dumps, compact, keys in
 # this order, every number a float: a JSON number with a fraction or an exponent, which the
 # JSON parser reads as float(text) too) are matched and converted directly, a few times

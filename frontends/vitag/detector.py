@@ -1,14 +1,17 @@
 """Find VITags in a grey image: threshold, contour hierarchy, sub-pixel corners, rectified decode.
 
-Candidates are black quads whose hole (the margin) holds several blobs, found on an image pyramid
-so that thick borders of near tags never vanish under the adaptive threshold. Their corners are
-refined on the full-resolution image by fitting straight lines to the outer border edges, the
-tag is resampled into a rectified view and read by `TagReader`, which rejects anything doubtful.
+Candidates are black quads whose hole (the margin) holds several blobs (one is enough for a
+small quad), found on an image pyramid so that thick borders of near tags never vanish under
+the adaptive threshold. Their corners are refined on the full-resolution image by fitting
+straight lines to the outer border edges (to the middle of the border on small quads, where a
+thin blurred border moves an edge), the tag is resampled into a rectified view and read by
+`TagReader`, or by `BlurTagReader` when it is small; both reject anything doubtful.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -16,14 +19,63 @@ import numpy as np
 from vitagloc.camera_model import CameraModel
 from vitagloc.frontends.detection import Detection
 from vitagloc.frontends.vitag import spec
-from vitagloc.frontends.vitag.decoder import TagReader
+from vitagloc.frontends.vitag.blur_reader import BlurTagReader
+from vitagloc.frontends.vitag.decoder import Reading, TagReader
 
 FAMILY = "vitag"
 _NEXT = np.array([1, 2, 3, 0])
 _PREV = np.array([3, 0, 1, 2])
 _TURN = np.array([[0.0, -1.0], [1.0, 0.0]])
 _CORNERS_TAG32 = spec.CORNERS_TAG.astype(np.float32)
+_CENTRE_SQUARE = np.array([[0.5, 0.5], [11.5, 0.5], [11.5, 11.5], [0.5, 11.5]], np.float32)
 _ROTATED = [(np.arange(4) + r) % 4 for r in range(4)]  # corner order for each ring position
+
+
+@dataclass(frozen=True, eq=False)
+class Candidate:
+    """One candidate quad (full-resolution pixels) and what became of it.
+
+    `corners` are the refined corners (spec order once read), `detection` the tag it was read
+    as; `reject` names the stage that refused it ("" when read).
+    """
+
+    quad: np.ndarray
+    level: int
+    corners: np.ndarray | None
+    detection: Detection | None
+    reject: str
+
+
+def _bar_centres(prof: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per grey profile (rows) across a dark bar: the bar's centre (in samples of `step` from
+    the first) as the midpoint of the two crossings, nearest the darkest sample on each side,
+    of one level (35 % of the way from the darkest to the brightest sample: low enough for
+    the narrow, blurred margin inside a small tag's border to reach it); and whether both were
+    found. As few array operations as can be: on profiles this short their dispatch is the
+    cost."""
+    rows, m = prof.shape
+    idx = np.arange(rows)
+    lo_i = prof.argmin(axis=1)
+    lo = prof[idx, lo_i]
+    hi = prof[idx, prof.argmax(axis=1)]
+    level = lo + 0.35 * (hi - lo)
+    cols = np.arange(m)
+    after = (prof >= level[:, None]) & (cols > lo_i[:, None])
+    j_out = after.argmax(axis=1)
+    ok = after[idx, j_out] & (hi - lo >= 10.0)
+    before = after[:, ::-1]  # reuse the buffer: the same test, mirrored, for the inner side
+    np.greater_equal(prof[:, ::-1], level[:, None], out=before)
+    before &= cols[::-1] < lo_i[:, None]
+    j_rev = before.argmax(axis=1)
+    ok &= before[idx, j_rev]
+    j_in = m - 1 - j_rev
+    j_out = np.maximum(j_out, 1)
+    j_in = np.minimum(j_in, m - 2)
+    p0, p1 = prof[idx, j_out - 1], prof[idx, j_out]
+    q0, q1 = prof[idx, j_in], prof[idx, j_in + 1]
+    x_out = j_out - 1 + np.clip((level - p0) / np.maximum(p1 - p0, 1e-6), 0.0, 1.0)
+    x_in = j_in + np.clip((q0 - level) / np.maximum(q0 - q1, 1e-6), 0.0, 1.0)
+    return 0.5 * (x_in + x_out) * step, ok
 
 
 def _perimeter(quad: np.ndarray) -> float:
@@ -97,7 +149,10 @@ class VitagDetector:
     margin), which drops most of the speckle of flat, textured surfaces before the outlines are
     traced. Candidates are searched on pyramid levels 0, search_step, 2 * search_step ... (up to
     max_levels); quads with a side under min_side_px are ignored; px_per_unit is the rectified
-    view's resolution.
+    view's resolution. Quads whose outer contour is under small_side_px need only one blob in
+    their hole (the blobs of a small, blurred tag merge) instead of six; tags with a unit under
+    blur_unit_px px get their corners from the middle of the border and are read by fitting
+    the spec's blurred shapes (`BlurTagReader`).
     """
 
     def __init__(
@@ -109,6 +164,8 @@ class VitagDetector:
         min_side_px: float = 14.0,
         px_per_unit: int = 8,
         min_contrast: float = 0.3,
+        blur_unit_px: float = 4.5,
+        small_side_px: float = 48.0,
     ) -> None:
         self.block_size = block_size
         self.threshold_offset = threshold_offset
@@ -117,6 +174,11 @@ class VitagDetector:
         self.search_step = search_step
         self.min_side_px = min_side_px
         self.reader = TagReader(px_per_unit)
+        self.blur_reader = BlurTagReader()
+        self.blur_unit_px = blur_unit_px
+        self.small_side_px = small_side_px
+        b = self.blur_reader
+        self._blur_view = (b.s, b.n, b.rect_to_tag, np.empty((b.n, b.n), np.uint8))
         self._pyramid: list[np.ndarray] = []
         self._binary: dict[int, np.ndarray] = {}
         self._shapes: list[tuple[int, ...]] = []
@@ -231,7 +293,8 @@ class VitagDetector:
         children = np.bincount(parent + 1, minlength=len(parent) + 1)[1:]
         quads = []
         min_area = self.min_side_px**2
-        for j in (children >= 6).nonzero()[0].tolist():
+        small_area = (self.small_side_px / 2**k) ** 2
+        for j in (children >= 1).nonzero()[0].tolist():
             p = int(parent[j])
             if p < 0 or children[j] > 40:
                 continue
@@ -239,7 +302,7 @@ class VitagDetector:
             if len(outer) < 4:
                 continue
             area = cv2.contourArea(outer)
-            if area < min_area:
+            if area < min_area or (children[j] < 6 and area > small_area):
                 continue
             hole_area = cv2.contourArea(contours[j])
             if not 0.4 * area <= hole_area <= 0.9 * area:
@@ -263,8 +326,10 @@ class VitagDetector:
         a corner moved far (rounded corners of a steep, small quad), the fit is repeated from
         the new corners and kept only if it then stays put.
         """
+        small = _perimeter(quad) < 4.0 * spec.UNITS_PER_SIDE * self.blur_unit_px
+        fit_corners = self._fit_centre_lines if small else self._fit_corners
         for in_units, in_px in ((0.6, 2.0), (0.1, 0.5)):
-            fit = self._fit_corners(gray, quad, lens)
+            fit = fit_corners(gray, quad, lens)
             if fit is None:
                 return None
             corners, unit = fit
@@ -272,6 +337,55 @@ class VitagDetector:
                 return corners
             quad = corners
         return None
+
+    def _fit_centre_lines(
+        self, gray: np.ndarray, quad: np.ndarray, lens: CameraModel | None
+    ) -> tuple[np.ndarray, float] | None:
+        """The edge fit for small quads: lines through the middle of the border's sides.
+
+        On a thin, blurred border the darkest grey is not black and a half-level crossing of
+        one edge moves outwards; the midpoint of the two crossings of one level, on the
+        outer and the inner edge, does not (the border lies between white quiet zone and white
+        margin, and blur is symmetric). The four centre lines meet at the corners of the square
+        [0.5, 11.5]² u, which a homography takes to the outer corners.
+        """
+        delta = quad[_NEXT] - quad
+        sides = np.sqrt(np.add.reduce(delta * delta, 1))
+        lengths = sides.tolist()
+        if min(lengths) < 0.5 * self.min_side_px:
+            return None
+        unit = sum(lengths) / (4.0 * spec.UNITS_PER_SIDE)
+        step = 0.25
+        offsets = np.arange(-1.8 * unit, 0.9 * unit + step, step, dtype=np.float32)
+        n = int(min(max(min(lengths) / 2.0, 8), 24))
+        normal = ((delta / sides[:, None]) @ _TURN).T
+        fractions = np.linspace(0.15, 0.85, n)
+        base = quad.T[:, :, None] + fractions * delta.T[:, :, None]
+        samples = base[:, :, :, None] + normal[:, :, None, None] * offsets
+        inside = None if self._well_inside(quad, offsets) else self._profiles_inside(samples)
+        maps = samples.astype(np.float32).reshape(2, 4 * n, len(offsets))
+        prof = cv2.remap(
+            gray, maps[0], maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        ).astype(np.float32)
+        centre, valid = _bar_centres(prof, float(step))
+        if inside is not None:
+            valid &= inside
+        mid = base + (offsets[0] + centre.reshape(4, n)) * normal[:, :, None]
+        if lens is not None:
+            flat_xy = lens.undistort_points(mid.reshape(2, -1).T)
+            mid = np.ascontiguousarray(flat_xy.T).reshape(2, 4, n)
+        lines = _fit_lines(mid[0], mid[1], valid.reshape(4, n))
+        if lines is None:
+            return None
+        inner = _intersections(*lines)
+        if inner is None:
+            return None
+        H = cv2.getPerspectiveTransform(_CENTRE_SQUARE, inner.astype(np.float32))
+        corners = cv2.perspectiveTransform(_CORNERS_TAG32.reshape(-1, 1, 2).astype(np.float64), H)
+        corners = corners.reshape(4, 2)
+        if lens is not None:
+            corners = lens.distort_points(corners)
+        return corners, unit
 
     def _fit_corners(
         self, gray: np.ndarray, quad: np.ndarray, lens: CameraModel | None
@@ -359,34 +473,73 @@ class VitagDetector:
         return (inside[..., 0] & inside[..., 1]).reshape(-1)  # ... at both ends of a profile
 
     def _rectify(
-        self, gray: np.ndarray, corners: np.ndarray, lens: CameraModel | None
+        self,
+        gray: np.ndarray,
+        corners: np.ndarray,
+        lens: CameraModel | None,
+        view: tuple[int, int, np.ndarray, np.ndarray] | None = None,
     ) -> np.ndarray:
         """Rectified view (uint8) of the tag sampled from the pyramid level closest to its scale.
 
-        Without distortion it is written into a reused buffer, valid until the next call.
+        `view` (pixels per unit, side, rect-to-tag map, output buffer) defaults to the main
+        reader's. Without distortion it is written into a reused buffer, valid until the next
+        call.
         """
+        s, n, to_tag, buf = view or (self.reader.s, self.reader.n, self._to_tag, self._rect_buf)
         und = corners if lens is None else lens.undistort_points(corners)
         H = cv2.getPerspectiveTransform(_CORNERS_TAG32, und.astype(np.float32))
         unit = _perimeter(corners) / (4.0 * spec.UNITS_PER_SIDE)
         level = 0
-        while level < len(self._pyramid) and unit / 2 ** (level + 1) >= 0.75 * self.reader.s:
+        while level < len(self._pyramid) and unit / 2 ** (level + 1) >= 0.75 * s:
             level += 1
         image = self._level(level, gray)
-        n = self.reader.n
         if lens is None:
-            M = self._to_levels[level] @ H @ self._to_tag
+            M = self._to_levels[level] @ H @ to_tag
             cv2.warpPerspective(
-                image, M, (n, n), dst=self._rect_buf, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+                image, M, (n, n), dst=buf, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
             )
-            return self._rect_buf
+            return buf
         scale = 0.5**level
-        pix = cv2.perspectiveTransform(self._rect_tag, H).reshape(-1, 2)
+        ij = np.stack(np.meshgrid(np.arange(n), np.arange(n)), axis=-1).reshape(-1, 1, 2)
+        rect_tag = (
+            cv2.perspectiveTransform(ij.astype(np.float64), to_tag) if view else self._rect_tag
+        )
+        pix = cv2.perspectiveTransform(rect_tag, H).reshape(-1, 2)
         pix = lens.distort_points(pix) * scale + (0.5 * scale - 0.5)
         maps = pix.reshape(n, n, 2).astype(np.float32)
         return cv2.remap(image, maps[..., 0], maps[..., 1], cv2.INTER_LINEAR)
 
+    def _read(
+        self, gray: np.ndarray, corners: np.ndarray, lens: CameraModel | None
+    ) -> tuple[Reading | None, str]:
+        """The reading of a tag with these corners and the reason of a rejection.
+
+        Tags with a unit under `blur_unit_px` (their ring hole and the gaps between discs
+        soon lost under blur) are read by `BlurTagReader`, the others by `TagReader`.
+        """
+        unit = _perimeter(corners) / (4.0 * spec.UNITS_PER_SIDE)
+        reader: TagReader | BlurTagReader = self.reader
+        if unit < self.blur_unit_px:
+            reader = self.blur_reader
+            reading = reader.read(self._rectify(gray, corners, lens, self._blur_view))
+        else:
+            reading = reader.read(self._rectify(gray, corners, lens))
+        return reading, "" if reading else reader.last_reject
+
     def detect(self, gray: np.ndarray, camera: CameraModel | None = None) -> list[Detection]:
         """All valid VITags in a grey (or BGR) uint8 image; see `detect_vitags`."""
+        return [c.detection for c in self._search(gray, camera, False) if c.detection is not None]
+
+    def inspect(self, gray: np.ndarray, camera: CameraModel | None = None) -> list[Candidate]:
+        """Every candidate quad of the frame and how far it got: the detector's diagnostics.
+
+        The same search as `detect` (which reports the candidates that were read), also keeping
+        the quads skipped inside a tag already found, refused by the corner fit or the reader.
+        """
+        return self._search(gray, camera, True)
+
+    def _search(self, gray: np.ndarray, camera: CameraModel | None, keep: bool) -> list[Candidate]:
+        """Candidates of every searched level, each refined and read; all of them if `keep`."""
         if gray.dtype != np.uint8:
             raise TypeError(f"VITag detection needs a uint8 image, got {gray.dtype}")
         if gray.ndim == 3:
@@ -394,8 +547,8 @@ class VitagDetector:
         gray = np.ascontiguousarray(gray)
         lens = camera if camera is not None and camera.distorted else None
         self._build_pyramid(gray)
-        found: list[Detection] = []
-        outlines: list[np.ndarray] = []  # float32 corners of `found`, as pointPolygonTest takes
+        out: list[Candidate] = []
+        outlines: list[np.ndarray] = []  # float32 corners of those read, as pointPolygonTest takes
         # Every level is searched before any candidate is decoded (the same candidates, in the
         # same order): decoding then follows the short level-2 search rather than the long
         # level-0 contour tracing, and runs measurably faster (warmer caches and vector units).
@@ -408,29 +561,34 @@ class VitagDetector:
                 if k:  # at level 0 the mapping is the identity (whole-pixel corners)
                     quad = scale * (quad + 0.5) - 0.5
                 if outlines and self._inside_any(quad, outlines):
+                    if keep:
+                        out.append(Candidate(quad, k, None, None, "inside a tag found"))
                     continue
                 corners = self._refine(gray, quad, lens)
                 if corners is None:
+                    if keep:
+                        out.append(Candidate(quad, k, None, None, "corner fit"))
                     continue
-                reading = self.reader.read(self._rectify(gray, corners, lens))
+                reading, reason = self._read(gray, corners, lens)
                 if reading is None:
+                    if keep:
+                        out.append(Candidate(quad, k, corners, None, reason))
                     continue
                 ordered = corners[_ROTATED[reading.rotation]]
                 outlines.append(ordered.astype(np.float32))
-                found.append(
-                    Detection(
-                        reading.id,
-                        FAMILY,
-                        ordered,
-                        {
-                            "trits": reading.trits,
-                            "size_margin": reading.size_margin,
-                            "contrast": reading.contrast,
-                            "level": k,
-                        },
-                    )
+                found = Detection(
+                    reading.id,
+                    FAMILY,
+                    ordered,
+                    {
+                        "trits": reading.trits,
+                        "size_margin": reading.size_margin,
+                        "contrast": reading.contrast,
+                        "level": k,
+                    },
                 )
-        return found
+                out.append(Candidate(quad, k, ordered, found, ""))
+        return out
 
     @staticmethod
     def _inside_any(quad: np.ndarray, outlines: list[np.ndarray]) -> bool:

@@ -7,6 +7,7 @@ dispatcher handles `--json OUT` for every target. Add a target by adding an entr
 from __future__ import annotations
 
 import argparse
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,13 +32,16 @@ class Target:
 
 
 def _detect_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--frames",
-        type=int,
-        default=40,
-        metavar="N",
-        help="distinct rendered frames (default: %(default)s)",
+    counts = (
+        ("--frames", 30, "rendered frames per distance of the range sweep"),
+        ("--clutter", 1000, "frames without a VITag, for false positives"),
+        ("--hard", 200, "partly occluded or steeply seen VITags, for misreads"),
+        ("--mirrors", 100, "mirror images of VITags, counted by what they read as"),
     )
+    for flag, default, text in counts:
+        p.add_argument(
+            flag, type=int, default=default, metavar="N", help=f"{text} (default: %(default)s)"
+        )
     p.add_argument(
         "--seconds",
         type=float,
@@ -69,9 +73,12 @@ def bench_detect_target(args: argparse.Namespace) -> dict[str, Any]:
     """`vitagloc bench detect` from parsed arguments."""
     from vitagloc.eval.bench_detect import bench_detect
 
-    if args.frames < 1 or not args.seconds > 0:
-        raise UserError("--frames must be at least 1 and --seconds positive")
-    return bench_detect(args.frames, args.seconds, args.seed)
+    if args.frames < 1 or min(args.clutter, args.hard, args.mirrors) < 0 or not args.seconds > 0:
+        raise UserError(
+            "--frames must be at least 1, --clutter, --hard and --mirrors at least 0, "
+            "--seconds positive"
+        )
+    return bench_detect(args.frames, args.seconds, args.seed, args.clutter, args.hard, args.mirrors)
 
 
 def bench_smoother_target(args: argparse.Namespace) -> dict[str, Any]:
@@ -192,9 +199,86 @@ def bench_service_target(args: argparse.Namespace) -> dict[str, Any]:
     return bench_service(settings)
 
 
+def _wire_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of `vitagloc bench wire`."""
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="simulated seconds (default: %(default)s)",
+    )
+    p.add_argument("--seed", type=int, default=1, help="random seed (default: %(default)s)")
+    p.add_argument(
+        "--robots",
+        type=int,
+        default=1000,
+        metavar="N",
+        help="fleet size for the totals (default: %(default)s)",
+    )
+
+
+def bench_wire_target(args: argparse.Namespace) -> dict[str, Any]:
+    """`vitagloc bench wire` from parsed arguments (eval/bench_wire.py)."""
+    from vitagloc.eval.bench_wire import bench_wire
+
+    if not args.duration > 0 or args.robots < 1:
+        raise UserError("--duration must be positive and --robots at least 1")
+    return bench_wire(args.duration, args.seed, robots=args.robots)
+
+
+ENDURANCE_METHODS = ("fixed-lag", "kf", "dr")
+
+
+def _endurance_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of `vitagloc bench endurance`."""
+    p.add_argument(
+        "--hours",
+        type=float,
+        default=2.0,
+        metavar="H",
+        help="hours of robot time of the default scenario, simulated (default: %(default)s)",
+    )
+    p.add_argument(
+        "--methods",
+        default=",".join(ENDURANCE_METHODS),
+        metavar="M,M,…",
+        help="methods, each in its own process (default: %(default)s)",
+    )
+    p.add_argument(
+        "--log",
+        default=None,
+        metavar="LOG",
+        help="a measurement log to feed instead of simulating --hours (default: simulate)",
+    )
+    p.add_argument("--seed", type=int, default=1, help="simulator seed (default: %(default)s)")
+    p.add_argument("--quiet", action="store_true", help="no progress line per robot minute")
+
+
+def bench_endurance_target(args: argparse.Namespace) -> dict[str, Any]:
+    """Hours through one robot's service pipeline per method (eval/bench_endurance.py)."""
+    from vitagloc.choices import Method
+    from vitagloc.eval.bench_endurance import bench_endurance
+
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    online = [m.value for m in Method if m is not Method.BATCH]
+    unknown = [m for m in methods if m not in online]
+    if unknown or not methods:
+        raise UserError(
+            f"--methods: unknown {', '.join(unknown) or '(none given)'} (known: "
+            f"{', '.join(online)})"
+        )
+    if not args.hours > 0 or not math.isfinite(args.hours):
+        raise UserError("--hours must be positive")
+    if args.log is not None and not Path(args.log).is_file():
+        raise UserError(f"--log {args.log}: no such file")
+    return bench_endurance(methods, args.hours, args.log, args.seed, progress=not args.quiet)
+
+
 TARGETS: dict[str, Target] = {
     "detect": Target(
-        "VITag detector vs cv2.aruco on rendered 640x480 frames",
+        "VITag detector vs cv2.aruco on rendered 640x480 frames: reading range by size "
+        "class, misreads, speed",
         _detect_arguments,
         bench_detect_target,
     ),
@@ -213,6 +297,17 @@ TARGETS: dict[str, Target] = {
         "the most robots one core keeps up with",
         _service_arguments,
         bench_service_target,
+    ),
+    "wire": Target(
+        "message sizes and rates per robot on every key (payload bytes, not a timing)",
+        _wire_arguments,
+        bench_wire_target,
+    ),
+    "endurance": Target(
+        "hours of robot time through one robot's service pipeline: cost per update and "
+        "memory, first minutes against last",
+        _endurance_arguments,
+        bench_endurance_target,
     ),
 }
 

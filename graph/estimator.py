@@ -343,8 +343,7 @@ class Estimator(ABC):
         if f.steps:
             moved = pose.compose(f.motion)
             if cov is not None:
-                body = pose_cov.compose(pose_cov.rotate(cov, -pose.yaw), f.motion, f.cov)
-                cov = pose_cov.rotate(body, moved.yaw)
+                cov = pose_cov.moved_on(cov, f.motion, f.cov, moved.yaw)
             pose, t = moved, f.t_end
         return PoseEstimate(t, pose.x, pose.y, pose.yaw, cov)
 

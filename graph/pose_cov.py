@@ -95,3 +95,34 @@ def fuse_yaw(motion: PlanarPose, c: Cov, yaw: float, var: float) -> tuple[Planar
 def replace_yaw(motion: PlanarPose, c: Cov, yaw: float, var: float) -> tuple[PlanarPose, Cov]:
     """The motion with its heading change replaced by `yaw` (the filters' rule for the IMU)."""
     return PlanarPose(motion.x, motion.y, yaw), (c[0], c[1], 0.0, c[3], c[4], 0.0, 0.0, 0.0, var)
+
+
+def moved_on(c: Cov, motion: PlanarPose, cm: Cov, yaw: float) -> Cov:
+    """In map axes: the covariance of a pose (`c`, map axes) moved on by a body-frame `motion`
+    (covariance `cm`, tangent space at its end) to a pose with heading `yaw` (the pose's
+    heading plus the motion's). The same as rotating `c` into the body, composing, and rotating
+    back out (`rotate(compose(rotate(c, -yaw0), motion, cm), yaw)`), with the rotations that
+    cancel left out: the pose's uncertainty only shears, its heading's lever arm over the
+    motion added to the position, and the motion's own is turned into map axes."""
+    inv = motion.inverse()
+    co, si = math.cos(yaw), math.sin(yaw)
+    u0 = co * inv.y + si * inv.x  # R(yaw) (inv.y, -inv.x): the lever arm in map axes
+    u1 = si * inv.y - co * inv.x
+    a, b, s02, _, d, e, _, _, f = c
+    c02 = s02 + u0 * f
+    c12 = e + u1 * f
+    m = rotate(cm, yaw)
+    o02 = c02 + m[2]
+    o12 = c12 + m[5]
+    o01 = b + u0 * e + u1 * c02 + m[1]
+    return (
+        a + u0 * s02 + u0 * c02 + m[0],
+        o01,
+        o02,
+        o01,
+        d + u1 * e + u1 * c12 + m[4],
+        o12,
+        o02,
+        o12,
+        f + m[8],
+    )

@@ -41,6 +41,9 @@ class Decision:
     behind: bool = False  # a rebase to earlier stamps (a restart)
 
 
+ACCEPTED = Decision(Verdict.ACCEPT)  # immutable: one for every message accepted
+
+
 @dataclass(frozen=True)
 class StampLimits:
     """How far a stamp may stray before it is held (seconds of robot time)."""
@@ -98,9 +101,13 @@ class StampGuard:
         return last is not None and m.t < last - behind
 
     def _accept(self, m: Measurement) -> Decision:
-        self.now = m.t if self.now is None else max(self.now, m.t)
-        self.newest[m.kind] = max(self.newest.get(m.kind, m.t), m.t)
-        return Decision(Verdict.ACCEPT)
+        t, now = m.t, self.now
+        if now is None or t > now:
+            self.now = t
+        last = self.newest.get(m.kind)
+        if last is None or t > last:
+            self.newest[m.kind] = t
+        return ACCEPTED
 
     def _expire(self) -> None:
         """Drop the held messages once the old base has gone on for `confirm` without them."""

@@ -238,3 +238,23 @@ def test_trajectory_queries_do_not_change_the_poses_that_follow(method: str) -> 
     last = answers[-1]
     assert len(last) >= 50 and all(14.0 <= p.t <= 19.5 for p in last)
     assert [p.t for p in last] == sorted(p.t for p in last)
+
+
+def test_moving_a_pose_on_is_rotating_in_composing_and_rotating_out() -> None:
+    # The shortcut the online pose takes at every odometry step, pinned to the plain chain.
+    rng = np.random.default_rng(4)
+    for _ in range(3000):
+        a = rng.normal(size=(3, 3))
+        b = rng.normal(size=(3, 3))
+        c = pose_cov.from_array(a @ a.T * 10 ** rng.uniform(-6, 0))
+        cm = pose_cov.from_array(b @ b.T * 10 ** rng.uniform(-8, -2))
+        pose = PlanarPose(*(rng.normal(size=3) * [10.0, 10.0, 3.0]))
+        motion = PlanarPose(*(rng.normal(size=3) * [0.1, 0.02, 0.1]))
+        moved = pose.compose(motion)
+        plain = pose_cov.rotate(
+            pose_cov.compose(pose_cov.rotate(c, -pose.yaw), motion, cm), moved.yaw
+        )
+        got = pose_cov.moved_on(c, motion, cm, moved.yaw)
+        scale = max(abs(v) for v in plain)
+        assert max(abs(x - y) for x, y in zip(got, plain, strict=True)) <= 1e-13 * scale
+        assert got[1] is got[3] and got[2] is got[6] and got[5] is got[7]  # exactly symmetric

@@ -89,10 +89,10 @@ class ServiceBench:
             self._workloads[duration] = workload(duration, self.settings.seed)
         return self._workloads[duration]
 
-    def wait_quiet(self, idle: float = 0.9, timeout: float = 60.0) -> None:
-        """Wait (up to `timeout` s) for a second in which the node's core is `idle` idle: the
-        machine is shared, and a run on a busy core measures less than a core."""
-        deadline = time.monotonic() + timeout
+    def wait_quiet(self, idle: float = 0.9) -> None:
+        """Wait (up to `quiet_wait` s) for a second in which the node's core is `idle` idle:
+        the machine is shared, and a run on a busy core measures less than a core."""
+        deadline = time.monotonic() + self.settings.quiet_wait
         while time.monotonic() < deadline:
             before, t0 = core_times(self.node_cores), time.monotonic()
             time.sleep(1.0)
@@ -214,7 +214,7 @@ class ServiceBench:
         """The service at `n` robots (and the bare echo beside it, if asked): kept up?"""
         r = self.measured(n, SERVE, self.settings.window)
         if self.settings.echo:
-            self.measured(n, ECHO, self.settings.window)
+            self.trial(n, ECHO, self.settings.window)  # the peer, once: it is not searched
         return bool(r["verdict"] == "keeps up")
 
 

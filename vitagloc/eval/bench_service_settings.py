@@ -44,7 +44,8 @@ class ServiceBenchSettings:
     seed: int = 1
     method: str = "fixed-lag"
     echo: bool = True  # measure the bare Zenoh echo at every N too
-    attempts: int = 3  # runs of one N at most while they do not count
+    attempts: int = 2  # runs of one N at most while they do not count
+    quiet_wait: float = 20.0  # s at most before a run, waiting for the node's core to be idle
     in_process_robots: int = 10  # the in-process part (eval/service_cost.py)
     in_process_duration: float = 8.0
     pin: bool = True

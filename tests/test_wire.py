@@ -128,7 +128,8 @@ def test_pose_messages_are_what_json_dumps_writes() -> None:
         p = PoseEstimate(v[0], v[1], v[2], v[3], cov)
         assert encode_pose(p) == _plain_pose(p)
     # anything but finite floats takes the plain path, with its result or its error
-    odd = PoseEstimate(1, 2.0, 3.0, 0.5, (1, 0, 0, 0, 1, 0, 0, 0, 1))  # type: ignore[arg-type]
+    ints = (1, 0, 0, 0, 1, 0, 0, 0, 1)
+    odd = PoseEstimate(1, 2.0, 3.0, 0.5, ints)  # type: ignore[arg-type]  # ints on purpose
     assert encode_pose(odd) == _plain_pose(odd)
     sub = PoseEstimate(*(np.float64(v) for v in (1.5, 2.0, -3.0, 0.5)), (np.float64(0.25),) * 9)
     assert encode_pose(sub) == _plain_pose(sub)  # float subclasses: json.dumps writes their repr

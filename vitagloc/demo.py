@@ -8,7 +8,6 @@ import json
 import math
 import os
 import shutil
-import socket
 import subprocess
 import sys
 import threading
@@ -18,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from vitagloc.bus import ZenohSettings, open_session
+from vitagloc.bus import ZenohSettings, free_port, open_session
 from vitagloc.choices import Method
 from vitagloc.config.fleet_ca import ROSTER, issue_node
 from vitagloc.config.marker_map import MarkerMap, load_marker_map, map_document
@@ -35,13 +34,6 @@ from vitagloc.secure_profile import as_tls
 from vitagloc.sim.scenario_file import load_scenario
 from vitagloc.tum import write_tum
 from vitagloc.wire import decode_measurement, decode_pose, decode_status, key
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that nobody listens on right now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def vitagloc_process(args: list[str], log_path: Path) -> subprocess.Popen[bytes]:

@@ -9,11 +9,14 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from typing import Any
 
 from vitagloc.messages import (
+    ImuYaw,
     Measurement,
     MessageError,
+    Odom,
     PoseEstimate,
     check_covariance,
     from_fields,
@@ -57,8 +60,61 @@ def encode_measurement(m: Measurement) -> bytes:
     return _dumps({"v": WIRE_VERSION, **to_fields(m)})
 
 
+# Odometry and IMU headings as vitagloc's own senders write them (json.dumps, compact, keys in
+# this order, every number a float: a JSON number with a fraction or an exponent, which the
+# JSON parser reads as float(text) too) are matched and converted directly, a few times
+# cheaper than parsing the JSON and validating its fields. Anything else, and any value the
+# checks would refuse, takes the general path: the result is the same (tests/test_wire.py).
+_F = rb"(-?(?:0|[1-9][0-9]*)(?:\.[0-9]+(?:[eE][-+]?[0-9]+)?|[eE][-+]?[0-9]+))"
+_ODOM = re.compile(
+    rb'\{"v":%d,"t":%s,"dx":%s,"dy":%s,"dyaw":%s(?:,"sigma":\[%s,%s,%s\])?\}\Z'
+    % (WIRE_VERSION, *(_F,) * 7)
+)
+_IMU = re.compile(rb'\{"v":%d,"t":%s,"yaw":%s(?:,"sigma":%s)?\}\Z' % (WIRE_VERSION, *(_F,) * 3))
+_FAST_MAX = 256  # bytes: longer payloads are not of that form anyway
+
+
+def _decode_canonical(stream: str, payload: bytes) -> Measurement | None:
+    """The odometry or IMU heading in a payload of the canonical form, or None (then the
+    general path decides, error messages included)."""
+    if len(payload) > _FAST_MAX:
+        return None
+    if stream == "odom":
+        match = _ODOM.match(payload)
+        if match is None:
+            return None
+        g = match.groups()
+        t, dx, dy, dyaw = float(g[0]), float(g[1]), float(g[2]), float(g[3])
+        if not (t - t == 0.0 and dx - dx == 0.0 and dy - dy == 0.0 and dyaw - dyaw == 0.0):
+            return None  # a number too large for a float
+        if g[4] is None:
+            return Odom(t, dx, dy, dyaw, None)
+        s = (float(g[4]), float(g[5]), float(g[6]))
+        if not min(s) > 0.0 or not max(s) < math.inf:
+            return None
+        return Odom(t, dx, dy, dyaw, s)
+    if stream == "imu":
+        match = _IMU.match(payload)
+        if match is None:
+            return None
+        g = match.groups()
+        t, yaw = float(g[0]), float(g[1])
+        if not (t - t == 0.0 and yaw - yaw == 0.0):
+            return None
+        if g[2] is None:
+            return ImuYaw(t, yaw, None)
+        sigma = float(g[2])
+        if not 0.0 < sigma < math.inf:
+            return None
+        return ImuYaw(t, yaw, sigma)
+    return None
+
+
 def decode_measurement(stream: str, payload: bytes) -> Measurement:
     """The measurement in a payload received on `stream` (odom, imu, fix, sim/truth)."""
+    fast = _decode_canonical(stream, payload)
+    if fast is not None:
+        return fast
     kind = KIND_OF_STREAM.get(stream)
     if kind is None:
         raise MessageError(f"no measurement is carried on stream '{stream}'")
@@ -67,8 +123,34 @@ def decode_measurement(stream: str, payload: bytes) -> Measurement:
 
 def encode_pose(p: PoseEstimate) -> bytes:
     """The public pose stream message: {v, t, x, y, yaw, cov: 9 numbers row-major x-y-yaw}."""
-    cov = list(p.cov) if p.cov is not None else None
+    c = p.cov
+    if c is not None and len(c) == 9:
+        text = _pose_text(p, c)
+        if text is not None:
+            return text.encode()
+    cov = list(c) if c is not None else None
     return _dumps({"v": WIRE_VERSION, "t": p.t, "x": p.x, "y": p.y, "yaw": p.yaw, "cov": cov})
+
+
+def _pose_text(p: PoseEstimate, c: tuple[float, ...]) -> str | None:
+    """What json.dumps writes for a pose whose numbers are all finite floats (their repr), put
+    together directly; an off-diagonal entry that is the same float object as its mirror (the
+    graph's covariances are made so) is written once. None for anything else: a number that
+    is not a float (float.__repr__ refuses it) or not finite ("nan", "inf": the only reprs
+    with an "n", which no key here has). tests/test_wire.py pins this to json.dumps."""
+    r = float.__repr__
+    try:
+        c1, c2, c5 = r(c[1]), r(c[2]), r(c[5])
+        c3 = c1 if c[3] is c[1] else r(c[3])
+        c6 = c2 if c[6] is c[2] else r(c[6])
+        c7 = c5 if c[7] is c[5] else r(c[7])
+        text = (
+            f'{{"v":{WIRE_VERSION},"t":{r(p.t)},"x":{r(p.x)},"y":{r(p.y)},"yaw":{r(p.yaw)},'
+            f'"cov":[{r(c[0])},{c1},{c2},{c3},{r(c[4])},{c5},{c6},{c7},{r(c[8])}]}}'
+        )
+    except TypeError:
+        return None
+    return None if "n" in text else text
 
 
 def decode_pose(payload: bytes) -> PoseEstimate:

@@ -157,6 +157,60 @@ def bench_sim_target(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
+BENCH_SECONDS = Number(1.0, 3600.0, "s")  # bench service's windows
+ONLINE_METHODS = tuple(m.value for m in Method if m is not Method.BATCH)
+
+
+def _service_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of `vitagloc bench service`."""
+    from vitagloc.eval.bench_service_settings import ServiceBenchSettings
+
+    d = ServiceBenchSettings()
+
+    p.add_argument(
+        "--method",
+        default=d.method,
+        type=Choice(ONLINE_METHODS),
+        metavar="{" + ",".join(ONLINE_METHODS) + "}",
+        help="the service's estimation method (default: %(default)s)",
+    )
+    for flag, dest, kind, meta, what in (
+        ("--warmup", "warmup", BENCH_SECONDS, "S", "seconds before each window"),
+        ("--window", "window", BENCH_SECONDS, "S", "seconds measured per N of the search"),
+        ("--latency-window", "latency_window", BENCH_SECONDS, "S", "seconds measured at N = 1"),
+        ("--first", "first", Integer(1, 10_000), "N", "the search's first N after N = 1"),
+        ("--max-robots", "max_robots", Integer(1, 10_000), "N", "the search's largest N"),
+        ("--robots-per-load", "robots_per_load", Integer(1, 1000), "N", "robots per load process"),
+    ):
+        p.add_argument(
+            flag,
+            dest=dest,
+            type=kind,
+            default=getattr(d, dest),
+            metavar=meta,
+            help=f"{what} (default: %(default)s)",
+        )
+    p.add_argument("--no-echo", action="store_true", help="skip the bare Zenoh echo runs")
+
+
+def bench_service_target(args: argparse.Namespace) -> dict[str, Any]:
+    """`vitagloc bench service`: latency at N = 1 and robots per core (eval/bench_service.py)."""
+    from vitagloc.eval.bench_service import bench_service
+    from vitagloc.eval.bench_service_settings import ServiceBenchSettings
+
+    settings = ServiceBenchSettings(
+        method=args.method,
+        warmup=args.warmup,
+        window=args.window,
+        latency_window=args.latency_window,
+        first=args.first,
+        max_robots=args.max_robots,
+        robots_per_load=args.robots_per_load,
+        echo=not args.no_echo,
+    )
+    return bench_service(settings)
+
+
 def _wire_arguments(p: argparse.ArgumentParser) -> None:
     """The options of `vitagloc bench wire`."""
     p.add_argument(
@@ -184,7 +238,6 @@ def bench_wire_target(args: argparse.Namespace) -> dict[str, Any]:
 
 
 ENDURANCE_METHODS = ("fixed-lag", "kf", "dr")
-ONLINE_METHODS = tuple(m.value for m in Method if m is not Method.BATCH)
 
 
 def _endurance_arguments(p: argparse.ArgumentParser) -> None:
@@ -276,6 +329,12 @@ TARGETS: dict[str, Target] = {
         "simulator speed, × real time, default scenario with the camera model",
         _sim_arguments,
         bench_sim_target,
+    ),
+    "service": Target(
+        "the smoothing service over Zenoh beside a bare Zenoh echo: e2e latency at N = 1, "
+        "the most robots one core keeps up with",
+        _service_arguments,
+        bench_service_target,
     ),
     "wire": Target(
         "message sizes and rates per robot on every key (payload bytes, not a timing)",

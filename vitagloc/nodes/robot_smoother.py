@@ -1,7 +1,8 @@
 """One robot inside the smoothing service: its messages in, its poses out, its status.
 
 Between the wire and the estimator it decodes (a bad message is counted and reported, never
-fatal), composes a backlog when the service fell behind (`max_lag` seconds of robot time),
+fatal), composes a backlog when the service fell behind (`max_lag` seconds of robot time:
+into about `compose_steps` steps, so that catching up costs little however far behind),
 and judges every stamp (graph/stamp_guard.py): a robot that restarted gets a fresh estimator
 that starts from its last pose, with the covariance widened. Any exception out of the
 estimator is counted and handled the same way, so one robot's bad moment stays its own.
@@ -33,6 +34,7 @@ RESTART_SIGMA_FLOOR = (0.25, 0.25, 0.1)
 RESTART_SIGMA_SCALE = 2.0
 TAKEOVER_SIGMA_FLOOR = (1e-4, 1e-4, 1e-5)
 LATENCY_WINDOW = 2000  # update costs kept for the status percentiles
+_RX = {s: f"rx_{s}" for s in ("odom", "imu", "fix")}  # the counters' names, made once
 
 
 @dataclass(frozen=True)
@@ -41,7 +43,9 @@ class ServiceLimits:
 
     stamps: StampLimits = field(default_factory=StampLimits)
     max_lag: float = 0.5  # a backlog reaching this far behind the newest stamp is composed
-    compose_period: float = 0.1  # odometry composed to one step per this, fixes thinned
+    compose_period: float = 0.1  # odometry composed to one step per this at least, fixes
+    # thinned alike, IMU headings to one per this
+    compose_steps: int = 5  # …and a backlog to about this many steps however long it is
     silent_after: float = 2.0  # wall seconds without a message: the sensor is flagged silent
     standby_buffer: float = 5.0  # robot seconds a standby keeps to take over from
 
@@ -116,8 +120,9 @@ class RobotSmoother:
         """Decode a batch of (stream, payload) in arrival order and feed it."""
         ms: list[Measurement] = []
         now = self.clock()
+        counts, sensors = self.counts, self.sensors
         for stream, payload in items:
-            self.counts[f"rx_{stream}"] += 1
+            counts[_RX.get(stream) or f"rx_{stream}"] += 1
             try:
                 m = decode_measurement(stream, payload)
             except MessageError as exc:
@@ -129,7 +134,7 @@ class RobotSmoother:
                     self.counts[what],
                 )
                 continue
-            s = self.sensors.get(stream)
+            s = sensors.get(stream)
             if s is not None:
                 s.count += 1
                 s.last_wall = now
@@ -142,15 +147,19 @@ class RobotSmoother:
         if not self.active:
             self._keep(ms)
             return []
-        if ms and self._behind(ms):
-            ms, thinned = thin_backlog(ms, self.limits.compose_period)
+        span = self._backlog(ms)
+        if span is not None:
+            lim = self.limits
+            period = max(lim.compose_period, span / max(lim.compose_steps, 1))
+            ms, thinned = thin_backlog(ms, period, lim.compose_period)
             self.counts.update(thinned)
             self.counts["backlogs_composed"] += 1
         out: list[PoseEstimate] = []
+        record, check = self.record, self.guard.check
         for m in ms:
-            if self.record is not None:
-                self.record(m)
-            d = self.guard.check(m)
+            if record is not None:
+                record(m)
+            d = check(m)
             if d.verdict is Verdict.ACCEPT:
                 out.extend(self._estimate(m))
             elif d.verdict is Verdict.REBASE:
@@ -160,14 +169,18 @@ class RobotSmoother:
                     out.extend(self._estimate(held))
         return out
 
-    def _behind(self, ms: list[Measurement]) -> bool:
-        """Whether this batch reaches further back than `max_lag` from its newest stamp."""
+    def _backlog(self, ms: list[Measurement]) -> float | None:
+        """How far this batch's odometry reaches back from its newest stamp (robot seconds),
+        if that is further than `max_lag`; else None."""
+        if len(ms) < 2:
+            return None
         last = self.last_pose.t if self.last_pose is not None else None
         odom = [m.t for m in ms if isinstance(m, Odom)]
         if len(odom) < 2:
-            return False
+            return None
         oldest = odom[0] if last is None else max(min(odom), last)
-        return max(odom) - oldest > self.limits.max_lag
+        span = max(odom) - oldest
+        return span if span > self.limits.max_lag else None
 
     def _estimate(self, m: Measurement) -> list[PoseEstimate]:
         t0 = time.perf_counter()
@@ -255,7 +268,7 @@ class RobotSmoother:
                 "t": s.last_t,
             }
             s.counted_at_status = s.count
-        lat = np.array(self.latency_ms) if self.latency_ms else None
+        lat = np.percentile(self.latency_ms, [50, 99]) if self.latency_ms else None
         self.latency_ms.clear()
         p = self.last_pose
         newest = self.guard.now
@@ -275,8 +288,8 @@ class RobotSmoother:
             "latency_ms": None
             if lat is None
             else {
-                "p50": round(float(np.percentile(lat, 50)), 4),
-                "p99": round(float(np.percentile(lat, 99)), 4),
+                "p50": round(float(lat[0]), 4),
+                "p99": round(float(lat[1]), 4),
             },
             "counts": {**self.counts, **self.guard.counts, **e.stats()},
         }

@@ -22,7 +22,7 @@ import re
 import sys
 import threading
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -43,6 +43,7 @@ if TYPE_CHECKING:
     import zenoh
 
 ROBOT_NAME = re.compile(r"[A-Za-z0-9_-]{1,64}\Z")  # one key chunk
+HOUSEKEEPING_PERIOD = 0.05  # s between looks at every robot for statuses due and silence
 
 
 @dataclass(frozen=True)
@@ -101,6 +102,8 @@ class SmoothingService:
         self.other_robots: set[str] = set()
         self._lock = threading.Lock()
         self._work = threading.Event()
+        self._ready: deque[_Served] = deque()  # robots with messages, in the order they came
+        self._next_housekeeping = -math.inf
         # A plain flag, not an Event: `stop` runs in signal handlers, which run on the thread
         # they interrupt, maybe inside `_work.wait()` holding its lock (a deadlock with Event).
         self._stop_requested = False
@@ -136,9 +139,10 @@ class SmoothingService:
         def on(sample: zenoh.Sample) -> None:
             name = self._robot_of(str(sample.key_expr))
             served = self._served(name) if name is not None else None
-            if served is not None:
-                served.inbox.put(stream, sample.payload.to_bytes())
-                self._work.set()
+            if served is not None and served.inbox.put(stream, sample.payload.to_bytes()):
+                self._ready.append(served)  # its first message since the service took them
+                if not self._work.is_set():
+                    self._work.set()
 
         return on
 
@@ -231,22 +235,34 @@ class SmoothingService:
         while not self.stopped:
             self._work.wait(timeout=0.1)
             self._work.clear()
-            self._handle_events()
-            worked = False
-            for served in list(self.robots.values()):
-                if len(served.inbox):
-                    self._process(served)
-                    worked = True
-            self._answer_queries()
+            worked = self.serve_pending()
             now = time.monotonic()
             if worked:
                 last_msg = now
             elif idle_exit is not None and now - last_msg > idle_exit:
                 break
-            self._publish_statuses(now)
-            self._forget_silent(now)
         for served in list(self.robots.values()):
             self._publish_status(served, time.monotonic())
+
+    def serve_pending(self) -> bool:
+        """One round of the service thread: events, every robot's queued messages, queries,
+        the statuses that are due, silent robots; whether any message was processed."""
+        if self.settings.standby or not self._events.empty():
+            self._handle_events()
+        worked = False
+        for _ in range(len(self._ready)):  # those that came later wait for the next round
+            served = self._ready.popleft()
+            if len(served.inbox) and self.robots.get(served.name) is served:
+                self._process(served)
+                worked = True
+        if not self._queries.empty():
+            self._answer_queries()
+        now = time.monotonic()
+        if now >= self._next_housekeeping:
+            self._next_housekeeping = now + min(HOUSEKEEPING_PERIOD, self.settings.status_period)
+            self._publish_statuses(now)
+            self._forget_silent(now)
+        return worked
 
     def _process(self, served: _Served) -> None:
         items = served.inbox.take_all()

@@ -133,7 +133,9 @@ def test_the_service_path_publishes_what_the_robot_pipeline_makes() -> None:
 
 
 def test_bad_settings_are_one_line(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["bench", "service", "--window", "0"]) == 2
+    with pytest.raises(SystemExit) as refused:  # argparse refuses it, exit code 2
+        main(["bench", "service", "--window", "0"])
+    assert refused.value.code == 2
     err = capsys.readouterr().err.strip()
     assert "--window" in err and len(err.splitlines()) == 1
 

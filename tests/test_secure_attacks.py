@@ -152,8 +152,11 @@ def test_forged_fixes_poses_and_tokens(served: Service, fleet: Path) -> None:
         pubs["fix"].put(fix_at(0.31, 0.0))
         pubs["fix"].put(fix_at(0.41, 0.0))
         robot_steps(pubs, 31, 200)
+        # Poses are sent with congestion control DROP (docs/wire.md), so on a loaded machine
+        # the very last one may be lost: wait for the stream to have passed t = 1 s instead.
         wait_until(
-            lambda: (p := viewer.snapshot()) and p[-1].t >= 1.995, what="r1's pose at t = 2 s"
+            lambda: any(p.t >= 1.0 and p.x != FORGED_POSE_X for p in viewer.snapshot()),
+            what="r1's pose past t = 1 s",
         )
         wait_until(lambda: "vitagloc/alive/serve/r1" in viewer.tokens(), what="the token")
         if not secure:

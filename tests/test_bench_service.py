@@ -3,12 +3,16 @@ one short real run over Zenoh. Speed is the bench's business; these check what i
 
 from __future__ import annotations
 
+import contextlib
+import signal
 from pathlib import Path
 
 import numpy as np
 import pytest
+from waiting import wait_until
 
 from vitagloc.cli import main
+from vitagloc.demo import vitagloc_process
 from vitagloc.eval.bench_service import ECHO, SERVE, ServiceBench, search_largest
 from vitagloc.eval.bench_service_settings import Criteria, ServiceBenchSettings
 from vitagloc.eval.pose_probe import robot_index
@@ -155,3 +159,40 @@ def test_a_short_run_over_zenoh_measures_both_nodes(tmp_path: Path) -> None:
         assert e2e["p50"] is not None and e2e["p50"] > 0.0
     serve = bench.trials[0]
     assert serve["shed"] is not None and set(serve["shed"]) >= {"backlogs_composed"}
+
+
+def _children(pid: int) -> set[int]:
+    """The pids of a process's children, from /proc (empty once it has gone)."""
+    kids: set[int] = set()
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        with contextlib.suppress(OSError):
+            kids |= {int(k) for k in (task / "children").read_text().split()}
+    return kids
+
+
+def _running(pid: int) -> bool:
+    """Whether a process exists and is not a zombie."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rpartition(")")[2].split()[0] != "Z"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs Linux /proc")
+def test_sigterm_stops_the_bench_and_its_processes(tmp_path: Path) -> None:
+    log = tmp_path / "bench.log"
+    bench = vitagloc_process(
+        ["bench", "service", "--no-echo", "--warmup", "1", "--latency-window", "600"], log
+    )
+    try:
+        # the service, the pose subscriber and a load: the bench is in its first trial
+        wait_until(lambda: len(_children(bench.pid)) >= 3, what="the bench's processes")
+        kids = _children(bench.pid)
+        bench.send_signal(signal.SIGTERM)
+        assert bench.wait(timeout=120) == 128 + signal.SIGTERM, log.read_text()
+        wait_until(lambda: not any(_running(k) for k in kids), what="the children to stop")
+    finally:
+        if bench.poll() is None:
+            bench.kill()

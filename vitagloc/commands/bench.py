@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import signal
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -30,6 +31,7 @@ from vitagloc.commands.arg_types import (
 )
 from vitagloc.commands.estimator_args import LAG
 from vitagloc.errors import UserError
+from vitagloc.eval.bench_processes import on_signal
 from vitagloc.json_out import STDOUT, write_json
 from vitagloc.sim.scenario import DEFAULT_SCENARIO
 
@@ -375,6 +377,9 @@ def run(args: argparse.Namespace) -> int:
     """Run the chosen target; write its results as JSON when asked."""
     if not getattr(args, "target", None):
         raise UserError(f"choose a benchmark: {', '.join(TARGETS)}")
+    # SIGTERM stops the processes a bench started, then exits 143 as the default would (the
+    # default action alone leaves its service and load processes running).
+    signal.signal(signal.SIGTERM, on_signal)
     report = sys.stderr if args.json == STDOUT else sys.stdout  # stdout is the JSON's
     with contextlib.redirect_stdout(report):
         result = TARGETS[args.target].run(args)

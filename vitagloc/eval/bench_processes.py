@@ -8,6 +8,7 @@ the same instant.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -49,10 +50,34 @@ def core_times(cores: set[int] | None) -> tuple[float, float] | None:
     return busy, idle
 
 
+_live: set[Child] = set()
+_signalled: list[int] = []
+
+
+def on_signal(signum: int, frame: object) -> None:
+    """A signal handler: pass SIGTERM to every child now, then unwind with status 128 + signum
+    (the bench's `finally` waits for them and kills any that linger).
+
+    The children are signalled first, without waiting (a handler must not re-enter a wait),
+    because a signal that lands in a fork's own callbacks has its exception swallowed; `Child`
+    and its waits then raise it again at their next step."""
+    _signalled.append(signum)
+    for child in list(_live):
+        with contextlib.suppress(OSError):
+            child.proc.send_signal(signal.SIGTERM)
+    _raise_if_signalled()
+
+
+def _raise_if_signalled() -> None:
+    if _signalled:
+        raise SystemExit(128 + _signalled[0])
+
+
 class Child:
     """One process of the bench, its output in a log file."""
 
     def __init__(self, name: str, argv: Sequence[str], log: Path, cores: set[int] | None) -> None:
+        _raise_if_signalled()
         self.name = name
         self.log = log
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
@@ -65,11 +90,13 @@ class Child:
                 env=env,
                 preexec_fn=(lambda: os.sched_setaffinity(0, cores)) if cores else None,
             )
+        _live.add(self)
 
     def wait_ready(self, text: str = "ready", timeout: float = 120.0) -> None:
         """Wait until the child's log shows `text`; UserError if it exits or times out."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
+            _raise_if_signalled()
             if text in self.log.read_text(encoding="utf-8", errors="replace"):
                 return
             if self.proc.poll() is not None:
@@ -113,6 +140,7 @@ class Child:
                 self.proc.wait()
         if self.proc.stdin is not None:
             self.proc.stdin.close()
+        _live.discard(self)
 
     def tail(self, lines: int = 5) -> str:
         """The last lines of the child's log."""

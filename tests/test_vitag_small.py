@@ -114,6 +114,23 @@ def test_tags_of_22_to_30_px_are_read_with_sub_tenth_pixel_corners():
     assert float(np.sqrt(np.mean(errors))) < 0.1
 
 
+def test_tags_of_18_px_are_read_where_blur_makes_the_ring_look_like_a_disc():
+    """5 m away (18 px): the ring's ink is then much like a disc's, and which corner holds it
+    is decided by the structure (one ring, in a corner), not refused as an ambiguous cell."""
+    rng = np.random.default_rng(18)
+    detector = VitagDetector()
+    read = settled = 0
+    for _ in range(120):
+        frame = rf.pair_frame(rng, 5.0)
+        (tag,) = [m for m in frame.markers if m.family == "vitag"]
+        found = detector.detect(frame.image)
+        assert all(d.id == tag.id for d in found), "misread"
+        read += bool(found)
+        settled += any(d.extras["settled"] for d in found)
+    assert read >= 100  # 104 of 120 (87 %); 87 before the structure decided the ring
+    assert settled >= 10  # 17
+
+
 def test_inspect_names_where_each_candidate_stopped():
     rng = np.random.default_rng(5)
     frame = rf.pair_frame(rng, 4.0)

@@ -11,6 +11,7 @@ shapes is refused rather than guessed, and so is a view the model does not expla
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from functools import cache
 from typing import NamedTuple
@@ -28,6 +29,7 @@ SIGMAS = np.geomspace(0.08, 1.5, 41)  # blur of the rectified view, tag units
 SHAPES = 4  # discs of trits 0, 1, 2, then the ring
 RING = 3
 CORNER_CELLS = (0, 2, 8, 6)  # cells (0,0), (0,2), (2,2), (2,0): clockwise from top-left
+_CORNER = np.isin(np.arange(9), CORNER_CELLS)
 _ROTATIONS = [np.rot90(np.arange(9).reshape(3, 3), k).ravel() for k in range(4)]
 _DATA_CELLS = np.array([3 * r + c for r, c in spec.DATA_CELLS])
 _SUPERSAMPLE = 8
@@ -40,13 +42,16 @@ _ROW_CELL = np.repeat(np.arange(9), SHAPES)  # the cell of each template
 class BlurLimits:
     """Acceptance limits. Residuals are RMS over the fitted pixels, as a fraction of the contrast;
     `min_margin` is how far a cell's ink must sit on its shape's side of the halfway point to
-    the next best shape (1: exactly the shape, 0: halfway)."""
+    the next best shape (1: exactly the shape, 0: halfway). Up to `max_settled` cells in doubt
+    between a disc and the ring may be decided by the tag's structure, when exactly one choice
+    makes a valid tag."""
 
     min_contrast: float = 12.0
     max_border_residual: float = 0.12
     max_data_residual: float = 0.12
     min_margin: float = 0.4
     max_sigma: float = 1.2
+    max_settled: int = 1
 
 
 def _coverage(inside: np.ndarray) -> np.ndarray:
@@ -206,30 +211,98 @@ class BlurTagReader:
                 fit = best
                 reason, margin = self._verdict(fit)
         self.last_sigma = float(SIGMAS[fit.k])
+        settled = 0
+        if reason in ("ambiguous cell", "ring"):
+            by_check = self._settle_by_check(grey[m.inner], theta, fit)
+            if by_check is not None:
+                fit, settled, reason = by_check, 1, ""
+                margin = self._margins(fit.p, m.gram[fit.k], m.diag[fit.k], fit.shapes)
         if reason:
             return self._reject(reason)
         contrast = float(theta[fit.k, 3])
-        rings = np.flatnonzero(fit.shapes == RING).tolist()
-        rotation = CORNER_CELLS.index(rings[0])
-        grid = fit.shapes[_ROTATIONS[rotation]]
-        trits = tuple(int(t) for t in grid[_DATA_CELLS])
+        rotation, trits = self._trits(fit.shapes)
         tag_id = spec.trits_to_id(trits)
         if tag_id is None:
             return self._reject("check trit")
-        return Reading(tag_id, trits, rotation, margin, contrast)
+        return Reading(tag_id, trits, rotation, margin, contrast, settled)
+
+    @staticmethod
+    def _trits(shapes: np.ndarray) -> tuple[int, tuple[int, ...]]:
+        """The ring's corner (the rotation) and the data trits of cells holding one ring."""
+        rings = np.flatnonzero(shapes == RING).tolist()
+        rotation = CORNER_CELLS.index(rings[0])
+        grid = shapes[_ROTATIONS[rotation]]
+        return rotation, tuple(int(t) for t in grid[_DATA_CELLS])
+
+    def _settle_by_check(
+        self, grey: np.ndarray, theta: np.ndarray, fit: _CellFit
+    ) -> _CellFit | None:
+        """The fit with its cells in doubt between a disc and the ring given the shapes that
+        make a valid tag (one ring, in a corner, and the check trit holding), when exactly one
+        choice does; None otherwise.
+
+        Blurred, the ring's ink is much like a disc's; which corner holds the ring is then
+        decided by the structure (one ring, in a corner), never guessed: only when at most
+        `max_settled` discs are in doubt with the ring, each in a corner and larger than the
+        smallest (whose ink is a quarter of the ring's: a doubt there is damage, not blur), no
+        disc lies between two sizes (that would be the check deciding a trit: an impostor's
+        in-between disc would always pass), a ring seen is kept (two rings, or a ring off the
+        corners, stay refused), and the settled shapes still explain the data.
+        """
+        lim, m = self.limits, self.model
+        ratio = self._ratios(fit.p, m.gram[fit.k], m.diag[fit.k], fit.shapes)
+        doubt = ratio < lim.min_margin
+        discs = fit.shapes != RING
+        if doubt[discs, :RING].any():
+            return None  # a disc between two sizes: what the ink says, the code may not decide
+        like_ring = doubt[:, RING] & discs
+        if (like_ring & ~_CORNER | like_ring & (fit.shapes == 0)).any() or doubt[~discs, 0].any():
+            return None  # the ring's ink seen off the corners, or like the smallest disc's
+        cells = np.flatnonzero(like_ring)  # a ring is never made a disc
+        if len(cells) > lim.max_settled:
+            return None
+        options = [[int(fit.shapes[c]), RING] for c in cells]
+        passing = []
+        for choice in itertools.product(*options):
+            shapes = fit.shapes.copy()
+            shapes[cells] = choice
+            rings = np.flatnonzero(shapes == RING).tolist()
+            if len(rings) != 1 or rings[0] not in CORNER_CELLS:
+                continue
+            if spec.trits_to_id(self._trits(shapes)[1]) is not None:
+                passing.append(shapes)
+        if len(passing) != 1:
+            return None
+        settled = self._with_shapes(grey, theta, fit.k, passing[0])
+        return settled if settled.residual <= lim.max_data_residual else None
 
     def _fit_cells(self, grey: np.ndarray, theta: np.ndarray, k: int) -> _CellFit:
         """The cells' shapes in the data region's grey levels under blur SIGMAS[k], with the
         white plane and contrast theta[k] the border gave for that blur."""
         m = self.model
+        z, p = self._ink(grey, theta, k)
+        return self._explained(z, k, self._assign(p, m.gram[k], m.diag[k]), p)
+
+    def _ink(self, grey: np.ndarray, theta: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """The data region's ink beyond the border's spill, and its projection on every
+        template, under blur SIGMAS[k]."""
+        m = self.model
         ink = (theta[k, :3] @ m.plane_inner - grey) / theta[k, 3]
         z = ink - m.border_inner[k]
-        templates = m.cells[k]
-        p = (templates @ z.astype(np.float32)).astype(np.float64)
-        shapes = self._assign(p, m.gram[k], m.diag[k])
+        return z, (m.cells[k] @ z.astype(np.float32)).astype(np.float64)
+
+    def _explained(self, z: np.ndarray, k: int, shapes: np.ndarray, p: np.ndarray) -> _CellFit:
+        """The fit of these shapes to the ink `z`: its RMS residual."""
         full = np.flatnonzero(shapes >= 0)
-        model = templates[full * SHAPES + shapes[full]].sum(axis=0)
+        model = self.model.cells[k][full * SHAPES + shapes[full]].sum(axis=0)
         return _CellFit(float(np.sqrt(np.mean((z - model) ** 2))), k, shapes, p)
+
+    def _with_shapes(
+        self, grey: np.ndarray, theta: np.ndarray, k: int, shapes: np.ndarray
+    ) -> _CellFit:
+        """The fit of given shapes to the data region under blur SIGMAS[k]."""
+        z, p = self._ink(grey, theta, k)
+        return self._explained(z, k, shapes, p)
 
     def _verdict(self, fit: _CellFit) -> tuple[str, float]:
         """The check a fit fails ("" if none): it explains the data, shows nine shapes, one
@@ -296,12 +369,22 @@ class BlurTagReader:
                     changed = True
         return shapes
 
+    @classmethod
+    def _margins(
+        cls, p: np.ndarray, gram: np.ndarray, diag: np.ndarray, shapes: np.ndarray
+    ) -> float:
+        """The smallest normalised margin over the cells (every cell holds a shape), at most 1."""
+        return float(min(cls._ratios(p, gram, diag, shapes).min(), 1.0))
+
     @staticmethod
-    def _margins(p: np.ndarray, gram: np.ndarray, diag: np.ndarray, shapes: np.ndarray) -> float:
-        """The smallest normalised margin over the cells (every cell holds a shape):
-        (E(second) - E(best)) / |T_best - T_second|², where E is the change of the squared
-        residual for a shape of a cell, the others as they are; 1 when the ink is exactly the
-        best shape, 0 when it is halfway to another."""
+    def _ratios(
+        p: np.ndarray, gram: np.ndarray, diag: np.ndarray, shapes: np.ndarray
+    ) -> np.ndarray:
+        """Per cell and shape (9, 4), the normalised margin of the cell's shape over that one
+        (every cell holds a shape): (E(other) - E(chosen)) / |T_chosen - T_other|², where E is
+        the change of the squared residual for a shape of a cell, the others as they are; 1
+        when the ink is exactly the chosen shape, 0 when it is halfway to the other, negative
+        beyond; inf for the chosen."""
         chosen = _CELL_START + shapes
         interaction = gram[:, chosen].sum(axis=1)  # every template against the whole model
         own = gram[_ROWS, chosen[_ROW_CELL]]
@@ -309,5 +392,4 @@ class BlurTagReader:
         grid = _ROWS.reshape(9, SHAPES)
         dist = diag[chosen][:, None] + diag[grid] - 2.0 * gram[chosen[:, None], grid]
         gap = e - e[np.arange(9), shapes][:, None]
-        ratio = np.where(grid == chosen[:, None], np.inf, gap / np.maximum(dist, 1e-12))
-        return float(min(ratio.min(), 1.0))
+        return np.where(grid == chosen[:, None], np.inf, gap / np.maximum(dist, 1e-12))

@@ -64,6 +64,7 @@ class Reading:
     rotation: int
     size_margin: float
     contrast: float
+    settled: int = 0  # cells in doubt between a disc and the ring that the structure decided
 
 
 class TagReader:

@@ -583,6 +583,7 @@ class VitagDetector:
                     {
                         "trits": reading.trits,
                         "size_margin": reading.size_margin,
+                        "settled": reading.settled,
                         "contrast": reading.contrast,
                         "level": k,
                     },
@@ -609,7 +610,8 @@ def detect_vitags(gray: np.ndarray, camera: CameraModel | None = None) -> list[D
     lines are fitted (a border is straight only without distortion), and the corners are
     distorted back; undistort them yourself for pose estimation with a zero-distortion model, or
     pass them with the same camera to `estimate_marker_pose`. `extras` holds the trits, the
-    pyramid level of the candidate, the tag's contrast and `size_margin` (how far the worst disc
+    pyramid level of the candidate, the tag's contrast, `settled` (cells in doubt between a disc
+    and the ring that the tag's structure decided) and `size_margin` (how far the worst disc
     stayed inside its size tolerance, in log radius). Not thread-safe: it shares one
     VitagDetector.
     """

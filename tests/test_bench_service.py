@@ -161,6 +161,16 @@ def test_a_short_run_over_zenoh_measures_both_nodes(tmp_path: Path) -> None:
     assert serve["shed"] is not None and set(serve["shed"]) >= {"backlogs_composed"}
 
 
+def test_robots_without_an_imu_send_the_same_odometry_and_fixes() -> None:
+    with_imu, without = workload(2.0), workload(2.0, imu=False)
+    imu = STREAMS.index("imu")
+    assert (with_imu.stream == imu).sum() >= 150 and not (without.stream == imu).any()
+    kept = with_imu.stream != imu
+    assert np.array_equal(with_imu.stream[kept], without.stream)
+    assert np.array_equal(with_imu.stamp[kept], without.stamp)
+    assert [p for p, k in zip(with_imu.payloads, kept, strict=True) if k] == without.payloads
+
+
 def _children(pid: int) -> set[int]:
     """The pids of a process's children, from /proc (empty once it has gone)."""
     kids: set[int] = set()

@@ -193,6 +193,11 @@ def _service_arguments(p: argparse.ArgumentParser) -> None:
             help=f"{what} (default: %(default)s)",
         )
     p.add_argument("--no-echo", action="store_true", help="skip the bare Zenoh echo runs")
+    p.add_argument(
+        "--no-imu",
+        action="store_true",
+        help="robots of 100 Hz odometry and 10 Hz fixes only (default: with 100 Hz IMU heading)",
+    )
 
 
 def bench_service_target(args: argparse.Namespace) -> dict[str, Any]:
@@ -209,6 +214,7 @@ def bench_service_target(args: argparse.Namespace) -> dict[str, Any]:
         max_robots=args.max_robots,
         robots_per_load=args.robots_per_load,
         echo=not args.no_echo,
+        imu=not args.no_imu,
     )
     return bench_service(settings)
 

@@ -3,8 +3,9 @@ serves, beside a bare Zenoh echo measured the same way in the same run.
 
 Each run is separate processes on loopback: the node under test (`vitagloc serve`, or the bare
 echo of eval/zenoh_echo.py) pinned alone to the last core; on the other cores the load
-(eval/service_load.py: N simulated robots at 100 Hz odometry + 100 Hz IMU + 10 Hz fixes, one
-process per `robots_per_load` robots) and the subscriber of the poses (eval/pose_probe.py).
+(eval/service_load.py: N simulated robots at 100 Hz odometry + 100 Hz IMU + 10 Hz fixes, or
+without the IMU, one process per `robots_per_load` robots) and the subscriber of the poses
+(eval/pose_probe.py).
 After a warm-up, a window is measured: the node's CPU, the end-to-end latency (odometry
 published → its pose received), delivery, the pose stream's lag and the load's punctuality
 (eval/service_metrics.py, where "keeps up" is defined). N = 1 gives the latency; then a
@@ -86,7 +87,7 @@ class ServiceBench:
     def workload(self, duration: float) -> Workload:
         """The robots' messages for a run of `duration` s (the load processes make the same)."""
         if duration not in self._workloads:
-            self._workloads[duration] = workload(duration, self.settings.seed)
+            self._workloads[duration] = workload(duration, self.settings.seed, self.settings.imu)
         return self._workloads[duration]
 
     def wait_quiet(self, idle: float = 0.9) -> None:
@@ -147,6 +148,7 @@ class ServiceBench:
                             *("--count", str(min(s.robots_per_load, n - first))),
                             *("--total", str(n), "--duration", str(duration)),
                             *("--seed", str(s.seed), "--out", str(d / f"load{i}.npy")),
+                            *(() if s.imu else ("--no-imu",)),
                         ),
                         d / f"load{i}.log",
                         self.load_cores,
@@ -315,12 +317,13 @@ def bench_service(
             else "nothing pinned (fewer than two cores)"
         )
         progress(
-            f"bench service: method {s.method}; a robot = 100 Hz odometry + 100 Hz IMU + 10 Hz "
-            f"fixes (odometry period {1e3 * PERIOD:g} ms); {where}; warm-up {s.warmup:g} s, "
+            f"bench service: method {s.method}; a robot = 100 Hz odometry + "
+            f"{'100 Hz IMU + ' if s.imu else ''}10 Hz fixes (odometry period "
+            f"{1e3 * PERIOD:g} ms); {where}; warm-up {s.warmup:g} s, "
             f"window {s.window:g} s (N = 1: {s.latency_window:g} s)"
         )
         progress(f"criteria: {s.criteria.describe()}")
-        cost = service_cost(s.in_process_robots, s.in_process_duration, s.method)
+        cost = service_cost(s.in_process_robots, s.in_process_duration, s.method, imu=s.imu)
         progress(cost_line(cost))
         progress(HEADER)
         one = bench.measured(1, SERVE, s.latency_window)

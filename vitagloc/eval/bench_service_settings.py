@@ -44,6 +44,7 @@ class ServiceBenchSettings:
     seed: int = 1
     method: str = "fixed-lag"
     echo: bool = True  # measure the bare Zenoh echo at every N too
+    imu: bool = True  # the robots send 100 Hz IMU heading beside odometry and fixes
     attempts: int = 2  # runs of one N at most while they do not count
     quiet_wait: float = 20.0  # s at most before a run, waiting for the node's core to be idle
     in_process_robots: int = 10  # the in-process part (eval/service_cost.py)

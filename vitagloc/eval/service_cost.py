@@ -155,10 +155,12 @@ def serve_in_process(
     return session, _cpu(whole)
 
 
-def service_cost(n: int, duration: float, method: str, tick: float = 0.001) -> dict[str, Any]:
+def service_cost(
+    n: int, duration: float, method: str, tick: float = 0.001, imu: bool = True
+) -> dict[str, Any]:
     """Microseconds of CPU per input message for `n` robots × `duration` s: the whole service
     path and its parts."""
-    w = workload(duration)
+    w = workload(duration, imu=imu)
     _, total = serve_in_process(w, n, method, tick)
     pairs = [(STREAMS[s], p) for s, p in zip(w.stream.tolist(), w.payloads, strict=True)]
     measurements = [decode_measurement(s, p) for s, p in pairs]

@@ -1,9 +1,9 @@
 """The load of `vitagloc bench service`: simulated robots publishing on Zenoh in real time.
 
 Every robot sends the same simulated run (the default scenario: 100 Hz odometry, 100 Hz IMU
-heading, 10 Hz fixes), robot r shifted by r/N of an odometry period so that the fleet's
-messages spread over the period instead of arriving in bursts. Payloads are encoded once.
-Run as a process (`python -m vitagloc.eval.service_load`): it says `ready` once its publishers
+heading unless `--no-imu`, 10 Hz fixes), robot r shifted by r/N of an odometry period so that
+the fleet's messages spread over the period instead of arriving in bursts. Payloads are encoded
+once. Run as a process (`python -m vitagloc.eval.service_load`): it says `ready` once its publishers
 match a subscriber, reads the start time (CLOCK_MONOTONIC, shared by every process of the
 machine) from stdin, publishes, and writes the actual publish time of every message.
 """
@@ -45,8 +45,9 @@ def phase(r: int, n: int) -> float:
     return PERIOD * r / max(n, 1)
 
 
-def workload(duration: float, seed: int = 1) -> Workload:
-    """`duration` s of the default scenario (model camera), without the truth."""
+def workload(duration: float, seed: int = 1, imu: bool = True) -> Workload:
+    """`duration` s of the default scenario (model camera), without the truth; without its IMU
+    messages when not `imu` (a robot of odometry and fixes only)."""
     from vitagloc.config.marker_map import load_marker_map
     from vitagloc.config.robot import load_robot
     from vitagloc.sim.scenario import DEFAULT_SCENARIO
@@ -55,7 +56,8 @@ def workload(duration: float, seed: int = 1) -> Workload:
 
     sc = load_scenario(DEFAULT_SCENARIO)
     run = simulate(sc, load_marker_map(sc.map), load_robot(sc.robot), duration, seed)
-    events = [(t, m) for t, m in run.events if STREAM_OF_KIND[m.kind] in STREAMS]
+    sent = STREAMS if imu else tuple(s for s in STREAMS if s != "imu")
+    events = [(t, m) for t, m in run.events if STREAM_OF_KIND[m.kind] in sent]
     return Workload(
         np.array([STREAMS.index(STREAM_OF_KIND[m.kind]) for _, m in events], dtype=np.int8),
         np.array([m.t for _, m in events]),
@@ -114,12 +116,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--total", type=int, required=True, help="robots of the whole fleet")
     p.add_argument("--duration", type=float, required=True)
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--no-imu", action="store_true", help="robots without IMU messages")
     p.add_argument("--out", required=True, help="where the publish times go (.npy)")
     a = p.parse_args(argv)
     from vitagloc.bus import ZenohSettings, open_session
     from vitagloc.sim.publisher import wait_for_subscribers
 
-    w = workload(a.duration, a.seed)
+    w = workload(a.duration, a.seed, imu=not a.no_imu)
     session = open_session(ZenohSettings(connect=(a.connect,)))
     probe = session.declare_publisher(key(robot_name(a.first), "odom"))
     if not wait_for_subscribers(probe, 30.0):

@@ -105,6 +105,27 @@ class PhysicalLimits:
     map_extent: float = 1e5  # m: |x| and |y| of a fix
 
 
+@dataclass(frozen=True)
+class RobotCalibration:
+    """What online calibration estimates (graph/calibration_factors.py), as the robot file
+    keeps it: the wheels' scale errors (fractions; left/right, or x/y for dead wheels), the
+    gyro bias (rad/s) and the camera's yaw error about base_link z (rad). The estimator applies
+    them; with `online` it also goes on estimating them from the fixes, starting here."""
+
+    online: bool = False
+    wheel_scale: tuple[float, float] = (0.0, 0.0)
+    gyro_bias: float = 0.0
+    camera_yaw: float = 0.0
+
+    def vector(self) -> tuple[float, float, float, float]:
+        """As the estimator's calibration vector [scale_a, scale_b, gyro_bias, camera_yaw]."""
+        return (self.wheel_scale[0], self.wheel_scale[1], self.gyro_bias, self.camera_yaw)
+
+    def applied(self) -> bool:
+        """Whether the estimator has anything to do with it (estimating, or a correction)."""
+        return self.online or any(v != 0.0 for v in self.vector())
+
+
 ROBOT_NAME = re.compile(r"[A-Za-z0-9_-]{1,64}\Z")
 """A robot's name is one key chunk of vitagloc/<robot>/…"""
 
@@ -175,6 +196,7 @@ class RobotConfig:
     imu_calibration: ImuCalibration = field(default_factory=ImuCalibration)
     limits: PhysicalLimits = PhysicalLimits()
     map: str | None = None  # the robot's site: the marker map its camera node uses
+    calibration: RobotCalibration = RobotCalibration()
 
 
 def _extrinsic(n: Node) -> np.ndarray:
@@ -209,6 +231,7 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
             "imu_calibration",
             "limits",
             "map",
+            "calibration",
         }
     )
     k = root.child("kinematics")
@@ -274,6 +297,23 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
         parse_imu_calibration(root.child("imu_calibration")),
         _limits(root.child("limits")),
         str(resolve_beside(map_ref, source, "maps")) if map_ref else None,
+        _calibration(root.child("calibration")),
+    )
+
+
+def _calibration(n: Node) -> RobotCalibration:
+    """`calibration`: what `vitagloc calibrate online` wrote (bounded: a wheel 50 % off or a
+    gyro drifting a radian a second is a broken file, not a calibration)."""
+    n.check_unknown({"online", "wheel_scale", "gyro_bias", "camera_yaw"})
+    d = RobotCalibration()
+    scale = n.pair("wheel_scale", d.wheel_scale)
+    if not all(abs(v) < 0.5 for v in scale):
+        n.fail("wheel_scale", "two fractions within ±0.5", list(scale))
+    return RobotCalibration(
+        online=n.boolean("online", d.online),
+        wheel_scale=scale,
+        gyro_bias=n.number("gyro_bias", d.gyro_bias, minimum=-1.0, maximum=1.0),
+        camera_yaw=n.number("camera_yaw", d.camera_yaw, minimum=-0.5, maximum=0.5),
     )
 
 

@@ -45,7 +45,10 @@ class BatchSmoother(FixedLagSmoother):
         self.all_graph.push_back(graph)
         for k in values.keys():  # noqa: SIM118 - gtsam.Values is not a dict
             if not self.all_values.exists(k):
-                self.all_values.insert(k, values.atPose2(k))
+                if gtsam.Symbol(k).chr() == ord("c"):  # a calibration vector
+                    self.all_values.insert(k, values.atVector(k))
+                else:
+                    self.all_values.insert(k, values.atPose2(k))
         self._solution = None
 
     def _reanchor(self, key: int, pose: PlanarPose, cov: np.ndarray) -> None:

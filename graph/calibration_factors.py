@@ -17,8 +17,9 @@ from collections.abc import Sequence
 import gtsam
 import numpy as np
 
-CAL_DIM = 4
-SCALE_A, SCALE_B, GYRO_BIAS, CAMERA_YAW = range(CAL_DIM)
+from vitagloc.graph.calibration_model import CAL_DIM, CAMERA_YAW
+
+__all__ = ["CAL_DIM", "CAMERA_YAW"]
 
 
 def _jac() -> np.ndarray:

@@ -35,6 +35,7 @@ from vitagloc.config.robot import RobotConfig
 from vitagloc.geometry import wrap
 from vitagloc.graph import pose_cov
 from vitagloc.graph.admission import Admission
+from vitagloc.graph.calibration_model import CalibrationEstimate, CalibrationModel
 from vitagloc.graph.estimator_options import EstimatorOptions
 from vitagloc.graph.gate import MahalanobisGate, Verdict
 from vitagloc.graph.kept_poses import KeptPoses
@@ -86,6 +87,8 @@ class Estimator(ABC):
     # kept table's: trajectory queries read it.
     holds_history: ClassVar[bool] = False
     stale_fix_reason: ClassVar[str] = "older_than_history"
+    # The backend estimates or applies a calibration (graph/calibration_track.py).
+    supports_calibration: ClassVar[bool] = False
 
     def __init__(
         self,
@@ -105,6 +108,7 @@ class Estimator(ABC):
             self._odom_sigma,
             self._imu_sigma,
             fuse=not self.yaw_from_imu,
+            calibration=self._calibration_model(),
         )
         self.history = o.lag + HISTORY_MARGIN
         self._local: dict[int, PlanarPose] = {}  # dead-reckoned key poses before start-up
@@ -128,6 +132,17 @@ class Estimator(ABC):
             raise ValueError("keyframe period must be ≥ 0, distance and angle positive")
         self.fix_sigma_default = np.diag(np.asarray(robot.fix_sigma) ** 2)
         self._setup()
+
+    def _calibration_model(self) -> CalibrationModel | None:
+        """The kinematics' calibration model when this run estimates or applies one."""
+        wanted = self.options.online_calibration or self.robot.calibration.applied()
+        if not wanted or not self.supports_calibration:
+            return None
+        return CalibrationModel.of(self.robot)
+
+    def calibration(self, covariance: bool = True) -> CalibrationEstimate | None:
+        """The calibration as estimated now (None: the method applies none)."""
+        return None
 
     @abstractmethod
     def _setup(self) -> None:

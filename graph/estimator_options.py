@@ -27,3 +27,4 @@ class EstimatorOptions:
     keyframe_period: float = 0.1  # s between graph keys at most (0: one key per odometry step)
     keyframe_distance: float = 0.25  # m of motion since the last key makes a key sooner
     keyframe_angle: float = 0.1  # rad of turn since the last key makes a key sooner
+    online_calibration: bool = False  # estimate wheel scale, gyro bias, camera yaw (graph only)

@@ -12,13 +12,18 @@ import numpy as np
 
 from vitagloc.choices import ImuMode
 from vitagloc.geometry import rotate_cov, wrap
+from vitagloc.graph.calibration_factors import calibrated_fix_factor, calibrated_odom_factor
+from vitagloc.graph.calibration_model import CalibrationEstimate
+from vitagloc.graph.calibration_track import CAL_PERIOD, CalibrationTrack
 from vitagloc.graph.estimator import Estimator, PlacedFix
 from vitagloc.graph.factors import (
     fix_prior_factor,
     imu_heading_factor,
+    map_cov_to_body,
     odom_factor_cov,
     offset_anchor_factor,
     pose_prior_factor,
+    robust,
     robust_fix_prior_factor,
 )
 from vitagloc.graph.keyframes import KeyStep
@@ -36,7 +41,10 @@ RESTART_SIGMA = (1.0, 1.0, 0.5)  # m, m, rad
 
 
 class FactorGraphEstimator(Estimator):
-    """One Pose2 key per keyframe; odometry and IMU between-factors; fixes as robust priors."""
+    """One Pose2 key per keyframe; odometry and IMU between-factors; fixes as robust priors;
+    with calibration, both through the calibration keys (graph/calibration_track.py)."""
+
+    supports_calibration = True
 
     def _setup(self) -> None:
         self.graph = gtsam.NonlinearFactorGraph()
@@ -47,6 +55,14 @@ class FactorGraphEstimator(Estimator):
         self._last_heading_t = -float("inf")
         self._kept: dict[int, PlanarPose] = {}  # estimates of keys a rebuilt solver lost
         self._restart_key = 0  # keys before it are not in the solver (since its last rebuild)
+        self.cal: CalibrationTrack | None = None
+        if self.frames.calibration is not None:
+            c = self.robot.calibration
+            self.cal = CalibrationTrack(c.vector(), self.options.online_calibration or c.online)
+        self._cal_now = self.cal.mean.copy() if self.cal is not None else None
+        self._cal_sigma: np.ndarray | None = None
+        cam = self.robot.camera.T_base_camera
+        self._camera_xy = (float(cam[0, 3]), float(cam[1, 3]))
         self._setup_solver()
 
     @abstractmethod
@@ -97,11 +113,13 @@ class FactorGraphEstimator(Estimator):
                     self.kept.set(k, p)
                 else:
                     self._kept[k] = p
+        self._read_calibration(covariance=True)
         self._reset_solver(key)
         self._restart_key = key
         self._offset_ready = False
         self._insert(key, pose)
         self.graph.add(self._anchor_factor(key, pose, cov))
+        self._start_calibration(key)
         graph, values, times = self._take_pending()
         self._solve(graph, values, times)
 
@@ -135,6 +153,51 @@ class FactorGraphEstimator(Estimator):
         self._insert(key, pose)
         if sigma is not None:
             self.graph.add(pose_prior_factor(key, *pose, sigma))
+        self._start_calibration(key)
+
+    # -------------------------------------------------------------- calibration
+    def _start_calibration(self, key: int) -> None:
+        """A chain of calibration keys from pose `key` on: at the robot file's values, or after
+        a rebuilt solver at the last estimate, held by its last marginal (widened to the
+        prior's where the solver gave none)."""
+        if self.cal is None or self._cal_now is None:
+            return
+        self.cal.forget_before(key)
+        sigma = None
+        if self.cal.index >= 0 and self._cal_sigma is not None and self.cal.online:
+            sigma = [float(v) for v in self._cal_sigma]
+        t = self.keys.time(key)
+        self.cal.start(t, self._cal_now, sigma, self.graph, self.values, self.new_times)
+        self.cal.on_key(key, t, self._cal_now, self.graph, self.values, self.new_times)
+
+    @abstractmethod
+    def _solved_vector(self, key: int) -> np.ndarray:
+        """The solver's estimate of a vector key (a calibration)."""
+
+    def _read_calibration(self, covariance: bool = False) -> None:
+        """The newest calibration key's estimate (and sigmas) from the solver, if it has it."""
+        if self.cal is None or self.cal.index < 0:
+            return
+        with contextlib.suppress(RuntimeError, IndexError):
+            self._cal_now = np.asarray(self._solved_vector(self.cal.key), dtype=float)
+            if covariance:
+                cov = self._solved_cov(self.cal.key)
+                if np.all(np.isfinite(cov)):
+                    self._cal_sigma = np.sqrt(np.maximum(np.diag(cov), 0.0))
+
+    def calibration(self, covariance: bool = True) -> CalibrationEstimate | None:
+        """The calibration as estimated now (None: the run applies none)."""
+        if self.cal is None or self._cal_now is None:
+            return None
+        if self.started and not self._pending:
+            self._read_calibration(covariance)
+        v = self._cal_now
+        s = self._cal_sigma
+        return CalibrationEstimate(
+            (float(v[0]), float(v[1]), float(v[2]), float(v[3])),
+            None if s is None else (float(s[0]), float(s[1]), float(s[2]), float(s[3])),
+            self.cal.online,
+        )
 
     def _insert(self, key: int, pose: PlanarPose) -> None:
         self.values.insert(key, gtsam.Pose2(*pose))
@@ -143,7 +206,18 @@ class FactorGraphEstimator(Estimator):
 
     def _add_step(self, key: int, step: KeyStep, guess: PlanarPose) -> None:
         # The IMU's heading change is in the composed increment (graph/keyframes.py).
-        self.graph.add(odom_factor_cov(key - 1, key, step.motion, step.cov))
+        if self.cal is not None and step.cal_g is not None and self._cal_now is not None:
+            if self.cal.online and self.keys.time(key) - self.cal.t_start >= CAL_PERIOD:
+                self._read_calibration()
+            ck = self.cal.on_key(
+                key, self.keys.time(key), self._cal_now, self.graph, self.values, self.new_times
+            )
+            self.cal.forget_before(self.keys.first)
+            self.graph.add(
+                calibrated_odom_factor(key - 1, key, ck, step.motion, step.cal_g, step.cov)
+            )
+        else:
+            self.graph.add(odom_factor_cov(key - 1, key, step.motion, step.cov))
         self._insert(key, guess)
         if (
             step.imu_yaw1 is not None
@@ -167,6 +241,17 @@ class FactorGraphEstimator(Estimator):
 
     def _add_fix(self, placed: PlacedFix) -> bool:
         o = self.options
+        ck = self.cal.of(placed.key) if self.cal is not None else None
+        if ck is not None:
+            body = map_cov_to_body(placed.cov, placed.yaw)
+            noise = gtsam.noiseModel.Gaussian.Covariance(0.5 * (body + body.T))
+            fix = (placed.x, placed.y, placed.yaw)
+            self.graph.add(
+                calibrated_fix_factor(
+                    placed.key, ck, fix, body, self._camera_xy, robust(noise, o.robust, o.robust_k)
+                )
+            )
+            return True
         self.graph.add(
             robust_fix_prior_factor(
                 placed.key, placed.x, placed.y, placed.yaw, placed.cov, o.robust, o.robust_k

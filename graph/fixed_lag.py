@@ -105,6 +105,9 @@ class FixedLagSmoother(FactorGraphEstimator):
     def _solved_cov(self, key: int) -> np.ndarray:
         return self.smoother.marginalCovariance(key)
 
+    def _solved_vector(self, key: int) -> np.ndarray:
+        return np.asarray(self.smoother.calculateEstimateVector(key))
+
     def _current(self, key: int) -> PlanarPose | None:
         if key in self._pending:
             return self._pending[key]

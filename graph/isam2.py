@@ -51,6 +51,9 @@ class Isam2Smoother(FactorGraphEstimator):
     def _solved_cov(self, key: int) -> np.ndarray:
         return self.isam.marginalCovariance(key)
 
+    def _solved_vector(self, key: int) -> np.ndarray:
+        return np.asarray(self.isam.calculateEstimateVector(key))
+
     def _current(self, key: int) -> PlanarPose | None:
         if key in self._pending:
             return self._pending[key]

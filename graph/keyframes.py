@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vitagloc.graph import pose_cov
+from vitagloc.graph.calibration_model import CalibrationModel, compose_derivative, no_derivative
 from vitagloc.graph.pose_cov import Cov
 from vitagloc.graph.timeline import Step
 from vitagloc.planar_pose import ORIGIN, PlanarPose
@@ -57,6 +58,8 @@ class KeyStep:
     imu_dyaw: float | None
     imu_yaw1: float | None  # the IMU heading at t1 (absolute-heading mode, the Kalman filter)
     steps: tuple[Step, ...]
+    # d(motion)/d(calibration) in the tangent space at its end (online calibration), else None
+    cal_g: np.ndarray | None = None
 
     @property
     def dx(self) -> float:
@@ -87,21 +90,28 @@ class KeyframeRule:
 class _Composite:
     """Steps composed so far: motion and covariance, and the IMU's heading change."""
 
-    def __init__(self) -> None:
+    def __init__(self, model: CalibrationModel | None = None) -> None:
         self.motion = ORIGIN
         self.cov: Cov = pose_cov.ZERO
         self.imu_dyaw: float | None = 0.0
+        self.model = model
+        self.g = no_derivative() if model is not None else None
 
     def add(self, step: Step, q: Cov, imu_sigma: float, fuse: bool) -> None:
         m = step_motion(step)
+        gain = None
         if step.imu_dyaw is not None:
             var = imu_sigma * imu_sigma
+            s = q[8] + var
+            gain = (q[8] / s if s > 0.0 else 0.0) if fuse else 1.0
             with_imu = pose_cov.fuse_yaw if fuse else pose_cov.replace_yaw
             m, q = with_imu(m, q, step.imu_dyaw, var)
             if self.imu_dyaw is not None:
                 self.imu_dyaw += step.imu_dyaw
         else:
             self.imu_dyaw = None
+        if self.model is not None and self.g is not None:
+            self.g = compose_derivative(self.g, m, self.model.step_derivative(step, m, gain))
         self.cov = pose_cov.compose(self.cov, m, q)
         self.motion = self.motion.compose(m)
 
@@ -116,6 +126,7 @@ class _Composite:
             imu,
             last.imu_yaw1 if imu is not None else None,
             tuple(steps),
+            self.g,
         )
 
 
@@ -131,7 +142,9 @@ class Keyframer:
         sigma: Callable[[Step], tuple[float, float, float]],
         imu_sigma: Callable[[Step], float],
         fuse: bool = True,
+        calibration: CalibrationModel | None = None,
     ) -> None:
+        self.calibration = calibration
         self.rule = rule
         self.sigma = sigma
         self.imu_sigma = imu_sigma
@@ -139,14 +152,14 @@ class Keyframer:
         self.steps: list[Step] = []
         self.t0 = 0.0
         self.due_at = 0.0
-        self._c = _Composite()
+        self._c = _Composite(self.calibration)
 
     def start(self, t: float) -> None:
         """The newest key is at `t`; nothing is pending."""
         self.t0 = t
         self.due_at = t + self.rule.period
         self.steps = []
-        self._c = _Composite()
+        self._c = _Composite(self.calibration)
 
     @property
     def motion(self) -> PlanarPose:
@@ -206,7 +219,7 @@ class Keyframer:
         if n is None or n >= len(self.steps):
             taken, rest, c = self.steps, [], self._c
         else:
-            taken, rest, c = self.steps[:n], self.steps[n:], _Composite()
+            taken, rest, c = self.steps[:n], self.steps[n:], _Composite(self.calibration)
             for s in taken:
                 self._add(c, s)
         key = c.key_step(self.t0, taken)

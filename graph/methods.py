@@ -34,4 +34,7 @@ def make_estimator(
         cls = METHODS[Method(method)]
     except ValueError:
         raise UserError(f"unknown method '{method}' (known: {', '.join(Method)})") from None
+    if options is not None and options.online_calibration and not cls.supports_calibration:
+        graphs = ", ".join(m.value for m, c in METHODS.items() if c.supports_calibration)
+        raise UserError(f"online calibration needs a graph method ({graphs}), not '{method}'")
     return cls(robot, initial, options)

@@ -119,6 +119,8 @@ class CameraErrors:
     blind: tuple[Blind, ...] = ()
     misid_rate: float = 0.0  # probability a fix names another marker of the map (a misread id)
     latency_jitter: float = 0.0  # s, mean of an exponential extra delay (model camera)
+    mount_yaw: float = 0.0  # rad, the camera is turned this far about base_link z from the
+    # robot file's mounting (model camera): the fixes are computed with the robot file's
 
 
 @dataclass(frozen=True)

@@ -169,6 +169,7 @@ def _parse_camera(c: Node) -> CameraErrors:
             "blind",
             "misid_rate",
             "latency_jitter",
+            "mount_yaw",
         }
     )
     raw = c.data.get("blind") or []
@@ -196,6 +197,7 @@ def _parse_camera(c: Node) -> CameraErrors:
         blind=tuple(blind),
         misid_rate=c.number("misid_rate", d.misid_rate, minimum=0.0, maximum=1.0),
         latency_jitter=c.number("latency_jitter", d.latency_jitter, minimum=0.0),
+        mount_yaw=c.number("mount_yaw", d.mount_yaw, minimum=-0.5, maximum=0.5),
     )
 
 

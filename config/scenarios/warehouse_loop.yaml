@@ -73,6 +73,7 @@ camera:
   blind: []            # [{t: [from, to]}, {x: [x0, x1], y: [y0, y1]}]: no fixes there (dark)
   misid_rate: 0.0      # probability a fix names another marker of the map (a misread id)
   latency_jitter: 0.0  # s, mean exponential extra delay of a fix (model camera)
+  mount_yaw: 0.0       # rad, camera turned about base_link z from the robot file's mounting (model camera)
 render:                # the rendered camera (--camera render); every key optional, defaults shown
   shelf_height: 2.5    # m, racks are taller than anything the camera looks at
   wall_margin: 6.0     # m, perimeter walls this far outside the shelves and markers

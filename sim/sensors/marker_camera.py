@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
 from vitagloc.config.marker_map import MarkerMap, MarkerSpec
-from vitagloc.config.robot import RobotConfig
+from vitagloc.config.robot import RobotConfig, rpy_matrix
 from vitagloc.messages import Fix
 from vitagloc.planar_pose import PlanarPose
 from vitagloc.sim.scenario import CameraErrors
@@ -205,6 +205,16 @@ def _misread(seen: np.ndarray, n_markers: int, rate: float, rng: np.random.Gener
     return np.where(wrong, other, seen)
 
 
+def turned_camera(robot: RobotConfig, yaw: float) -> RobotConfig:
+    """The robot with its camera turned by `yaw` about base_link z, where it stands (what the
+    camera really sees when its mounting is off the robot file's)."""
+    if yaw == 0.0:
+        return robot
+    T = robot.camera.T_base_camera.copy()
+    T[:3, :3] = rpy_matrix(0.0, 0.0, yaw) @ T[:3, :3]
+    return replace(robot, camera=replace(robot.camera, T_base_camera=T))
+
+
 def camera_fixes(
     traj: Trajectory,
     times: np.ndarray,
@@ -230,7 +240,9 @@ def camera_fixes(
     mk = _Markers.of(markers, world)
     if not mk.specs or len(times) == 0:
         return []
-    seen = _sightings(traj, times, mk, robot, err, world, occluders, robot_radius)
+    seen = _sightings(
+        traj, times, mk, turned_camera(robot, err.mount_yaw), err, world, occluders, robot_radius
+    )
     if len(seen) == 0:
         return []
     meas, mirrored, sig, ambiguous = _observations(seen, mk, err, rng)

@@ -1,0 +1,109 @@
+"""How the calibration moves an odometry increment: per step, the derivative of the encoder
+increment and of the IMU's heading change with respect to the calibration vector
+(graph/calibration_factors.py), composed over a keyframe's steps the way their covariance is.
+
+Differential drive: the left and right wheel travels are recovered from the increment with the
+nominal wheel base, each scaled by its own error (the turn as well as the travel moves).
+Dead wheels: the x and y wheels scale their own axis; the encoders' heading is the IMU's, so
+the gyro bias is in it too. The gyro bias takes bias·dt off every IMU heading change.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from vitagloc.choices import KinematicModel
+from vitagloc.config.robot import RobotConfig
+from vitagloc.graph.timeline import Step
+from vitagloc.planar_pose import PlanarPose
+
+CAL_DIM = 4
+"""The calibration vector: [scale_a, scale_b, gyro_bias, camera_yaw] (calibration_factors)."""
+SCALE_A, SCALE_B, GYRO_BIAS, CAMERA_YAW = range(CAL_DIM)
+
+
+@dataclass(frozen=True)
+class CalibrationModel:
+    """What a robot's kinematics make of a scale error and a gyro bias."""
+
+    dead_wheels: bool
+    wheel_base: float
+
+    @classmethod
+    def of(cls, robot: RobotConfig) -> CalibrationModel:
+        """The model of a robot file's kinematics."""
+        k = robot.kinematics
+        return cls(k.model is KinematicModel.DEAD_WHEELS, k.wheel_base)
+
+    def encoder_derivative(self, s: Step) -> np.ndarray:
+        """d(dx, dy, dyaw)/dc of one step's encoder increment (3 × CAL_DIM)."""
+        d = np.zeros((3, CAL_DIM))
+        if self.dead_wheels:
+            d[0, SCALE_A] = s.dx
+            d[1, SCALE_B] = s.dy
+            d[2, GYRO_BIAS] = -(s.t1 - s.t0)
+            return d
+        travel = math.hypot(s.dx, s.dy)
+        half = 0.5 * self.wheel_base
+        left, right = travel - s.dyaw * half, travel + s.dyaw * half
+        if travel > 1e-9:
+            d[0, SCALE_A] = s.dx * 0.5 * left / travel
+            d[1, SCALE_A] = s.dy * 0.5 * left / travel
+            d[0, SCALE_B] = s.dx * 0.5 * right / travel
+            d[1, SCALE_B] = s.dy * 0.5 * right / travel
+        d[2, SCALE_A] = -left / self.wheel_base
+        d[2, SCALE_B] = right / self.wheel_base
+        return d
+
+    def step_derivative(self, s: Step, fused: PlanarPose, imu_gain: float | None) -> np.ndarray:
+        """d(step)/dc in the tangent space at the step's end: the encoder increment's, its
+        heading fused with the IMU's by `imu_gain` (the weight of the IMU; None: no IMU)."""
+        d = self.encoder_derivative(s)
+        if imu_gain is not None:
+            dimu = np.zeros(CAL_DIM)
+            dimu[GYRO_BIAS] = -(s.t1 - s.t0)
+            d[2] = d[2] + imu_gain * (dimu - d[2])
+        co, si = math.cos(fused.yaw), math.sin(fused.yaw)
+        out = d.copy()
+        out[0] = co * d[0] + si * d[1]  # R(-yaw): the coordinates' change in the end frame
+        out[1] = -si * d[0] + co * d[1]
+        return out
+
+
+def compose_derivative(g: np.ndarray, step: PlanarPose, g_step: np.ndarray) -> np.ndarray:
+    """d(a∘b)/dc from d(a)/dc and d(b)/dc (tangent spaces at each end): Ad(b⁻¹)·Ga + Gb."""
+    inv = step.inverse()
+    co, si = math.cos(inv.yaw), math.sin(inv.yaw)
+    ad = np.array([[co, -si, inv.y], [si, co, -inv.x], [0.0, 0.0, 1.0]])
+    out: np.ndarray = ad @ g + g_step
+    return out
+
+
+def no_derivative() -> np.ndarray:
+    """d/dc of no motion."""
+    return np.zeros((3, CAL_DIM))
+
+
+@dataclass(frozen=True)
+class CalibrationEstimate:
+    """The calibration now: the vector and the sigma of each component (None: not solved)."""
+
+    vector: tuple[float, float, float, float]
+    sigma: tuple[float, float, float, float] | None
+    online: bool
+
+    def as_dict(self) -> dict[str, object]:
+        """As the service status and `calibrate online` report it (the robot file's keys)."""
+        v = self.vector
+        out: dict[str, object] = {
+            "online": self.online,
+            "wheel_scale": [v[0], v[1]],
+            "gyro_bias": v[2],
+            "camera_yaw": v[3],
+        }
+        if self.sigma is not None:
+            out["sigma"] = list(self.sigma)
+        return out

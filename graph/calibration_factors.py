@@ -49,6 +49,13 @@ def odom_error(
     return np.asarray(e, dtype=float)
 
 
+def turn_out(pose: Sequence[float], camera_xy: tuple[float, float], yaw: float) -> gtsam.Pose2:
+    """A fix made with the camera turned by `yaw`, as the true mounting makes it: F∘E(yaw)⁻¹."""
+    e, _ = camera_turn(camera_xy, yaw)
+    out: gtsam.Pose2 = gtsam.Pose2(*pose).compose(e.inverse())
+    return out
+
+
 def camera_turn(p: tuple[float, float], yaw: float) -> tuple[gtsam.Pose2, np.ndarray]:
     """E(δ): where base_link really is in the frame the fix computed for it, when the camera
     at `p` (x, y in base_link) is turned by δ about z; and dE/dδ in E's tangent space."""
@@ -66,10 +73,13 @@ def fix_error(
     fix: gtsam.Pose2,
     camera_xy: tuple[float, float],
     jacobians: list[np.ndarray] | None = None,
+    yaw_taken_out: float = 0.0,
 ) -> np.ndarray:
-    """Error of a marker fix through a turned camera: Log(F⁻¹·X·E(δ)). The fix F is base_link
-    as the configured mounting makes it; with the camera really turned by δ it is X∘E(δ)."""
-    e_pose, de = camera_turn(camera_xy, float(c[CAMERA_YAW]))
+    """Error of a marker fix through a turned camera: Log(F⁻¹·X·E(δ − δ₀)). The fix F is
+    base_link as a camera yaw error δ₀ makes it (`yaw_taken_out`; 0: the configured mounting);
+    with the camera really turned by δ it is X∘E(δ)∘E(δ₀)⁻¹ = X∘E(δ − δ₀), E(δ) being a
+    rotation about the camera's position."""
+    e_pose, de = camera_turn(camera_xy, float(c[CAMERA_YAW]) - yaw_taken_out)
     ha, hx = _jac(), _jac()
     a = fix.between(x, ha, hx)
     h1, h2 = _jac(), _jac()
@@ -108,9 +118,11 @@ def calibrated_fix_factor(
     cov_body: np.ndarray,
     camera_xy: tuple[float, float],
     noise_wrap: gtsam.noiseModel.Base | None = None,
+    yaw_taken_out: float = 0.0,
 ) -> gtsam.CustomFactor:
     """A marker fix on pose `key` through the camera yaw of the calibration at `cal_key`;
-    `noise_wrap` is the (robust) noise model, else a Gaussian of `cov_body` (body axes)."""
+    `noise_wrap` is the (robust) noise model, else a Gaussian of `cov_body` (body axes);
+    `yaw_taken_out`: the camera yaw already taken out of the fix (fix_error)."""
     f = gtsam.Pose2(*pose)
     noise = noise_wrap or gtsam.noiseModel.Gaussian.Covariance(0.5 * (cov_body + cov_body.T))
 
@@ -118,7 +130,7 @@ def calibrated_fix_factor(
         this: gtsam.CustomFactor, v: gtsam.Values, jac: list[np.ndarray] | None
     ) -> np.ndarray:
         k = this.keys()
-        return fix_error(v.atPose2(k[0]), v.atVector(k[1]), f, camera_xy, jac)
+        return fix_error(v.atPose2(k[0]), v.atVector(k[1]), f, camera_xy, jac, yaw_taken_out)
 
     return gtsam.CustomFactor(noise, [key, cal_key], error)
 

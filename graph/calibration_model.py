@@ -2,8 +2,9 @@
 increment and of the IMU's heading change with respect to the calibration vector
 (graph/calibration_factors.py), composed over a keyframe's steps the way their covariance is.
 
-Differential drive: the left and right wheel travels are recovered from the increment with the
-nominal wheel base, each scaled by its own error (the turn as well as the travel moves).
+Differential drive: a scale on the travel and one on the encoders' turn (per axis of the
+increment rather than per wheel: a wheel-base error and the wheels' slip in turns look like a
+turn scale, and left/right scales would take them in as a difference that is not there).
 Dead wheels: the x and y wheels scale their own axis; the encoders' heading is the IMU's, so
 the gyro bias is in it too. The gyro bias takes bias·dt off every IMU heading change.
 """
@@ -30,13 +31,12 @@ class CalibrationModel:
     """What a robot's kinematics make of a scale error and a gyro bias."""
 
     dead_wheels: bool
-    wheel_base: float
 
     @classmethod
     def of(cls, robot: RobotConfig) -> CalibrationModel:
         """The model of a robot file's kinematics."""
         k = robot.kinematics
-        return cls(k.model is KinematicModel.DEAD_WHEELS, k.wheel_base)
+        return cls(k.model is KinematicModel.DEAD_WHEELS)
 
     def encoder_derivative(self, s: Step) -> np.ndarray:
         """d(dx, dy, dyaw)/dc of one step's encoder increment (3 × CAL_DIM)."""
@@ -46,16 +46,9 @@ class CalibrationModel:
             d[1, SCALE_B] = s.dy
             d[2, GYRO_BIAS] = -(s.t1 - s.t0)
             return d
-        travel = math.hypot(s.dx, s.dy)
-        half = 0.5 * self.wheel_base
-        left, right = travel - s.dyaw * half, travel + s.dyaw * half
-        if travel > 1e-9:
-            d[0, SCALE_A] = s.dx * 0.5 * left / travel
-            d[1, SCALE_A] = s.dy * 0.5 * left / travel
-            d[0, SCALE_B] = s.dx * 0.5 * right / travel
-            d[1, SCALE_B] = s.dy * 0.5 * right / travel
-        d[2, SCALE_A] = -left / self.wheel_base
-        d[2, SCALE_B] = right / self.wheel_base
+        d[0, SCALE_A] = s.dx
+        d[1, SCALE_A] = s.dy
+        d[2, SCALE_B] = s.dyaw
         return d
 
     def step_derivative(self, s: Step, fused: PlanarPose, imu_gain: float | None) -> np.ndarray:

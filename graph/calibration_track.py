@@ -22,8 +22,8 @@ CAL_PERIOD = 1.0
 PRIOR_SIGMA = (0.05, 0.05, 0.02, 0.1)
 """What is known before the run: a wheel within 5 %, a gyro within 0.02 rad/s (1.1 °/s), a
 camera within 0.1 rad (6°) of the robot file's values."""
-WALK_PER_SQRT_S = (1e-4, 1e-4, 2e-5, 1e-5)
-"""How fast each drifts (per √s): in an hour 0.6 % of wheel scale, 0.07 °/s of gyro bias (a
+WALK_PER_SQRT_S = (2e-5, 2e-5, 2e-5, 1e-5)
+"""How fast each drifts (per √s): in an hour 0.12 % of wheel scale, 0.07 °/s of gyro bias (a
 MEMS gyro's bias instability with temperature), 0.03° of camera yaw."""
 PINNED_SIGMA = 1e-7
 """The prior of a calibration applied as given (not estimated)."""

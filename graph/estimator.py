@@ -144,6 +144,12 @@ class Estimator(ABC):
         """The calibration as estimated now (None: the method applies none)."""
         return None
 
+    def _through_calibration(self, fix: Fix) -> Fix:
+        """The fix as the calibration now makes it (the camera's yaw error taken out), before
+        the gate, the start-up rule and the placement see it; a backend without calibration
+        leaves it."""
+        return fix
+
     @abstractmethod
     def _setup(self) -> None:
         """Create the backend's own state (called once, at the end of construction)."""
@@ -380,6 +386,7 @@ class Estimator(ABC):
         if self._t_start is not None and fix.t < self._t_start:
             self.counts["fixes_before_start"] += 1
             return []
+        fix = self._through_calibration(fix)
         bisect.insort(self._waiting, (fix.t, self._seq, fix))
         self._seq += 1
         if not self.started:

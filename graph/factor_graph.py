@@ -6,14 +6,19 @@ from __future__ import annotations
 
 import contextlib
 from abc import abstractmethod
+from dataclasses import replace
 
 import gtsam
 import numpy as np
 
 from vitagloc.choices import ImuMode
 from vitagloc.geometry import rotate_cov, wrap
-from vitagloc.graph.calibration_factors import calibrated_fix_factor, calibrated_odom_factor
-from vitagloc.graph.calibration_model import CalibrationEstimate
+from vitagloc.graph.calibration_factors import (
+    calibrated_fix_factor,
+    calibrated_odom_factor,
+    turn_out,
+)
+from vitagloc.graph.calibration_model import CAMERA_YAW, CalibrationEstimate
 from vitagloc.graph.calibration_track import CAL_PERIOD, CalibrationTrack
 from vitagloc.graph.estimator import Estimator, PlacedFix
 from vitagloc.graph.factors import (
@@ -28,8 +33,11 @@ from vitagloc.graph.factors import (
 )
 from vitagloc.graph.keyframes import KeyStep
 from vitagloc.graph.relocalize import FLOOR, INFLATION
+from vitagloc.messages import Fix
 from vitagloc.planar_pose import PlanarPose
 
+# Fixes remembered with the camera yaw taken out of them, until they are added (or dropped).
+TURNED_HELD = 1000
 # The heading-offset variable of the absolute IMU mode; pose keys count up from 0.
 OFFSET_KEY = gtsam.symbol("o", 0)
 # One absolute heading factor a second: the chip's heading errors (steel racks) are correlated
@@ -63,6 +71,8 @@ class FactorGraphEstimator(Estimator):
         self._cal_sigma: np.ndarray | None = None
         cam = self.robot.camera.T_base_camera
         self._camera_xy = (float(cam[0, 3]), float(cam[1, 3]))
+        # Fixes with the camera yaw taken out (by id; the fix is kept so the id stays its own)
+        self._turned: dict[int, tuple[Fix, float]] = {}
         self._setup_solver()
 
     @abstractmethod
@@ -170,6 +180,29 @@ class FactorGraphEstimator(Estimator):
         self.cal.start(t, self._cal_now, sigma, self.graph, self.values, self.new_times)
         self.cal.on_key(key, t, self._cal_now, self.graph, self.values, self.new_times)
 
+    def _through_calibration(self, fix: Fix) -> Fix:
+        if self.cal is None or self._cal_now is None:
+            return fix
+        yaw = float(self._cal_now[CAMERA_YAW])
+        p = turn_out(fix.pose, self._camera_xy, yaw)
+        alt = None
+        if fix.alt is not None:
+            a = turn_out(fix.alt, self._camera_xy, yaw)
+            alt = PlanarPose(a.x(), a.y(), a.theta())
+        out = replace(fix, x=p.x(), y=p.y(), yaw=p.theta(), alt=alt)
+        self._turned[id(out)] = (out, yaw)
+        while len(self._turned) > TURNED_HELD:
+            del self._turned[next(iter(self._turned))]
+        return out
+
+    def _yaw_taken_out(self, fix: Fix) -> float:
+        """The camera yaw `_through_calibration` took out of a fix (the newest estimate for a
+        fix made from one, e.g. its alternative hypothesis)."""
+        held = self._turned.pop(id(fix), None)
+        if held is not None and held[0] is fix:
+            return held[1]
+        return float(self._cal_now[CAMERA_YAW]) if self._cal_now is not None else 0.0
+
     @abstractmethod
     def _solved_vector(self, key: int) -> np.ndarray:
         """The solver's estimate of a vector key (a calibration)."""
@@ -248,7 +281,13 @@ class FactorGraphEstimator(Estimator):
             fix = (placed.x, placed.y, placed.yaw)
             self.graph.add(
                 calibrated_fix_factor(
-                    placed.key, ck, fix, body, self._camera_xy, robust(noise, o.robust, o.robust_k)
+                    placed.key,
+                    ck,
+                    fix,
+                    body,
+                    self._camera_xy,
+                    robust(noise, o.robust, o.robust_k),
+                    self._yaw_taken_out(placed.fix),
                 )
             )
             return True

@@ -10,6 +10,8 @@ encoders:
   radius_error: [0.02, 0.02]    # fraction: true radius 2 % above the robot file's
 imu:
   gyro_bias: 0.0087266          # rad/s (0.5 °/s)
+  bias_walk: 0.0                # held constant, so that the test knows the truth (the
+                                # estimator still lets it walk)
   mag_tau: 0                    # no magnetometer: the bias is all in the heading increments
 camera:
   mount_yaw: 0.0349066          # rad (2°)

@@ -91,6 +91,13 @@ def add_estimator_arguments(
         "one estimated offset (default: %(default)s)",
     )
     g.add_argument(
+        "--online-calibration",
+        action="store_true",
+        help="estimate the wheels' scale, the gyro bias and the camera's yaw on the robot from "
+        "the fixes while driving, from the robot file's `calibration` section on (graph methods "
+        "only; the robot file's `calibration.online: true` does the same; docs/graph.md)",
+    )
+    g.add_argument(
         "--map",
         type=ConfigRef("maps"),
         default=None,
@@ -120,6 +127,7 @@ def options_from_args(args: argparse.Namespace, **overrides: object) -> Estimato
         gate_probability=args.gate,
         imu_mode=ImuMode(args.imu_mode),
         known_markers=known,
+        online_calibration=bool(getattr(args, "online_calibration", False)),
     )
     return dataclasses.replace(opts, **overrides)  # type: ignore[arg-type]  # keyword names checked by the dataclass at run time
 

@@ -273,6 +273,8 @@ class RobotSmoother:
         p = self.last_pose
         newest = self.guard.now
         e = self.estimator
+        cal = e.calibration()
+        extra = {} if cal is None else {"calibration": cal.as_dict()}
         return {
             **self.info,
             "method": e.name,
@@ -291,5 +293,6 @@ class RobotSmoother:
                 "p50": round(float(lat[0]), 4),
                 "p99": round(float(lat[1]), 4),
             },
+            **extra,
             "counts": {**self.counts, **self.guard.counts, **e.stats()},
         }

@@ -1,0 +1,215 @@
+"""Online calibration measured on the simulator: how fast and how well the graph finds the
+wheel scale, gyro bias and camera yaw the scenario hid from the robot file, and what it does
+to the ATE (`vitagloc bench calibration`); and localisation with sparse markers
+(`vitagloc bench sparse-markers`), markers every 10 m against every 2.5 m."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+from typing import Any
+
+from vitagloc.choices import KinematicModel
+from vitagloc.config.marker_map import load_marker_map
+from vitagloc.config.robot import RobotCalibration, RobotConfig, load_robot
+from vitagloc.eval.metrics import ate
+from vitagloc.eval.replay import run_estimator
+from vitagloc.graph.estimator_options import EstimatorOptions
+from vitagloc.graph.methods import make_estimator
+from vitagloc.messages import Measurement, Truth
+from vitagloc.sim.scenario import Scenario
+from vitagloc.sim.scenario_file import load_scenario
+from vitagloc.sim.simulator import simulate
+
+CHECK_EVERY = 30.0
+"""s of robot time between the calibration estimates a run reports."""
+SETTLED_AFTER = 120.0
+"""s: the ATE `settled` is over the poses after this (the calibration has been learnt)."""
+
+
+def true_calibration(sc: Scenario, robot: RobotConfig) -> dict[str, float]:
+    """What the scenario hid: the travel scale (mean of the two wheels' radius errors for a
+    differential drive, the x wheel's for dead wheels), the gyro bias at power-up and the
+    camera's turn on the robot."""
+    e = sc.encoders.radius_error
+    scale = e[0] if robot.kinematics.model is KinematicModel.DEAD_WHEELS else 0.5 * (e[0] + e[1])
+    return {"scale": scale, "gyro_bias": sc.imu.gyro_bias, "camera_yaw": sc.camera.mount_yaw}
+
+
+def calibrated_twin(sc: Scenario) -> Scenario:
+    """The scenario with the three calibration errors taken out (the rest, noise and slip,
+    kept): the run a perfect calibration would give."""
+    return replace(
+        sc,
+        encoders=replace(sc.encoders, radius_error=(0.0, 0.0)),
+        imu=replace(sc.imu, gyro_bias=0.0),
+        camera=replace(sc.camera, mount_yaw=0.0),
+    )
+
+
+def _track(
+    method: str, items: Sequence[Measurement], robot: RobotConfig, run_initial: Any
+) -> list[dict[str, float]]:
+    """The calibration estimate every CHECK_EVERY s of one online-calibrated run."""
+    est = make_estimator(method, robot, run_initial, EstimatorOptions(online_calibration=True))
+    out: list[dict[str, float]] = []
+    next_t = CHECK_EVERY
+    for m in items:
+        if isinstance(m, Truth):
+            continue
+        est.feed(m)
+        if m.t >= next_t:
+            next_t += CHECK_EVERY
+            c = est.calibration(covariance=False)
+            if c is not None:
+                v = c.vector
+                out.append({"t": m.t, "scale": v[0], "gyro_bias": v[2], "camera_yaw": v[3]})
+    est.finish()
+    c = est.calibration()
+    if c is not None:
+        v = c.vector
+        out.append({"t": math.inf, "scale": v[0], "gyro_bias": v[2], "camera_yaw": v[3]})
+    return out
+
+
+def calibration_check(
+    scenario: str = "calibration_drift",
+    seed: int | None = None,
+    duration: float | None = None,
+    method: str = "fixed-lag",
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """One scenario: the ATE of the miscalibrated robot without and with online calibration,
+    with the true calibration in its robot file (the same log: perfect calibration), and of
+    the scenario without the three errors (another log, its noise drawn alike); and the
+    calibration estimates over time with their errors from the truth."""
+    sc = load_scenario(scenario)
+    robot = load_robot(sc.robot)
+    markers = load_marker_map(sc.map)
+    truth = true_calibration(sc, robot)
+    run = simulate(sc, markers, robot, duration=duration, seed=seed)
+    items = [m for _, m in run.events]
+    twin = simulate(calibrated_twin(sc), markers, robot, duration=duration, seed=seed)
+    twin_items = [m for _, m in twin.events]
+    known = replace(
+        robot,
+        calibration=RobotCalibration(
+            False, (truth["scale"], 0.0), truth["gyro_bias"], truth["camera_yaw"]
+        ),
+    )
+    ates: dict[str, float] = {}
+    settled: dict[str, float] = {}
+    for name, its, initial, online, cfg in (
+        ("miscalibrated", items, run.initial, False, robot),
+        ("online_calibration", items, run.initial, True, robot),
+        ("perfect_calibration", items, run.initial, False, known),
+        ("error_free_twin", twin_items, twin.initial, False, robot),
+    ):
+        if progress is not None:
+            progress(f"{sc.name} seed {seed if seed is not None else sc.seed}: {name}")
+        r = run_estimator(method, its, cfg, initial, EstimatorOptions(online_calibration=online))
+        ates[name] = float(r.metrics["ate_rmse_m"])
+        late = [p for p in r.online if p.t >= SETTLED_AFTER]
+        settled[name] = ate(late, [m for m in its if isinstance(m, Truth)]).rmse
+    track = _track(method, items, robot, run.initial)
+    for row in track:
+        row["scale_error"] = row["scale"] - truth["scale"]
+        row["gyro_bias_error"] = row["gyro_bias"] - truth["gyro_bias"]
+        row["camera_yaw_error"] = row["camera_yaw"] - truth["camera_yaw"]
+    return {
+        "scenario": sc.name,
+        "seed": seed if seed is not None else sc.seed,
+        "method": method,
+        "truth": truth,
+        "ate_rmse_m": ates,
+        "ate_ratio_to_perfect": ates["online_calibration"] / ates["perfect_calibration"],
+        "settled_after_s": SETTLED_AFTER,
+        "settled_ate_rmse_m": settled,
+        "settled_ratio_to_perfect": settled["online_calibration"] / settled["perfect_calibration"],
+        "track": track,
+    }
+
+
+def print_calibration_report(r: dict[str, Any]) -> None:
+    """The check as a table: estimates over time, then the three ATEs."""
+    tr = r["truth"]
+    print(
+        f"{r['scenario']} seed {r['seed']} ({r['method']}): truth scale {tr['scale'] * 100:.2f} %, "
+        f"gyro bias {math.degrees(tr['gyro_bias']):.3f} °/s, "
+        f"camera yaw {math.degrees(tr['camera_yaw']):.2f}°"
+    )
+    print(f"{'t (s)':>7} {'scale err %':>12} {'bias err °/s':>13} {'yaw err °':>10}")
+    for row in r["track"]:
+        t = "end" if math.isinf(row["t"]) else f"{row['t']:.0f}"
+        print(
+            f"{t:>7} {row['scale_error'] * 100:>12.3f} "
+            f"{math.degrees(row['gyro_bias_error']):>13.4f} "
+            f"{math.degrees(row['camera_yaw_error']):>10.3f}"
+        )
+    a = r["ate_rmse_m"]
+    print(
+        f"ATE RMSE: miscalibrated {a['miscalibrated']:.4f} m, online calibration "
+        f"{a['online_calibration']:.4f} m, perfect calibration {a['perfect_calibration']:.4f} m "
+        f"(ratio {r['ate_ratio_to_perfect']:.3f}), error-free twin {a['error_free_twin']:.4f} m"
+    )
+    s = r["settled_ate_rmse_m"]
+    print(
+        f"after {r['settled_after_s']:g} s: miscalibrated {s['miscalibrated']:.4f} m, online "
+        f"calibration {s['online_calibration']:.4f} m, perfect calibration "
+        f"{s['perfect_calibration']:.4f} m (ratio {r['settled_ratio_to_perfect']:.3f})"
+    )
+
+
+SPARSE_MAPS = {2.5: "warehouse", 10.0: "warehouse_10m"}
+"""Marker spacing (m) → the map of the default loop that has it."""
+
+
+def sparse_markers(
+    scenario: str = "calibration_drift",
+    seeds: Sequence[int] = (1, 11),
+    duration: float | None = None,
+    method: str = "fixed-lag",
+    progress: Callable[[str], None] | None = None,
+) -> list[dict[str, Any]]:
+    """ATE with markers every 2.5 m and every 10 m, with and without online calibration, per
+    seed: the same drive and sensors, only the map differs (the camera sees what is there)."""
+    sc = load_scenario(scenario)
+    robot = load_robot(sc.robot)
+    rows: list[dict[str, Any]] = []
+    for seed in seeds:
+        for spacing, name in SPARSE_MAPS.items():
+            run = simulate(
+                replace(sc, map=name), load_marker_map(name), robot, seed=seed, duration=duration
+            )
+            items = [m for _, m in run.events]
+            truth = [m for m in items if isinstance(m, Truth)]
+            for online in (False, True):
+                if progress is not None:
+                    progress(f"seed {seed}, {spacing:g} m, online calibration {online}")
+                opts = EstimatorOptions(online_calibration=online)
+                r = run_estimator(method, items, robot, run.initial, opts)
+                sm = ate(r.smoothed, truth)
+                rows.append(
+                    {
+                        "seed": seed,
+                        "spacing_m": spacing,
+                        "online_calibration": online,
+                        "ate_rmse_m": float(r.metrics["ate_rmse_m"]),
+                        "ate_max_m": float(r.metrics["ate_max_m"]),
+                        "smoothed_ate_rmse_m": sm.rmse,
+                    }
+                )
+    return rows
+
+
+def print_sparse_report(rows: Sequence[dict[str, Any]]) -> None:
+    """The sparse-marker rows as a table."""
+    print(
+        f"{'seed':>5} {'spacing':>8} {'online cal':>10} {'ATE rmse':>9} {'ATE max':>8} {'smoothed':>9}"
+    )
+    for r in rows:
+        print(
+            f"{r['seed']:>5} {r['spacing_m']:>7g}m {str(r['online_calibration']):>10} "
+            f"{r['ate_rmse_m']:>9.4f} {r['ate_max_m']:>8.4f} {r['smoothed_ate_rmse_m']:>9.4f}"
+        )

@@ -21,6 +21,7 @@ from vitagloc.commands.arg_types import (
     SIM_DURATION,
     Choice,
     ConfigRef,
+    IdList,
     InputFile,
     Integer,
     Number,
@@ -313,6 +314,66 @@ def bench_view_target(args: argparse.Namespace) -> dict[str, Any]:
     return bench_view(args.robots, args.seconds, args.repeat, args.chromium, shot)
 
 
+GRAPH_METHODS = ("fixed-lag", "isam2", "batch")
+
+
+def _calibration_arguments(p: argparse.ArgumentParser, seeds: str, scenario: str) -> None:
+    """The options of `vitagloc bench calibration` and `bench sparse-markers`."""
+    p.add_argument(
+        "--scenario",
+        type=ConfigRef("scenarios"),
+        default=scenario,
+        metavar="NAME|FILE",
+        help="scenario (default: %(default)s: 2 %% wheel scale, 0.5 °/s gyro bias, camera 2° off)",
+    )
+    p.add_argument(
+        "--seeds",
+        type=IdList(2**32 - 1),
+        default=seeds,
+        metavar="N,N-M,…",
+        help="simulator seeds, one run each (default: %(default)s)",
+    )
+    p.add_argument(
+        "--duration",
+        type=SIM_DURATION,
+        default=None,
+        metavar="S",
+        help="simulated seconds (default: the scenario's)",
+    )
+    p.add_argument(
+        "--method",
+        type=Choice(GRAPH_METHODS),
+        default=GRAPH_METHODS[0],
+        metavar="{" + ",".join(GRAPH_METHODS) + "}",
+        help="graph method (default: %(default)s)",
+    )
+
+
+def bench_calibration_target(args: argparse.Namespace) -> dict[str, Any]:
+    """`vitagloc bench calibration`: the calibration learnt and the ATE, per seed."""
+    from vitagloc.eval.online_calibration import calibration_check, print_calibration_report
+
+    runs = []
+    for seed in args.seeds:
+        r = calibration_check(args.scenario, seed, args.duration, args.method, _progress)
+        print_calibration_report(r)
+        runs.append(r)
+    return {"runs": runs}
+
+
+def bench_sparse_target(args: argparse.Namespace) -> dict[str, Any]:
+    """`vitagloc bench sparse-markers`: ATE every 10 m against every 2.5 m."""
+    from vitagloc.eval.online_calibration import print_sparse_report, sparse_markers
+
+    rows = sparse_markers(args.scenario, args.seeds, args.duration, args.method, _progress)
+    print_sparse_report(rows)
+    return {"rows": rows}
+
+
+def _progress(text: str) -> None:
+    print(f"… {text}", file=sys.stderr, flush=True)
+
+
 TARGETS: dict[str, Target] = {
     "detect": Target(
         "VITag detector vs cv2.aruco on rendered 640x480 frames: reading range by size "
@@ -346,6 +407,17 @@ TARGETS: dict[str, Target] = {
         "memory, first minutes against last",
         _endurance_arguments,
         bench_endurance_target,
+    ),
+    "calibration": Target(
+        "online calibration on the simulator: wheel scale, gyro bias and camera yaw learnt "
+        "over time, ATE against the run with the true calibration",
+        lambda p: _calibration_arguments(p, "1,2,3", "calibration_drift"),
+        bench_calibration_target,
+    ),
+    "sparse-markers": Target(
+        "ATE with markers every 10 m against every 2.5 m, with and without online calibration",
+        lambda p: _calibration_arguments(p, "1,11", "calibration_drift"),
+        bench_sparse_target,
     ),
     "view": Target(
         "the live view's page frame rate in headless chromium with a synthetic fleet, "

@@ -206,10 +206,11 @@ def sparse_markers(
 def print_sparse_report(rows: Sequence[dict[str, Any]]) -> None:
     """The sparse-marker rows as a table."""
     print(
-        f"{'seed':>5} {'spacing':>8} {'online cal':>10} {'ATE rmse':>9} {'ATE max':>8} {'smoothed':>9}"
+        f"{'seed':>5} {'spacing':>8} {'online cal':>10} {'ATE rmse':>9} {'ATE max':>8} "
+        f"{'smoothed':>9}"
     )
     for r in rows:
         print(
-            f"{r['seed']:>5} {r['spacing_m']:>7g}m {str(r['online_calibration']):>10} "
+            f"{r['seed']:>5} {r['spacing_m']:>7g}m {r['online_calibration']!s:>10} "
             f"{r['ate_rmse_m']:>9.4f} {r['ate_max_m']:>8.4f} {r['smoothed_ate_rmse_m']:>9.4f}"
         )

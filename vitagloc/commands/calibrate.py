@@ -1,5 +1,4 @@
-"""`vitagloc calibrate camera`: intrinsics from chessboard photos, saved as ROS camera_info YAML
-(and `imu`, `noise`, `online`: what the robot file says about its sensors)."""
+"""`vitagloc calibrate camera`: intrinsics from chessboard photos, saved as ROS camera_info YAML."""
 
 from __future__ import annotations
 
@@ -23,7 +22,6 @@ from vitagloc.commands.arg_types import (
     add_json_argument,
     check_outputs,
 )
-from vitagloc.commands.calibrate_online import add_online_parser
 from vitagloc.config.camera_file import plain_intrinsics, save_camera
 from vitagloc.config.driver_settings import ImuCalibration
 from vitagloc.config.robot_file_edit import update_robot_file
@@ -181,7 +179,6 @@ def register(sub: Subparsers) -> None:
     )
     add_json_argument(noise, "the fit")
     noise.set_defaults(func=run_noise)
-    add_online_parser(targets)
 
 
 def read_views(paths: list[str]) -> list[tuple[str, np.ndarray | str]]:

@@ -69,8 +69,32 @@ def register(sub: Subparsers) -> None:
         action="store_true",
         help="skip the covariance (NEES) sampling, every 10th step, to run faster",
     )
+    p.add_argument(
+        "--write-calibration",
+        type=InputFile("robot file"),
+        default=None,
+        metavar="ROBOT.yaml",
+        help="learn the calibration while replaying (implies --online-calibration) and write "
+        "it into this robot file's calibration section, keeping the rest of the file and its "
+        "comments: wheel_scale, gyro_bias, camera_yaw (docs/graph.md); `online` stays as it was",
+    )
     add_estimator_arguments(p)
     p.set_defaults(func=run)
+
+
+def write_calibration(path: str, learnt: dict[str, object], online: bool) -> None:
+    """The learnt calibration into the robot file's calibration section."""
+    from vitagloc.config.robot_file_edit import update_robot_file
+
+    scale = learnt["wheel_scale"]
+    assert isinstance(scale, list)  # CalibrationEstimate.as_dict
+    values = {
+        "online": online,
+        "wheel_scale": [round(float(v), 6) for v in scale],
+        "gyro_bias": round(float(str(learnt["gyro_bias"])), 7),
+        "camera_yaw": round(float(str(learnt["camera_yaw"])), 6),
+    }
+    update_robot_file(path, "calibration", values)
 
 
 def default_out(log: str, method: str) -> Path:
@@ -105,11 +129,16 @@ def run(args: argparse.Namespace) -> int:
             "--smoothed-out": args.smoothed_out,
             "--poses-out": args.poses_out,
             "--json": args.json,
+            "--write-calibration": args.write_calibration,
         },
     )
     if not os.access(out.parent, os.W_OK):
         raise UserError(f"cannot write '{out}' (its directory is not writable): use --out")
     reader = LogReader(args.log)
+    if args.write_calibration is not None:
+        args.online_calibration = True
+        if args.robot_config is None:  # start from the file that is to be written
+            args.robot_config = args.write_calibration
     robot = robot_for_log(args, reader.header)
     served = reader.header.extra.get("recorded_by") == RECORDED_BY
     extra = {}
@@ -156,6 +185,10 @@ def run(args: argparse.Namespace) -> int:
         write_poses(args.poses_out, result.online)
     if args.smoothed_out:
         write_tum(args.smoothed_out, result.smoothed)
+    if args.write_calibration is not None:
+        if "calibration" not in m:
+            raise UserError(f"{args.log}: no calibration was learnt (a graph method, and fixes)")
+        write_calibration(args.write_calibration, m["calibration"], robot.calibration.online)
     if args.json:
         write_json(args.json, m)
     keys = (
@@ -169,6 +202,19 @@ def run(args: argparse.Namespace) -> int:
     )
     report = report_stream(args.json)
     print("vitagloc replay: " + "  ".join(f"{k}={_fmt(m[k])}" for k in keys), file=report)
+    if "calibration" in m:
+        c = m["calibration"]
+        s = c.get("sigma") or [math.nan] * 4
+        a, b = c["wheel_scale"]
+        print(
+            f"vitagloc replay: calibration: wheel scale {a * 100:+.3f} % ± {s[0] * 100:.3f}, "
+            f"{b * 100:+.3f} % ± {s[1] * 100:.3f}; gyro bias "
+            f"{math.degrees(c['gyro_bias']):+.4f} ± {math.degrees(s[2]):.4f} °/s; camera yaw "
+            f"{math.degrees(c['camera_yaw']):+.3f} ± {math.degrees(s[3]):.3f}°",
+            file=report,
+        )
+    if args.write_calibration is not None:
+        print(f"vitagloc replay: wrote {args.write_calibration} (calibration)", file=report)
     if args.out is None:
         print(f"vitagloc replay: wrote {out}", file=report)
     return 0

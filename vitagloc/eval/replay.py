@@ -87,6 +87,7 @@ def run_estimator(
     if served:
         stats = {**pipeline.counts, **pipeline.guard.counts, **stats}
     ms = np.array(update_ms) if update_ms else np.zeros(1)
+    cal = est.calibration() if est.started else None
     metrics: dict[str, Any] = {
         "method": method,
         "n_poses": len(online),
@@ -110,4 +111,6 @@ def run_estimator(
         **gap_recovery(online, truth, fixes).to_json(),
         **nees_by_motion(online, truth),
     }
+    if cal is not None:
+        metrics["calibration"] = cal.as_dict()
     return ReplayResult(method, online, smoothed, metrics)

@@ -4,11 +4,16 @@ localises about as well as with the true calibration. And the plumbing: options,
 
 from __future__ import annotations
 
+import json
 import math
+import shutil
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
 
+from vitagloc.cli import main
+from vitagloc.config.paths import resolve
 from vitagloc.config.robot import RobotCalibration, load_robot
 from vitagloc.errors import UserError
 from vitagloc.eval.online_calibration import calibration_check
@@ -50,3 +55,37 @@ def test_calibration_is_published_from_the_robot_file_values() -> None:
     assert c is not None and c.online
     assert c.vector == pytest.approx(cal.vector())
     assert c.as_dict()["wheel_scale"] == [0.01, 0.0]
+
+
+@pytest.mark.slow
+def test_replay_writes_the_learnt_calibration_into_the_robot_file(tmp_path: Path) -> None:
+    """`replay --write-calibration`: the robot file gains the calibration section, its
+    comments kept; the next replay applies it and localises well without online calibration."""
+    log = tmp_path / "drift.jsonl"
+    sim = ["sim", "--scenario", "calibration_drift", "--duration", "90", "--out", str(log)]
+    assert main(sim) == 0
+    robot = tmp_path / "r1.yaml"
+    shutil.copy(resolve("default", "robots"), robot)
+    before = robot.read_text()
+    out = ["--out", str(tmp_path / "a.tum"), "--quiet"]
+    js = tmp_path / "learnt.json"
+    assert (
+        main(["replay", str(log), "--write-calibration", str(robot), "--json", str(js), *out]) == 0
+    )
+    after = robot.read_text()
+    assert after.startswith(before)  # every line and comment kept, the section added
+    cal = load_robot(robot).calibration
+    assert not cal.online
+    assert cal.wheel_scale[0] == pytest.approx(0.02, abs=0.003)
+    assert cal.gyro_bias == pytest.approx(math.radians(0.5), abs=math.radians(0.05))
+    assert cal.camera_yaw == pytest.approx(math.radians(2.0), abs=math.radians(0.3))
+    learnt = json.loads(js.read_text())["calibration"]
+    assert learnt["online"] is True and len(learnt["sigma"]) == 4
+    plain, applied = tmp_path / "plain.json", tmp_path / "applied.json"
+    assert main(["replay", str(log), "--json", str(plain), *out]) == 0
+    assert (
+        main(["replay", str(log), "--robot-config", str(robot), "--json", str(applied), *out]) == 0
+    )
+    a_plain = json.loads(plain.read_text())["ate_rmse_m"]
+    a_applied = json.loads(applied.read_text())["ate_rmse_m"]
+    assert a_applied < 0.2 * a_plain, (a_applied, a_plain)

@@ -34,6 +34,8 @@ DURATIONS = {
     "long_corridor_10m": 30.0,
     "long_corridor_20m": 30.0,
     "long_corridor_dark": 130.0,
+    "calibration_drift": 20.0,
+    "calibration_drift_hard": 20.0,
 }
 # ATE bound for iSAM2 on that stretch (generous: this checks that the replay is sane).
 ATE_MAX = {
@@ -45,6 +47,10 @@ ATE_MAX = {
     "long_corridor_10m": 0.15,
     "long_corridor_20m": 1.0,
     "long_corridor_dark": 1.0,
+    # the robot file is off in scale, gyro bias and camera yaw on purpose (no online
+    # calibration here: tests/test_online_calibration.py)
+    "calibration_drift": 0.3,
+    "calibration_drift_hard": 0.3,
 }
 
 

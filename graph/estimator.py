@@ -144,6 +144,11 @@ class Estimator(ABC):
         """The calibration as estimated now (None: the method applies none)."""
         return None
 
+    def carry_calibration(self, learnt: CalibrationEstimate | None) -> None:
+        """Start from a calibration another estimator learnt (a restart keeps it), before the
+        first measurement; a backend without calibration ignores it."""
+        return None
+
     def _through_calibration(self, fix: Fix) -> Fix:
         """The fix as the calibration now makes it (the camera's yaw error taken out), before
         the gate, the start-up rule and the placement see it; a backend without calibration

@@ -69,6 +69,7 @@ class FactorGraphEstimator(Estimator):
             self.cal = CalibrationTrack(c.vector(), self.options.online_calibration or c.online)
         self._cal_now = self.cal.mean.copy() if self.cal is not None else None
         self._cal_sigma: np.ndarray | None = None
+        self._carried = False  # the calibration came from an estimator before this one
         cam = self.robot.camera.T_base_camera
         self._camera_xy = (float(cam[0, 3]), float(cam[1, 3]))
         # Fixes with the camera yaw taken out (by id; the fix is kept so the id stays its own)
@@ -174,11 +175,23 @@ class FactorGraphEstimator(Estimator):
             return
         self.cal.forget_before(key)
         sigma = None
-        if self.cal.index >= 0 and self._cal_sigma is not None and self.cal.online:
+        if (
+            (self.cal.index >= 0 or self._carried)
+            and self._cal_sigma is not None
+            and self.cal.online
+        ):
             sigma = [float(v) for v in self._cal_sigma]
         t = self.keys.time(key)
         self.cal.start(t, self._cal_now, sigma, self.graph, self.values, self.new_times)
         self.cal.on_key(key, t, self._cal_now, self.graph, self.values, self.new_times)
+
+    def carry_calibration(self, learnt: CalibrationEstimate | None) -> None:
+        if self.cal is None or learnt is None or self.cal.index >= 0:
+            return
+        self._cal_now = np.array(learnt.vector, dtype=float)
+        if learnt.sigma is not None:
+            self._cal_sigma = np.array(learnt.sigma, dtype=float)
+        self._carried = True
 
     def _through_calibration(self, fix: Fix) -> Fix:
         if self.cal is None or self._cal_now is None:

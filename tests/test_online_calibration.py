@@ -17,9 +17,11 @@ from vitagloc.config.paths import resolve
 from vitagloc.config.robot import RobotCalibration, load_robot
 from vitagloc.errors import UserError
 from vitagloc.eval.online_calibration import calibration_check
+from vitagloc.graph.calibration_model import CalibrationEstimate
 from vitagloc.graph.estimator_options import EstimatorOptions
 from vitagloc.graph.methods import make_estimator
 from vitagloc.messages import Odom
+from vitagloc.nodes.robot_smoother import RobotSmoother
 
 
 @pytest.mark.slow
@@ -89,3 +91,16 @@ def test_replay_writes_the_learnt_calibration_into_the_robot_file(tmp_path: Path
     a_plain = json.loads(plain.read_text())["ate_rmse_m"]
     a_applied = json.loads(applied.read_text())["ate_rmse_m"]
     assert a_applied < 0.2 * a_plain, (a_applied, a_plain)
+
+
+def test_status_carries_the_calibration_and_a_restart_keeps_it() -> None:
+    """The service's status has the estimate; a restarted estimator starts from it."""
+    robot = replace(load_robot("default"), calibration=RobotCalibration(True, (0.0, 0.0), 0.0, 0.0))
+    pipe = RobotSmoother("r1", lambda init: make_estimator("fixed-lag", robot, init), None)
+    assert pipe.status()["calibration"]["wheel_scale"] == [0.0, 0.0]
+    learnt = CalibrationEstimate((0.01, 0.0, 0.002, 0.03), (0.001, 0.05, 1e-4, 0.002), True)
+    pipe.estimator.calibration = lambda covariance=True: learnt  # type: ignore[method-assign]  # stands for a run that learnt it
+    pipe._restart("test")
+    status = pipe.status()["calibration"]
+    assert status["wheel_scale"] == [0.01, 0.0]
+    assert status["camera_yaw"] == pytest.approx(0.03)

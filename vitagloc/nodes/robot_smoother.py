@@ -207,6 +207,7 @@ class RobotSmoother:
         initial = restart_pose(self.last_pose) if self.last_pose is not None else None
         old = self.estimator
         self.estimator = self.make(initial)
+        self.estimator.carry_calibration(old.calibration())  # what it learnt is not lost
         for k, v in old.stats().items():
             self.counts[f"before_restart_{k}"] += v
         self.restarted_at.append(self.last_pose.t if self.last_pose else math.nan)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -137,7 +138,14 @@ def run(args: argparse.Namespace) -> int:
     results = {}
     for method in methods:
         print(f"vitagloc compare: {method} …", file=sys.stderr, flush=True)
-        results[method] = run_estimator(method, items, robot, header.initial, opts)
+        own = opts
+        if opts.online_calibration and method not in CALIBRATING_METHODS:
+            print(
+                f"vitagloc compare: {method} has no online calibration: runs without it",
+                file=sys.stderr,
+            )
+            own = dataclasses.replace(opts, online_calibration=False)
+        results[method] = run_estimator(method, items, robot, header.initial, own)
     widths = [max(len(title), 8) for _, title, _ in COLUMNS]
     print(
         f"{'method':<10} "
@@ -176,6 +184,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 SWEEP_METHODS = ("fixed-lag", "kf")
+CALIBRATING_METHODS = ("isam2", "fixed-lag", "batch")  # the graph methods (graph/methods.py)
 SWEEP_COLUMNS = (
     ("online_ate_rmse_m", "RMSE", "{:.3f}"),
     ("online_ate_max_m", "max", "{:.3f}"),

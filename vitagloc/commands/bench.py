@@ -328,7 +328,7 @@ def _calibration_arguments(p: argparse.ArgumentParser, seeds: str, scenario: str
     )
     p.add_argument(
         "--seeds",
-        type=IdList(2**32 - 1),
+        type=IdList(100),
         default=seeds,
         metavar="N,N-M,…",
         help="simulator seeds, one run each (default: %(default)s)",

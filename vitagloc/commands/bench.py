@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import signal
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -31,6 +32,7 @@ from vitagloc.commands.arg_types import (
 )
 from vitagloc.commands.estimator_args import LAG
 from vitagloc.errors import UserError
+from vitagloc.eval.bench_processes import on_signal
 from vitagloc.json_out import STDOUT, write_json
 from vitagloc.sim.scenario import DEFAULT_SCENARIO
 
@@ -192,6 +194,11 @@ def _service_arguments(p: argparse.ArgumentParser) -> None:
             help=f"{what} (default: %(default)s)",
         )
     p.add_argument("--no-echo", action="store_true", help="skip the bare Zenoh echo runs")
+    p.add_argument(
+        "--no-imu",
+        action="store_true",
+        help="robots of 100 Hz odometry and 10 Hz fixes only (default: with 100 Hz IMU heading)",
+    )
 
 
 def bench_service_target(args: argparse.Namespace) -> dict[str, Any]:
@@ -208,6 +215,7 @@ def bench_service_target(args: argparse.Namespace) -> dict[str, Any]:
         max_robots=args.max_robots,
         robots_per_load=args.robots_per_load,
         echo=not args.no_echo,
+        imu=not args.no_imu,
     )
     return bench_service(settings)
 
@@ -447,6 +455,9 @@ def run(args: argparse.Namespace) -> int:
     """Run the chosen target; write its results as JSON when asked."""
     if not getattr(args, "target", None):
         raise UserError(f"choose a benchmark: {', '.join(TARGETS)}")
+    # SIGTERM stops the processes a bench started, then exits 143 as the default would (the
+    # default action alone leaves its service and load processes running).
+    signal.signal(signal.SIGTERM, on_signal)
     report = sys.stderr if args.json == STDOUT else sys.stdout  # stdout is the JSON's
     with contextlib.redirect_stdout(report):
         result = TARGETS[args.target].run(args)

@@ -71,6 +71,11 @@ class BatchSmoother(FixedLagSmoother):
             return planar_pose(self._solution.atPose2(key))
         return super()._current(key)
 
+    def _solved_vector(self, key: int) -> np.ndarray:
+        if self._solution is not None and self._solution.exists(key):
+            return np.asarray(self._solution.atVector(key))
+        return super()._solved_vector(key)
+
     def _initial(self) -> gtsam.Values:
         """LM's starting point: the online smoother's final estimate of each key."""
         start = gtsam.Values(self.all_values)

@@ -36,6 +36,9 @@ from vitagloc.graph.relocalize import FLOOR, INFLATION
 from vitagloc.messages import Fix
 from vitagloc.planar_pose import PlanarPose
 
+# What a calibration estimate can physically be (scale, scale, rad/s, rad), as the robot file's
+# `calibration` section allows: beyond, the solver has gone astray and its estimate is not used.
+CAL_BOUNDS = np.array([0.5, 0.5, 1.0, 0.5])
 # Fixes remembered with the camera yaw taken out of them, until they are added (or dropped).
 TURNED_HELD = 1000
 # The heading-offset variable of the absolute IMU mode; pose keys count up from 0.
@@ -225,7 +228,11 @@ class FactorGraphEstimator(Estimator):
         if self.cal is None or self.cal.index < 0:
             return
         with contextlib.suppress(RuntimeError, IndexError):
-            self._cal_now = np.asarray(self._solved_vector(self.cal.key), dtype=float)
+            v = np.asarray(self._solved_vector(self.cal.key), dtype=float)
+            if not (np.all(np.isfinite(v)) and np.all(np.abs(v) < CAL_BOUNDS)):
+                self.counts["calibration_estimates_refused"] += 1  # keep the last sane one
+                return
+            self._cal_now = v
             if covariance:
                 cov = self._solved_cov(self.cal.key)
                 if np.all(np.isfinite(cov)):

@@ -20,6 +20,9 @@ from vitagloc.graph.calibration_factors import (
     fix_error,
     odom_error,
 )
+from vitagloc.graph.calibration_model import CalibrationModel
+from vitagloc.graph.keyframes import Keyframer, KeyframeRule, KeyStep
+from vitagloc.graph.timeline import Step
 
 CAMERA_XY = (0.15, 0.10)
 EPS = 1e-6
@@ -182,3 +185,57 @@ def test_walk_and_prior_residuals() -> None:
     assert walk.error(v) == pytest.approx(0.5 * (0.01 / 0.01) ** 2)
     prior = calibration_prior(a, np.zeros(CAL_DIM), (0.05, 0.05, 0.02, 0.1))
     assert prior.error(v) == 0.0
+
+
+def _steps(rng: np.random.Generator, n: int = 12) -> list[Step]:
+    out, t = [], 0.0
+    for _ in range(n):
+        dx, dy, dyaw = (
+            0.01 + rng.uniform(0, 0.01),
+            rng.uniform(-1e-3, 1e-3),
+            rng.uniform(-0.02, 0.03),
+        )
+        out.append(Step(t, t + 0.01, dx, dy, dyaw, None, dyaw + rng.normal(0, 1e-3), None))
+        t += 0.01
+    return out
+
+
+def _perturbed(s: Step, c: np.ndarray, dead_wheels: bool) -> Step:
+    """The step as a calibration c says it really was (what G must predict to first order)."""
+    dt = s.t1 - s.t0
+    if dead_wheels:
+        dx, dy, dyaw = s.dx * (1 + c[0]), s.dy * (1 + c[1]), s.dyaw - c[2] * dt
+    else:
+        dx, dy, dyaw = s.dx * (1 + c[0]), s.dy * (1 + c[0]), s.dyaw * (1 + c[1])
+    imu = None if s.imu_dyaw is None else s.imu_dyaw - c[2] * dt
+    return Step(s.t0, s.t1, dx, dy, dyaw, s.sigma, imu, s.imu_sigma)
+
+
+def _composed(steps: list[Step], model: CalibrationModel | None) -> KeyStep:
+    frames = Keyframer(
+        KeyframeRule(period=10.0),
+        lambda s: (1e-3, 1e-3, 2e-3),
+        lambda s: 5e-4,
+        calibration=model,
+    )
+    frames.start(steps[0].t0)
+    for s in steps:
+        frames.add(s)
+    return frames.cut()
+
+
+@pytest.mark.parametrize("dead_wheels", [False, True])
+def test_keyframe_calibration_derivative_matches_recomposed_steps(dead_wheels: bool) -> None:
+    """G of a composed keyframe against composing the steps again with each calibration
+    component nudged: Log(Z⁻¹·Z(c))/h."""
+    steps = _steps(np.random.default_rng(5))
+    key = _composed(steps, CalibrationModel(dead_wheels))
+    assert key.cal_g is not None
+    z = gtsam.Pose2(*key.motion)
+    h = 1e-6
+    for k in range(CAL_DIM):
+        c = np.zeros(CAL_DIM)
+        c[k] = h
+        moved = _composed([_perturbed(s, c, dead_wheels) for s in steps], None)
+        numeric = gtsam.Pose2.Logmap(z.between(gtsam.Pose2(*moved.motion))) / h
+        np.testing.assert_allclose(key.cal_g[:, k], numeric, atol=2e-5)

@@ -45,7 +45,10 @@ class BatchSmoother(FixedLagSmoother):
         self.all_graph.push_back(graph)
         for k in values.keys():  # noqa: SIM118 - gtsam.Values is not a dict
             if not self.all_values.exists(k):
-                self.all_values.insert(k, values.atPose2(k))
+                if gtsam.Symbol(k).chr() == ord("c"):  # a calibration vector
+                    self.all_values.insert(k, values.atVector(k))
+                else:
+                    self.all_values.insert(k, values.atPose2(k))
         self._solution = None
 
     def _reanchor(self, key: int, pose: PlanarPose, cov: np.ndarray) -> None:
@@ -67,6 +70,11 @@ class BatchSmoother(FixedLagSmoother):
         if self._solution is not None and self._solution.exists(key):
             return planar_pose(self._solution.atPose2(key))
         return super()._current(key)
+
+    def _solved_vector(self, key: int) -> np.ndarray:
+        if self._solution is not None and self._solution.exists(key):
+            return np.asarray(self._solution.atVector(key))
+        return super()._solved_vector(key)
 
     def _initial(self) -> gtsam.Values:
         """LM's starting point: the online smoother's final estimate of each key."""

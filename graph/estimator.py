@@ -35,6 +35,7 @@ from vitagloc.config.robot import RobotConfig
 from vitagloc.geometry import wrap
 from vitagloc.graph import pose_cov
 from vitagloc.graph.admission import Admission
+from vitagloc.graph.calibration_model import CalibrationEstimate, CalibrationModel
 from vitagloc.graph.estimator_options import EstimatorOptions
 from vitagloc.graph.gate import MahalanobisGate, Verdict
 from vitagloc.graph.kept_poses import KeptPoses
@@ -86,6 +87,8 @@ class Estimator(ABC):
     # kept table's: trajectory queries read it.
     holds_history: ClassVar[bool] = False
     stale_fix_reason: ClassVar[str] = "older_than_history"
+    # The backend estimates or applies a calibration (graph/calibration_track.py).
+    supports_calibration: ClassVar[bool] = False
 
     def __init__(
         self,
@@ -105,6 +108,7 @@ class Estimator(ABC):
             self._odom_sigma,
             self._imu_sigma,
             fuse=not self.yaw_from_imu,
+            calibration=self._calibration_model(),
         )
         self.history = o.lag + HISTORY_MARGIN
         self._local: dict[int, PlanarPose] = {}  # dead-reckoned key poses before start-up
@@ -128,6 +132,28 @@ class Estimator(ABC):
             raise ValueError("keyframe period must be ≥ 0, distance and angle positive")
         self.fix_sigma_default = np.diag(np.asarray(robot.fix_sigma) ** 2)
         self._setup()
+
+    def _calibration_model(self) -> CalibrationModel | None:
+        """The kinematics' calibration model when this run estimates or applies one."""
+        wanted = self.options.online_calibration or self.robot.calibration.applied()
+        if not wanted or not self.supports_calibration:
+            return None
+        return CalibrationModel.of(self.robot)
+
+    def calibration(self, covariance: bool = True) -> CalibrationEstimate | None:
+        """The calibration as estimated now (None: the method applies none)."""
+        return None
+
+    def carry_calibration(self, learnt: CalibrationEstimate | None) -> None:
+        """Start from a calibration another estimator learnt (a restart keeps it), before the
+        first measurement; a backend without calibration ignores it."""
+        return None
+
+    def _through_calibration(self, fix: Fix) -> Fix:
+        """The fix as the calibration now makes it (the camera's yaw error taken out), before
+        the gate, the start-up rule and the placement see it; a backend without calibration
+        leaves it."""
+        return fix
 
     @abstractmethod
     def _setup(self) -> None:
@@ -365,6 +391,7 @@ class Estimator(ABC):
         if self._t_start is not None and fix.t < self._t_start:
             self.counts["fixes_before_start"] += 1
             return []
+        fix = self._through_calibration(fix)
         bisect.insort(self._waiting, (fix.t, self._seq, fix))
         self._seq += 1
         if not self.started:

@@ -207,6 +207,7 @@ class RobotSmoother:
         initial = restart_pose(self.last_pose) if self.last_pose is not None else None
         old = self.estimator
         self.estimator = self.make(initial)
+        self.estimator.carry_calibration(old.calibration())  # what it learnt is not lost
         for k, v in old.stats().items():
             self.counts[f"before_restart_{k}"] += v
         self.restarted_at.append(self.last_pose.t if self.last_pose else math.nan)
@@ -273,6 +274,8 @@ class RobotSmoother:
         p = self.last_pose
         newest = self.guard.now
         e = self.estimator
+        cal = e.calibration()
+        extra = {} if cal is None else {"calibration": cal.as_dict()}
         return {
             **self.info,
             "method": e.name,
@@ -291,5 +294,6 @@ class RobotSmoother:
                 "p50": round(float(lat[0]), 4),
                 "p99": round(float(lat[1]), 4),
             },
+            **extra,
             "counts": {**self.counts, **self.guard.counts, **e.stats()},
         }

@@ -77,7 +77,8 @@ def test_sim_to_service_to_pose_stream(service, tmp_path: Path) -> None:
     assert len(errors) > 0.9 * 30 * 10
     assert max(errors) <= 0.15, f"max error {max(errors):.3f} m"
     assert all(p.cov is not None and p.cov[0] > 0 and p.cov[4] > 0 for p in poses)
-    assert poses[-1].t <= 30.0 + 1e-9
+    # nothing after the run: its last odometry step (100 Hz) is sampled up to 0.4 of a period late
+    assert poses[-1].t <= 30.0 + 0.4 * 0.01 + 1e-9
 
 
 @pytest.mark.slow

@@ -2,8 +2,10 @@
 
 One `CameraFrontend` per camera: it runs the detector of every marker family the map uses,
 looks each detection up in the map, solves the marker pose (IPPE, both solutions), and turns
-it into a `Fix` through `T_base_camera` and the marker's map entry. Detections of markers that
-are not in the map are counted and dropped here: without a map entry there is no fix.
+it into a `Fix` through `T_base_camera` and the marker's map entry; beside each fix, the raw
+observation it came from (`MarkerObs`, the log's `marker` kind). Detections of markers that
+are not in the map are counted and dropped here: without a map entry there is no size to solve
+the pose with, and no fix.
 """
 
 from __future__ import annotations
@@ -18,9 +20,14 @@ from vitagloc.config.marker_map import MarkerMap
 from vitagloc.config.robot import CameraConfig
 from vitagloc.frontends.aruco import detect_markers
 from vitagloc.frontends.detection import Detection
-from vitagloc.frontends.marker_pose import DEFAULT_PIXEL_SIGMA, fix_from_detection
+from vitagloc.frontends.marker_fixes import marker_observation
+from vitagloc.frontends.marker_pose import (
+    DEFAULT_PIXEL_SIGMA,
+    estimate_marker_pose,
+    robot_fix_from_marker,
+)
 from vitagloc.frontends.vitag.detector import detect_vitags
-from vitagloc.messages import Fix
+from vitagloc.messages import Fix, MarkerObs
 
 
 class CameraFrontend:
@@ -49,8 +56,12 @@ class CameraFrontend:
 
     def process(self, t: float, gray: np.ndarray) -> list[Fix]:
         """The fixes one frame taken at robot time `t` gives."""
+        return [fix for fix, _ in self.observe(t, gray)]
+
+    def observe(self, t: float, gray: np.ndarray) -> list[tuple[Fix, MarkerObs]]:
+        """Each fix one frame taken at robot time `t` gives, with the observation it came from."""
         self.counts["frames"] += 1
-        fixes = []
+        fixes: list[tuple[Fix, MarkerObs]] = []
         for det in self.detect(gray):
             self.counts["detections"] += 1
             entry = self.markers.get(det.id, det.family)
@@ -58,9 +69,10 @@ class CameraFrontend:
                 self.counts["unknown_marker"] += 1
                 continue
             try:
-                pf = fix_from_detection(
-                    det, entry, self._intrinsics, self._T_base_camera, self.pixel_sigma
+                pose = estimate_marker_pose(
+                    det.corners, entry.size, self._intrinsics, self.pixel_sigma
                 )
+                pf = robot_fix_from_marker(pose, entry, self._T_base_camera)
             except (ValueError, np.linalg.LinAlgError):
                 self.counts["pose_failed"] += 1
                 continue
@@ -68,18 +80,19 @@ class CameraFrontend:
             if not _positive_definite(cov):
                 self.counts["pose_failed"] += 1
                 continue
+            fix = Fix(
+                t,
+                float(pf.x),
+                float(pf.y),
+                float(pf.yaw),
+                tuple(cov),
+                det.id,
+                det.family,
+                round(float(pf.range_m), 4),
+                pf.alt,
+            )
             fixes.append(
-                Fix(
-                    t,
-                    float(pf.x),
-                    float(pf.y),
-                    float(pf.yaw),
-                    tuple(cov),
-                    det.id,
-                    det.family,
-                    round(float(pf.range_m), 4),
-                    pf.alt,
-                )
+                (fix, marker_observation(t, det.id, det.family, pose, self._T_base_camera))
             )
             self.counts["fixes"] += 1
         return fixes

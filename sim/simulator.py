@@ -23,13 +23,14 @@ from vitagloc.sim.scenario import Scenario
 from vitagloc.sim.sensors.encoders import encoder_odometry
 from vitagloc.sim.sensors.imu_chip import chip_yaw
 from vitagloc.sim.sensors.marker_camera import camera_fixes
+from vitagloc.sim.sensors.marker_lines import marker_lines
 from vitagloc.sim.sensors.sample_clock import Samples, sample_times, stamp_times
 from vitagloc.sim.world.moved_markers import world_markers
 from vitagloc.sim.world.trajectory import Trajectory, follow_path, slid
 
 # Ties at the same publish time go in this order: odometry first, so a consumer has the motion
 # up to t before the other readings of t.
-_ORDER = {"odom": 0, "imu_yaw": 1, "fix": 2, "truth": 3}
+_ORDER = {"odom": 0, "imu_yaw": 1, "fix": 2, "marker": 3, "truth": 4}
 # Random stream of each sensor: default_rng([seed, robot index, stream]).
 _STREAM = {
     "odom_clock": 0,
@@ -130,8 +131,8 @@ def _odometry_samples(r: _Robot, imu: tuple[np.ndarray, np.ndarray] | None) -> S
 
 
 def _camera_stream(r: _Robot, camera: SimCamera) -> tuple[Stream, Samples, Any]:
-    """The camera's fixes published within the run, its frame times, and the rendered camera
-    (None for the model camera)."""
+    """The camera's fixes and, beside each, the marker observation it was made of, published
+    within the run; its frame times; and the rendered camera (None for the model camera)."""
     sc = r.scenario
     tc = r.samples("camera")
     rendered = None
@@ -155,6 +156,9 @@ def _camera_stream(r: _Robot, camera: SimCamera) -> tuple[Stream, Samples, Any]:
             r.others,
             sc.robot_radius,
         )
+        fixes = [f for f in fixes if f[0] <= r.duration]
+        both: list[tuple[float, Measurement]] = [*fixes, *marker_lines(fixes, r.markers, r.robot)]
+        return (np.array([f[0] for f in both]), [f[1] for f in both]), tc, rendered
     fixes = [f for f in fixes if f[0] <= r.duration]
     return (np.array([f[0] for f in fixes]), [f[1] for f in fixes]), tc, rendered
 

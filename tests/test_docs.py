@@ -179,9 +179,10 @@ def test_log_format_names_every_kind(kind: str) -> None:
     assert f"| `{kind}` |" in vitagloc_part, f"vitagloc table has no row for {kind}"
 
 
-def test_log_format_says_marker_is_not_parsed_yet() -> None:
+def test_log_format_says_how_marker_lines_are_used() -> None:
     text = (DOCS / "log-format.md").read_text(encoding="utf-8")
-    if "marker" in PARSERS:
-        pytest.fail("PARSERS now reads `marker` lines: update docs/log-format.md and this test")
-    assert "not implemented" in text and "skipping unknown kind 'marker'" in text
+    assert "marker" in PARSERS
+    _, _, vitagloc_part = text.partition("## How vitagloc reads and writes it")
+    assert "not implemented" not in vitagloc_part
+    assert "--fixes-from" in vitagloc_part and "markers_not_in_map" in vitagloc_part
     assert "../shared/" not in text

@@ -114,3 +114,13 @@ class FamilyKind(StrEnum):
 
 VITAG = FamilyKind.VITAG.value
 """The family string of VITags (they have no dictionary): the default family everywhere."""
+
+
+class FixesFrom(StrEnum):
+    """Where the marker fixes of a log or a stream come from (`--fixes-from`): its `fix`
+    lines, its `marker` observations through the map in use, or `auto` (markers when there
+    are any and a map, else fixes)."""
+
+    AUTO = "auto"
+    FIXES = "fixes"
+    MARKERS = "markers"

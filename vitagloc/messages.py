@@ -84,7 +84,29 @@ class Truth:
     kind = "truth"
 
 
-Measurement = Odom | ImuYaw | Fix | Truth
+@dataclass(frozen=True)
+class MarkerObs:
+    """One marker as the camera saw it at exposure time `t`, before any map: its pose in the
+    camera's optical frame (`X_cam = R(rvec)·X_marker + tvec`), the 6×6 covariance over
+    (rvec, tvec) row-major, and the optical frame in base_link as x, y, z, qx, qy, qz, qw."""
+
+    t: float
+    marker: int
+    family: str
+    size: float
+    rvec: tuple[float, float, float]
+    tvec: tuple[float, float, float]
+    T_base_camera: tuple[float, ...]
+    cov: tuple[float, ...] | None = None
+    alt_rvec: tuple[float, ...] | None = None
+    alt_tvec: tuple[float, ...] | None = None
+    alt_reproj_px: float | None = None
+    reproj_px: float | None = None
+
+    kind = "marker"
+
+
+Measurement = Odom | ImuYaw | Fix | Truth | MarkerObs
 
 
 @dataclass(frozen=True)
@@ -262,11 +284,92 @@ def truth_from_fields(d: dict[str, Any]) -> Truth:
     return Truth(_req(d, "t"), _req(d, "x"), _req(d, "y"), _opt(d, "yaw"))
 
 
+def _check_cov6(cov: tuple[float, ...]) -> tuple[float, ...]:
+    """`cov` (36 numbers) if it is a symmetric positive definite 6×6 matrix, symmetrised."""
+    m = np.array(cov, dtype=float).reshape(6, 6)
+    if not np.allclose(m, m.T, rtol=1e-6, atol=1e-15):
+        raise MessageError("field 'cov' is not symmetric")
+    try:
+        np.linalg.cholesky(m)
+    except np.linalg.LinAlgError:
+        raise MessageError("field 'cov' is not positive definite") from None
+    return tuple(float(v) for v in ((m + m.T) / 2.0).ravel())
+
+
+def _vec3(d: dict[str, Any], key: str) -> tuple[float, float, float]:
+    v = _numbers(d, key, 3)
+    if v is None:
+        raise MessageError(f"missing field '{key}'")
+    return (v[0], v[1], v[2])
+
+
+def _mount(d: dict[str, Any]) -> tuple[float, ...]:
+    """T_base_camera as x, y, z, qx, qy, qz, qw with the quaternion normalised."""
+    v = _numbers(d, "T_base_camera", 7)
+    if v is None:
+        raise MessageError("missing field 'T_base_camera'")
+    n = math.sqrt(sum(q * q for q in v[3:]))
+    if not 0.5 < n < 2.0:
+        raise MessageError("field 'T_base_camera' must end with a unit quaternion qx, qy, qz, qw")
+    return (*v[:3], *(q / n for q in v[3:]))
+
+
+def marker_from_fields(d: dict[str, Any]) -> MarkerObs:
+    """Validate a marker record; `sigma` (6) becomes a diagonal `cov`; the translation must lie
+    in front of the camera (tvec z > 0)."""
+    marker = d.get("marker")
+    if isinstance(marker, bool) or not isinstance(marker, int) or marker < 0:
+        raise MessageError("field 'marker' must be a non-negative integer id")
+    family = d.get("family")
+    if not isinstance(family, str) or not family:
+        raise MessageError("field 'family' must be a non-empty string")
+    size = _req(d, "size")
+    if not size > 0.0:
+        raise MessageError("field 'size' must be positive")
+    rvec, tvec = _vec3(d, "rvec"), _vec3(d, "tvec")
+    if not tvec[2] > 0.0:
+        raise MessageError("field 'tvec' must be in front of the camera (z > 0)")
+    cov = _numbers(d, "cov", 36)
+    if cov is not None:
+        cov = _check_cov6(cov)
+    else:
+        s = _numbers(d, "sigma", 6)
+        if s is not None:
+            if min(s) <= 0.0:
+                raise MessageError("field 'sigma' must be positive")
+            cov = tuple(s[i] ** 2 if i == j else 0.0 for i in range(6) for j in range(6))
+    alt = d.get("alt")
+    alt_rvec = alt_tvec = alt_px = None
+    if alt is not None:
+        if not isinstance(alt, dict):
+            raise MessageError("field 'alt' must be an object {rvec, tvec}")
+        try:
+            alt_rvec, alt_tvec = _vec3(alt, "rvec"), _vec3(alt, "tvec")
+            alt_px = _opt(alt, "reproj_px")
+        except MessageError as exc:
+            raise MessageError(f"in 'alt': {exc}") from None
+    return MarkerObs(
+        _req(d, "t"),
+        marker,
+        family,
+        size,
+        rvec,
+        tvec,
+        _mount(d),
+        cov,
+        alt_rvec,
+        alt_tvec,
+        alt_px,
+        _opt(d, "reproj_px"),
+    )
+
+
 PARSERS: dict[str, Callable[[dict[str, Any]], Measurement]] = {
     "odom": odom_from_fields,
     "imu_yaw": imu_from_fields,
     "fix": fix_from_fields,
     "truth": truth_from_fields,
+    "marker": marker_from_fields,
 }
 
 
@@ -300,6 +403,24 @@ def to_fields(m: Measurement) -> dict[str, Any]:
         d = {"t": m.t, "x": m.x, "y": m.y}
         if m.yaw is not None:
             d["yaw"] = m.yaw
+    elif isinstance(m, MarkerObs):
+        d = {
+            "t": m.t,
+            "marker": m.marker,
+            "family": m.family,
+            "size": m.size,
+            "rvec": list(m.rvec),
+            "tvec": list(m.tvec),
+            "T_base_camera": list(m.T_base_camera),
+        }
+        if m.cov is not None:
+            d["cov"] = list(m.cov)
+        if m.alt_rvec is not None and m.alt_tvec is not None:
+            d["alt"] = {"rvec": list(m.alt_rvec), "tvec": list(m.alt_tvec)}
+            if m.alt_reproj_px is not None:
+                d["alt"]["reproj_px"] = m.alt_reproj_px
+        if m.reproj_px is not None:
+            d["reproj_px"] = m.reproj_px
     else:
         raise TypeError(f"not a measurement: {m!r}")
     return d

@@ -25,9 +25,15 @@ from vitagloc.messages import (
 from vitagloc.safe_json import parse_object
 
 WIRE_VERSION = 1
-STREAM_OF_KIND = {"odom": "odom", "imu_yaw": "imu", "fix": "fix", "truth": "sim/truth"}
+STREAM_OF_KIND = {
+    "odom": "odom",
+    "imu_yaw": "imu",
+    "fix": "fix",
+    "marker": "marker",
+    "truth": "sim/truth",
+}
 KIND_OF_STREAM = {v: k for k, v in STREAM_OF_KIND.items()}
-INPUT_STREAMS = ("odom", "imu", "fix")
+INPUT_STREAMS = ("odom", "imu", "fix", "marker")
 ALIVE = "vitagloc/alive"  # liveliness tokens: vitagloc/alive/<node>/<robot>
 
 
@@ -111,7 +117,7 @@ def _decode_canonical(stream: str, payload: bytes) -> Measurement | None:
 
 
 def decode_measurement(stream: str, payload: bytes) -> Measurement:
-    """The measurement in a payload received on `stream` (odom, imu, fix, sim/truth)."""
+    """The measurement in a payload received on `stream` (odom, imu, fix, marker, sim/truth)."""
     fast = _decode_canonical(stream, payload)
     if fast is not None:
         return fast

@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import re
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from vitagloc.choices import ImuMode, Method, RobustKernel
+from vitagloc.choices import FixesFrom, ImuMode, Method, RobustKernel
 from vitagloc.commands.arg_types import Choice, ConfigRef, Number
 from vitagloc.config.marker_map import load_marker_map
 from vitagloc.config.paths import resolve
@@ -17,6 +19,11 @@ from vitagloc.errors import UserError
 from vitagloc.graph.estimator_options import EstimatorOptions
 from vitagloc.logfile import LogHeader
 
+if TYPE_CHECKING:
+    from vitagloc.frontends.fix_source import FixSource
+
+_MARKER_LINE = re.compile(rb'"kind"\s*:\s*"marker"')
+
 DEFAULTS = EstimatorOptions()
 DEFAULT_METHOD = Method.FIXED_LAG
 """The method of every command that runs one (serve, replay): what the service runs live."""
@@ -24,6 +31,7 @@ DEFAULT_METHOD = Method.FIXED_LAG
 METHOD = Choice(tuple(m.value for m in Method))
 ROBUST = Choice(tuple(m.value for m in RobustKernel))
 IMU_MODE = Choice(tuple(m.value for m in ImuMode))
+FIXES_FROM = Choice(tuple(m.value for m in FixesFrom))
 LAG = Number(0.0, 600.0, "s", lo_open=True)
 KEYFRAME_PERIOD = Number(0.0, 10.0, "s", hint="0 makes a key per odometry step")
 GATE = Number(
@@ -108,6 +116,20 @@ def add_estimator_arguments(
     )
 
 
+def add_fixes_from_argument(parser: argparse.ArgumentParser, auto_means: str) -> None:
+    """--fixes-from auto|fixes|markers: a sighting's `fix`, or its `marker` observation through
+    the map in use (replay and serve)."""
+    parser.add_argument(
+        "--fixes-from",
+        type=FIXES_FROM,
+        default=FixesFrom.AUTO.value,
+        metavar=FIXES_FROM.metavar,
+        help="where the marker fixes come from: the fix lines (messages), or the marker "
+        "observations computed into fixes through the map in use, so that one drive is "
+        f"localised on another map; auto: {auto_means} (default: %(default)s)",
+    )
+
+
 def options_from_args(args: argparse.Namespace, **overrides: object) -> EstimatorOptions:
     """EstimatorOptions from the flags (plus per-command overrides)."""
     known = None
@@ -146,3 +168,36 @@ def robot_for_log(args: argparse.Namespace, header: LogHeader) -> RobotConfig:
         file=sys.stderr,
     )
     return load_robot(installed)
+
+
+def has_marker_lines(path: str | Path) -> bool:
+    """Whether a log holds `marker` lines (a scan of its bytes, a chunk at a time)."""
+    tail = b""
+    with open(path, "rb") as fh:
+        while chunk := fh.read(1 << 20):
+            if _MARKER_LINE.search(tail + chunk):
+                return True
+            tail = chunk[-32:]
+    return False
+
+
+def fix_source_for_log(args: argparse.Namespace, header: LogHeader, log: str) -> FixSource:
+    """The fix source of a replay: --fixes-from; `auto` is markers when the log holds marker
+    lines and a map is in use (--map, else the header's), else fixes."""
+    from vitagloc.config.marker_map import load_map_reference
+    from vitagloc.frontends.fix_source import FixSource
+
+    mode = FixesFrom(args.fixes_from)
+    markers = None
+    if args.map is not None:
+        markers = load_marker_map(args.map)
+    elif header.map is not None and mode is not FixesFrom.FIXES:
+        markers = load_map_reference(header.map, log)
+    if mode is FixesFrom.AUTO:
+        mode = FixesFrom.MARKERS if markers and has_marker_lines(log) else FixesFrom.FIXES
+    if mode is FixesFrom.MARKERS and markers is None:
+        raise UserError(
+            f"--fixes-from markers needs a marker map: --map, or a log whose header has one "
+            f"({log} has none)"
+        )
+    return FixSource(mode, markers)

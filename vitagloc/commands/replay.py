@@ -12,6 +12,8 @@ from vitagloc.commands import Subparsers
 from vitagloc.commands.arg_types import InputFile, OutputFile, add_json_argument, check_outputs
 from vitagloc.commands.estimator_args import (
     add_estimator_arguments,
+    add_fixes_from_argument,
+    fix_source_for_log,
     options_from_args,
     robot_for_log,
 )
@@ -70,6 +72,7 @@ def register(sub: Subparsers) -> None:
         help="skip the covariance (NEES) sampling, every 10th step, to run faster",
     )
     add_estimator_arguments(p)
+    add_fixes_from_argument(p, "markers when the log holds marker lines and a map is in use")
     p.set_defaults(func=run)
 
 
@@ -139,8 +142,16 @@ def run(args: argparse.Namespace) -> int:
         if args.quiet
         else (lambda t: print(f"vitagloc replay: t={t:7.1f} s", file=sys.stderr, flush=True))
     )
+    source = fix_source_for_log(args, reader.header, args.log)
     result = run_estimator(
-        args.method, reader, robot, reader.header.initial, opts, progress, served=served
+        args.method,
+        reader,
+        robot,
+        reader.header.initial,
+        opts,
+        progress,
+        served=served,
+        fix_source=source,
     )
     m = result.metrics
     m["log"] = str(args.log)

@@ -21,7 +21,11 @@ from vitagloc.commands.arg_types import (
     Numbers,
     OutputDir,
 )
-from vitagloc.commands.estimator_args import add_estimator_arguments, options_from_args
+from vitagloc.commands.estimator_args import (
+    add_estimator_arguments,
+    add_fixes_from_argument,
+    options_from_args,
+)
 from vitagloc.commands.output_args import (
     add_output_arguments,
     check_output_arguments,
@@ -132,6 +136,11 @@ def register(sub: Subparsers) -> None:
         "default.yaml there, else the shipped default; its status says so), or one robot file "
         "for every robot (default: 'default')",
     )
+    add_fixes_from_argument(
+        p,
+        "with --map, each robot's fixes until its first marker observation comes, then its "
+        "observations through the map",
+    )
     add_output_arguments(p)
     add_zenoh_arguments(p)
     p.set_defaults(func=run)
@@ -157,7 +166,10 @@ def _map_document(ref: str | None) -> dict[str, Any] | None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from vitagloc.choices import FixesFrom
+    from vitagloc.config.marker_map import load_marker_map
     from vitagloc.config.robot_configs import RobotConfigs
+    from vitagloc.frontends.fix_source import FixSource
     from vitagloc.graph.methods import make_estimator
     from vitagloc.nodes.log_limit import limit_library_logs
     from vitagloc.nodes.robot_smoother import RobotSmoother, ServiceLimits
@@ -173,6 +185,10 @@ def run(args: argparse.Namespace) -> int:
     configs.default()  # a broken default file is an error now, not when a robot appears
     limits = ServiceLimits(max_lag=args.max_lag)
     map_doc = _map_document(args.map)
+    markers = load_marker_map(args.map) if args.map is not None else None
+    fixes_from = FixesFrom(args.fixes_from)
+    if fixes_from is FixesFrom.MARKERS and markers is None:
+        raise UserError("--fixes-from markers needs the marker map to compute them with: --map")
     recorder = RunRecorder(args.record, map_doc) if args.record else None
     method = Method(args.method)
     if method is Method.ISAM2:
@@ -201,6 +217,7 @@ def run(args: argparse.Namespace) -> int:
             warn=service._warn if service is not None else None,
             record=record,
             record_start=record_start,
+            fix_source=FixSource(fixes_from, markers),
         )
         smoother.info = {"config": src.source, "config_default": src.default}
         return smoother

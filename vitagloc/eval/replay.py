@@ -13,6 +13,7 @@ from vitagloc.config.robot import RobotConfig
 from vitagloc.eval.gap_recovery import gap_recovery
 from vitagloc.eval.metrics import ate, nees, rpe
 from vitagloc.eval.motion_nees import nees_by_motion
+from vitagloc.frontends.fix_source import FixSource
 from vitagloc.graph.estimator_options import EstimatorOptions
 from vitagloc.graph.methods import make_estimator
 from vitagloc.messages import Fix, InitialPose, Measurement, Odom, PoseEstimate, Truth
@@ -37,12 +38,15 @@ def run_estimator(
     options: EstimatorOptions | None = None,
     progress: Callable[[float], None] | None = None,
     served: bool = False,
+    fix_source: FixSource | None = None,
 ) -> ReplayResult:
     """Feed measurements in order to a fresh estimator; time each update; score against truth.
 
     `served`: through the service's own pipeline (its stamp guard, its restarts from the last
     pose), one message at a time, as for a log `vitagloc serve --record` wrote: the same
     messages in the same order then give the same poses as the live stream.
+    `fix_source`: which of a sighting's fix and marker observation reaches the estimator
+    (without one, observations are not used).
     """
     pipeline = RobotSmoother(
         "replay", lambda init: make_estimator(method, robot, init, options), initial
@@ -59,6 +63,11 @@ def run_estimator(
         if isinstance(m, Truth):
             truth.append(m)
             continue
+        if fix_source is not None:
+            chosen = fix_source(m)
+            if chosen is None:
+                continue
+            m = chosen
         if isinstance(m, Odom):
             now = max(now, m.t)
         elif isinstance(m, Fix):
@@ -86,6 +95,8 @@ def run_estimator(
     stats = est.stats()
     if served:
         stats = {**pipeline.counts, **pipeline.guard.counts, **stats}
+    if fix_source is not None:
+        stats = {**fix_source.counts, **stats}
     ms = np.array(update_ms) if update_ms else np.zeros(1)
     metrics: dict[str, Any] = {
         "method": method,
@@ -106,6 +117,7 @@ def run_estimator(
         "update_ms_p99": float(np.percentile(ms, 99)),
         "fixes_used": int(stats.get("fixes_used", 0)),
         "fixes_rejected": int(sum(v for k, v in stats.items() if k.startswith("fixes_rejected"))),
+        "fixes_from": "markers" if fix_source is not None and fix_source.using_markers else "fixes",
         "counts": stats,
         **gap_recovery(online, truth, fixes).to_json(),
         **nees_by_motion(online, truth),

@@ -1,5 +1,6 @@
 """The camera node: frames in (from the camera driver in-process, or JPEG over Zenoh), fixes
-out on `vitagloc/<robot>/fix`, and its frame rate and counters on `…/status`.
+out on `vitagloc/<robot>/fix`, each with the raw observation it came from on
+`vitagloc/<robot>/marker`, and its frame rate and counters on `…/status`.
 
 Frames from Zenoh go through a one-slot mailbox: when detection is slower than the camera, the
 oldest unprocessed frame is replaced (and counted as dropped) so fixes stay current instead of
@@ -40,16 +41,18 @@ class CameraNode(Node):
         super().__init__(session, robot, status_period, log)
         self.frontend = frontend
         self._fix_pub = self.publisher("fix")
+        self._marker_pub = self.publisher("marker")
         self._slot: tuple[float, np.ndarray] | None = None
         self._cv = threading.Condition()
         self._frame_times: list[float] = []
 
     # ------------------------------------------------------------ frames
     def handle_frame(self, t: float, gray: np.ndarray) -> int:
-        """Detect, publish the fixes of one frame; return how many."""
-        fixes = self.frontend.process(t, gray)
-        for f in fixes:
+        """Detect, publish the fixes of one frame and their observations; return how many."""
+        fixes = self.frontend.observe(t, gray)
+        for f, obs in fixes:
             self._fix_pub.put(encode_measurement(f))
+            self._marker_pub.put(encode_measurement(obs))
         self._frame_times.append(time.monotonic())
         self.publish_status_if_due()
         return len(fixes)

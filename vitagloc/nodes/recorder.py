@@ -16,9 +16,10 @@ from vitagloc.wire import decode_measurement, key
 
 
 class Recorder:
-    """Subscribes to odom, imu, fix (and sim/truth) and appends them to a log as they arrive."""
+    """Subscribes to odom, imu, fix, marker (and sim/truth) and appends them to a log as they
+    arrive."""
 
-    STREAMS = ("odom", "imu", "fix", "sim/truth")
+    STREAMS = ("odom", "imu", "fix", "marker", "sim/truth")
 
     def __init__(
         self,

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from vitagloc.frontends.fix_source import FixSource
 from vitagloc.graph.estimator import Estimator
 from vitagloc.graph.stamp_guard import StampGuard, StampLimits, Verdict
 from vitagloc.messages import InitialPose, Measurement, MessageError, Odom, PoseEstimate
@@ -95,6 +96,7 @@ class RobotSmoother:
         record: Callable[[Measurement], None] | None = None,
         clock: Callable[[], float] = time.monotonic,
         record_start: Callable[[InitialPose], None] | None = None,
+        fix_source: FixSource | None = None,
     ) -> None:
         self.name = name
         self.make = make
@@ -103,6 +105,7 @@ class RobotSmoother:
         self.record = record  # every message fed, in order (serve --record)
         self.record_start = record_start  # a start pose that is not in the input (take_over)
         self.clock = clock
+        self.fix_source = fix_source  # a sighting's fix or its observation (serve --fixes-from)
         self.estimator = make(initial)
         self.guard = StampGuard(self.limits.stamps)
         self.counts: Counter[str] = Counter()
@@ -155,10 +158,15 @@ class RobotSmoother:
             self.counts.update(thinned)
             self.counts["backlogs_composed"] += 1
         out: list[PoseEstimate] = []
-        record, check = self.record, self.guard.check
+        record, check, source = self.record, self.guard.check, self.fix_source
         for m in ms:
             if record is not None:
                 record(m)
+            if source is not None:
+                chosen = source(m)
+                if chosen is None:
+                    continue
+                m = chosen
             d = check(m)
             if d.verdict is Verdict.ACCEPT:
                 out.extend(self._estimate(m))
@@ -291,5 +299,13 @@ class RobotSmoother:
                 "p50": round(float(lat[0]), 4),
                 "p99": round(float(lat[1]), 4),
             },
-            "counts": {**self.counts, **self.guard.counts, **e.stats()},
+            "fixes_from": "markers"
+            if self.fix_source is not None and self.fix_source.using_markers
+            else "fixes",
+            "counts": {
+                **self.counts,
+                **self.guard.counts,
+                **(self.fix_source.counts if self.fix_source is not None else {}),
+                **e.stats(),
+            },
         }

@@ -29,6 +29,7 @@ class MarkerSpec:
     yaw: float
     size: float
     family: str
+    cov: tuple[float, ...] | None = None  # 3×3 of (x, y, yaw), SI units, row-major: a survey's
 
 
 @dataclass(frozen=True)
@@ -64,6 +65,19 @@ def _family(node: Node, name: str, default: str) -> str:
     return fam
 
 
+def _marker_cov(n: Node) -> tuple[float, ...] | None:
+    """A marker's optional `cov`: 9 numbers, a symmetric positive semi-definite 3×3 of
+    (x, y, yaw) in m², m·rad and rad² whatever the map's units (what `vitagloc survey` writes)."""
+    if not n.has("cov"):
+        return None
+    vals = n.numbers("cov", 9)
+    c = [vals[0:3], vals[3:6], vals[6:9]]
+    symmetric = all(math.isclose(c[i][j], c[j][i], rel_tol=1e-6, abs_tol=1e-12) for i in range(3) for j in range(3))
+    if not symmetric or any(c[i][i] < 0 for i in range(3)):
+        n.fail("cov", "a symmetric 3×3 with non-negative diagonal, 9 numbers row by row", vals)
+    return tuple(float(v) for v in vals)
+
+
 def parse_marker_map(data: Any, source: str) -> MarkerMap:
     """Validate a marker map (the dict form of a map YAML)."""
     root = Node(data, source)
@@ -92,7 +106,7 @@ def parse_marker_map(data: Any, source: str) -> MarkerMap:
         if mid < 0 or str(mid) != str(raw_id).strip():
             raise ConfigError(f"{source}: markers.{raw_id}: expected a non-negative integer id")
         n = Node(entry, source, f"markers.{mid}")
-        n.check_unknown({"x", "y", "z", "yaw", "size", "family"})
+        n.check_unknown({"x", "y", "z", "yaw", "size", "family", "cov"})
         fam = _family(n, "family", d_family)
         count = family_ids(fam) or 0
         if mid >= count:
@@ -112,6 +126,7 @@ def parse_marker_map(data: Any, source: str) -> MarkerMap:
             yaw=n.number("yaw") * ang,
             size=n.number("size", d_size, positive=True) * scale,
             family=fam,
+            cov=_marker_cov(n),
         )
     shelves = []
     raw_shelves = root.data.get("shelves") or []

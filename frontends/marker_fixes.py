@@ -17,9 +17,11 @@ from vitagloc.frontends.marker_pose import (
     DEFAULT_PIXEL_SIGMA,
     MarkerPose,
     PoseSolution,
+    _rodrigues,
     robot_fix_from_marker,
 )
 from vitagloc.messages import Fix, MarkerObs
+from vitagloc.planar_pose import PlanarPose
 
 _NO_COV = tuple(float(v) for v in (1e-6 * np.eye(6)).ravel())  # for a line without `cov`
 
@@ -143,3 +145,30 @@ def fix_from_marker(obs: MarkerObs, entry: MarkerSpec) -> Fix:
         round(float(pf.range_m), 4),
         pf.alt,
     )
+
+
+def marker_in_base(obs: MarkerObs, size: float | None = None) -> tuple[PlanarPose, np.ndarray, float]:
+    """The marker's planar pose in base_link (x, y, heading of its face normal) from one
+    observation, its 3×3 covariance there (propagated from the 6×6), and the marker centre's
+    height above base_link; `size` (the map's) rescales the translation as `fix_from_marker`."""
+    scale = 1.0 if size is None else size / obs.size
+    params = np.empty((13, 6))
+    params[0, :3], params[0, 3:] = obs.rvec, scale * np.array(obs.tvec)
+    steps = 1e-6 * np.eye(6)
+    params[1:7] = params[0] + steps
+    params[7:13] = params[0] - steps
+    R = _rodrigues(params[:, :3])
+    T_bc = mount_matrix_of(obs.T_base_camera)
+    rot = T_bc[:3, :3] @ R  # R_base_marker for each row
+    pos = (T_bc[:3, :3] @ params[:, 3:].T).T + T_bc[:3, 3]
+    planar = np.stack([pos[:, 0], pos[:, 1], np.arctan2(rot[:, 1, 2], rot[:, 0, 2])], axis=1)
+    diff = planar[1:7] - planar[7:13]
+    diff[:, 2] = (diff[:, 2] + math.pi) % (2 * math.pi) - math.pi
+    J = diff.T / 2e-6
+    cov6 = np.array(obs.cov if obs.cov is not None else _NO_COV, dtype=float).reshape(6, 6)
+    if scale != 1.0:
+        s = np.diag([1.0, 1.0, 1.0, scale, scale, scale])
+        cov6 = s @ cov6 @ s
+    cov = J @ cov6 @ J.T
+    x, y, yaw = planar[0].tolist()
+    return PlanarPose(x, y, yaw), 0.5 * (cov + cov.T), float(pos[0, 2])

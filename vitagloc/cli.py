@@ -32,6 +32,7 @@ COMMANDS: tuple[str, ...] = (
     "drive",
     "certs",
     "view",
+    "survey",
 )
 
 

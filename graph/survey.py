@@ -1,0 +1,310 @@
+"""Survey: the marker map from one or more drives, every marker a landmark of one graph.
+
+Each drive's odometry (with the IMU's heading changes, composed into keys as the estimator
+does) chains its poses; each `marker` observation is a BetweenFactorPose2 from the pose at its
+time to the marker's Pose2 (x, y, heading of its face normal). The map frame comes from the
+anchors (markers whose pose is known: tight priors) or from a known start pose. GTSAM's iSAM2
+builds the estimate key by key (so that a long loop never needs a good guess from dead
+reckoning), then Levenberg–Marquardt refines the whole graph, with a Huber kernel on the
+observations, and the marginals give each marker's covariance.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+
+from vitagloc.choices import RobustKernel
+from vitagloc.config.marker_map import MarkerSpec
+from vitagloc.config.robot import RobotConfig
+from vitagloc.frontends.marker_fixes import marker_in_base
+from vitagloc.geometry import rotate_cov, wrap
+from vitagloc.graph.factors import odom_factor_cov, planar_pose, pose_prior_factor, robust
+from vitagloc.graph.keyframes import KeyframeRule, Keyframer, KeyStep, motion_between
+from vitagloc.graph.timeline import OdomImuSync, Step
+from vitagloc.messages import ImuYaw, InitialPose, MarkerObs, Measurement, Odom
+from vitagloc.planar_pose import ORIGIN, PlanarPose
+
+MarkerKey = tuple[str, int]  # (family, id)
+
+ANCHOR_SIGMA = (1e-3, 1e-3, 1e-3)  # m, m, rad: an anchor's pose is taken as known
+START_SIGMA = (1e-3, 1e-3, 1e-3)  # a known start pose defines the map frame
+LOOSE_SIGMA = (10.0, 10.0, 1.0)  # a drive's first pose, guessed (looser makes iSAM2 ill-posed)
+GATE_M, GATE_RAD = 1.0, 0.5  # an observation this far from its marker's estimate is refused
+PROGRESS_KEYS = 2000  # a progress line this often
+OBS_FLOOR = 1e-8  # m², rad²: added to an observation's covariance (keeps it invertible)
+
+
+@dataclass(frozen=True)
+class Sighting:
+    """One observation placed on a key: the marker's pose seen from the key's pose."""
+
+    key: int  # index into the drive's keys
+    marker: MarkerKey
+    rel: PlanarPose
+    cov: np.ndarray  # 3×3 in the key's body axes
+    z: float
+    size: float
+
+
+@dataclass
+class Drive:
+    """One log made ready for the survey: its keys' odometry and its sightings."""
+
+    steps: list[KeyStep] = field(default_factory=list)  # steps[k]: key k → key k+1
+    t0: float | None = None
+    sightings: list[Sighting] = field(default_factory=list)
+    counts: Counter[str] = field(default_factory=Counter)
+
+    @property
+    def n_keys(self) -> int:
+        """How many keys the drive has."""
+        return 0 if self.t0 is None else len(self.steps) + 1
+
+
+def build_drive(ms: Iterable[Measurement], robot: RobotConfig, period: float = 0.2) -> Drive:
+    """Keys every `period` s (sooner on motion) along a log's odometry, each observation on
+    the key before it, moved by the encoders' motion in between."""
+    sync = OdomImuSync()
+    frames = Keyframer(
+        KeyframeRule(period, 0.5, 0.3),
+        lambda s: s.sigma or robot.odom_noise.sigma(s.dx, s.dy, s.dyaw, s.t1 - s.t0),
+        lambda s: s.imu_sigma or robot.imu_noise.sigma(s.t1 - s.t0),
+    )
+    drive = Drive()
+    observations: list[MarkerObs] = []
+
+    def take(steps: list[Step]) -> None:
+        for s in steps:
+            if drive.t0 is None:
+                drive.t0 = s.t0
+                frames.start(s.t0)
+            frames.add(s)
+            if frames.due():
+                drive.steps.append(frames.cut())
+
+    for m in ms:
+        if isinstance(m, Odom):
+            take(sync.add_odom(m))
+        elif isinstance(m, ImuYaw):
+            take(sync.add_imu(m))
+        elif isinstance(m, MarkerObs):
+            observations.append(m)
+    take(sync.flush())
+    if frames.steps:
+        drive.steps.append(frames.cut())
+    drive.counts["observations"] = len(observations)
+    _place(drive, observations)
+    return drive
+
+
+def _place(drive: Drive, observations: list[MarkerObs]) -> None:
+    """Each observation on the key at or before its time (none outside the drive's keys)."""
+    if drive.t0 is None:
+        drive.counts["observations_outside_drive"] += len(observations)
+        return
+    starts = np.array([drive.t0] + [s.t1 for s in drive.steps])
+    for obs in observations:
+        k = int(np.searchsorted(starts, obs.t, side="right")) - 1
+        if k < 0 or k >= len(starts) or (k == len(starts) - 1 and obs.t > starts[-1]):
+            drive.counts["observations_outside_drive"] += 1
+            continue
+        try:
+            rel, cov, z = marker_in_base(obs)
+        except (ValueError, ArithmeticError):
+            drive.counts["observations_rejected"] += 1
+            continue
+        if not (np.all(np.isfinite(cov)) and all(math.isfinite(v) for v in rel)):
+            drive.counts["observations_rejected"] += 1
+            continue
+        moved = ORIGIN
+        if k < len(drive.steps) and obs.t > starts[k]:
+            moved = motion_between(drive.steps[k].steps, starts[k], obs.t)
+        cov_local = rotate_cov(cov, -rel.yaw) + OBS_FLOOR * np.eye(3)
+        drive.sightings.append(
+            Sighting(k, (obs.family, obs.marker), moved.compose(rel), cov_local, z, obs.size)
+        )
+
+
+@dataclass(frozen=True)
+class SurveyedMarker:
+    """One marker as the survey estimated it: pose, 3×3 covariance in map axes, sightings."""
+
+    spec: MarkerSpec
+    cov: np.ndarray
+    sightings: int
+    anchor: bool
+
+
+@dataclass
+class SurveyResult:
+    """Every marker the drives saw, and what the survey counted."""
+
+    markers: dict[MarkerKey, SurveyedMarker]
+    counts: Counter[str]
+    trajectories: list[list[tuple[float, PlanarPose]]]
+
+
+def _x(drive: int, key: int) -> int:
+    return int(gtsam.symbol("x", drive * 10_000_000 + key))
+
+
+def _l(index: int) -> int:
+    return int(gtsam.symbol("l", index))
+
+
+def _noise(cov: np.ndarray) -> gtsam.noiseModel.Base:
+    return gtsam.noiseModel.Gaussian.Covariance(0.5 * (cov + cov.T))
+
+
+class _Builder:
+    """The survey graph as it grows: every factor for the final solve, iSAM2 for the guess."""
+
+    def __init__(self, anchors: dict[MarkerKey, MarkerSpec]) -> None:
+        self.anchors = anchors
+        self.graph = gtsam.NonlinearFactorGraph()
+        params = gtsam.ISAM2Params()
+        params.setFactorization("QR")  # a loose first pose beside tight sightings: Cholesky fails
+        self.isam = gtsam.ISAM2(params)
+        self.index: dict[MarkerKey, int] = {}
+        self.seen: Counter[MarkerKey] = Counter()
+        self.z: dict[MarkerKey, list[float]] = {}
+        self.size: dict[MarkerKey, float] = {}
+        self.counts: Counter[str] = Counter()
+        self.estimate = gtsam.Values()
+        self.pending: dict[MarkerKey, PlanarPose] = {}  # landmarks inserted by this update
+
+    def landmark(self, marker: MarkerKey) -> int:
+        return _l(self.index[marker])
+
+    def known(self, marker: MarkerKey) -> PlanarPose | None:
+        """The marker's pose if an anchor or already estimated."""
+        if marker in self.pending:
+            return self.pending[marker]
+        if marker in self.index:
+            return planar_pose(self.estimate.atPose2(self.landmark(marker)))
+        spec = self.anchors.get(marker)
+        return None if spec is None else PlanarPose(spec.x, spec.y, spec.yaw)
+
+    def add_drive(
+        self, d: int, drive: Drive, start: InitialPose | None, say: Callable[[str], None]
+    ) -> None:
+        """Add one drive, key by key, each update folded into iSAM2."""
+        guess = self._first_guess(drive, start)
+        by_key: dict[int, list[Sighting]] = {}
+        for s in drive.sightings:
+            by_key.setdefault(s.key, []).append(s)
+        pose = guess
+        for k in range(drive.n_keys):
+            if k and k % PROGRESS_KEYS == 0:
+                say(f"drive {d + 1}: key {k}/{drive.n_keys}, {len(self.index)} markers")
+            g, v = gtsam.NonlinearFactorGraph(), gtsam.Values()
+            if k == 0:
+                sigma = start.sigma if start is not None else LOOSE_SIGMA
+                g.add(pose_prior_factor(_x(d, 0), *pose, sigma))
+            else:
+                step = drive.steps[k - 1]
+                g.add(odom_factor_cov(_x(d, k - 1), _x(d, k), step.motion, step.cov))
+                prev = planar_pose(self.estimate.atPose2(_x(d, k - 1)))
+                pose = prev.compose(step.motion)
+            v.insert(_x(d, k), gtsam.Pose2(*pose))
+            for s in by_key.get(k, []):
+                self._sighting(g, v, d, s, pose)
+            for i in range(g.size()):
+                self.graph.add(g.at(i))
+            self.isam.update(g, v)
+            self.estimate = self.isam.calculateEstimate()
+            self.pending.clear()
+
+    def _first_guess(self, drive: Drive, start: InitialPose | None) -> PlanarPose:
+        """Where the drive starts: the known start pose, else where its first sighting of a
+        known marker puts it, moved back along the odometry."""
+        if start is not None:
+            return start.pose
+        for s in drive.sightings:
+            marker = self.known(s.marker)
+            if marker is None:
+                continue
+            at_key = marker.compose(s.rel.inverse())
+            back = ORIGIN
+            for step in drive.steps[: s.key]:
+                back = back.compose(step.motion)
+            return at_key.compose(back.inverse())
+        self.counts["drives_without_known_marker"] += 1
+        return ORIGIN
+
+    def _sighting(
+        self, g: gtsam.NonlinearFactorGraph, v: gtsam.Values, d: int, s: Sighting, pose: PlanarPose
+    ) -> None:
+        seen_at = pose.compose(s.rel)
+        known = self.known(s.marker)
+        if known is not None and s.marker in self.index:
+            dx, dy = seen_at.x - known.x, seen_at.y - known.y
+            if math.hypot(dx, dy) > GATE_M or abs(wrap(seen_at.yaw - known.yaw)) > GATE_RAD:
+                self.counts["sightings_gated"] += 1
+                return
+        if s.marker not in self.index:
+            self.index[s.marker] = len(self.index)
+            start = known if known is not None else seen_at
+            v.insert(self.landmark(s.marker), gtsam.Pose2(*start))
+            self.pending[s.marker] = start
+            spec = self.anchors.get(s.marker)
+            if spec is not None:
+                g.add(pose_prior_factor(self.landmark(s.marker), spec.x, spec.y, spec.yaw, ANCHOR_SIGMA))
+        noise = robust(_noise(s.cov), RobustKernel.HUBER)
+        g.add(gtsam.BetweenFactorPose2(_x(d, s.key), self.landmark(s.marker), gtsam.Pose2(*s.rel), noise))
+        self.seen[s.marker] += 1
+        self.z.setdefault(s.marker, []).append(s.z)
+        self.size[s.marker] = s.size
+        self.counts["sightings_used"] += 1
+
+
+def survey(
+    drives: list[Drive],
+    anchors: dict[MarkerKey, MarkerSpec],
+    start: InitialPose | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> SurveyResult:
+    """Every marker the drives saw, from the anchors' poses (or the first drive's known start
+    pose), with its covariance; a ValueError when nothing ties the map frame down."""
+    if not anchors and start is None:
+        raise ValueError("a survey needs anchors or a known start pose")
+    say = progress or (lambda text: None)
+    b = _Builder(anchors)
+    for d, drive in enumerate(drives):
+        b.add_drive(d, drive, start if d == 0 else None, say)
+    if anchors and not any(m in b.index for m in anchors):
+        raise ValueError("no drive saw an anchor marker")
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(100)
+    params.setLinearSolverType("MULTIFRONTAL_QR")
+    say(f"refining {b.graph.size()} factors (Levenberg–Marquardt)")
+    values = gtsam.LevenbergMarquardtOptimizer(b.graph, b.estimate, params).optimize()
+    say("covariances (marginals)")
+    marginals = gtsam.Marginals(b.graph, values)
+    out: dict[MarkerKey, SurveyedMarker] = {}
+    for marker, i in sorted(b.index.items()):
+        p = planar_pose(values.atPose2(_l(i)))
+        cov = rotate_cov(marginals.marginalCovariance(_l(i)), p.yaw)
+        family, mid = marker
+        z = float(np.median(b.z[marker]))
+        cov = 0.5 * (cov + cov.T)
+        flat = tuple(float(v) for v in cov.ravel())
+        spec = MarkerSpec(mid, p.x, p.y, z, p.yaw, b.size[marker], family, flat)
+        out[marker] = SurveyedMarker(spec, cov, b.seen[marker], marker in anchors)
+    trajectories = []
+    for d, drive in enumerate(drives):
+        times = [drive.t0 or 0.0] + [s.t1 for s in drive.steps]
+        poses = [planar_pose(values.atPose2(_x(d, k))) for k in range(drive.n_keys)]
+        trajectories.append(list(zip(times, poses, strict=True)))
+    counts = b.counts
+    for drive in drives:
+        counts.update(drive.counts)
+    counts["markers"] = len(out)
+    counts["lm_error_final"] = int(b.graph.error(values))
+    return SurveyResult(out, counts, trajectories)

@@ -72,7 +72,11 @@ def _marker_cov(n: Node) -> tuple[float, ...] | None:
         return None
     vals = n.numbers("cov", 9)
     c = [vals[0:3], vals[3:6], vals[6:9]]
-    symmetric = all(math.isclose(c[i][j], c[j][i], rel_tol=1e-6, abs_tol=1e-12) for i in range(3) for j in range(3))
+    symmetric = all(
+        math.isclose(c[i][j], c[j][i], rel_tol=1e-6, abs_tol=1e-12)
+        for i in range(3)
+        for j in range(3)
+    )
     if not symmetric or any(c[i][i] < 0 for i in range(3)):
         n.fail("cov", "a symmetric 3×3 with non-negative diagonal, 9 numbers row by row", vals)
     return tuple(float(v) for v in vals)

@@ -147,7 +147,9 @@ def fix_from_marker(obs: MarkerObs, entry: MarkerSpec) -> Fix:
     )
 
 
-def marker_in_base(obs: MarkerObs, size: float | None = None) -> tuple[PlanarPose, np.ndarray, float]:
+def marker_in_base(
+    obs: MarkerObs, size: float | None = None
+) -> tuple[PlanarPose, np.ndarray, float]:
     """The marker's planar pose in base_link (x, y, heading of its face normal) from one
     observation, its 3×3 covariance there (propagated from the 6×6), and the marker centre's
     height above base_link; `size` (the map's) rescales the translation as `fix_from_marker`."""

@@ -22,15 +22,17 @@ import numpy as np
 from vitagloc.choices import RobustKernel
 from vitagloc.config.marker_map import MarkerSpec
 from vitagloc.config.robot import RobotConfig
-from vitagloc.frontends.marker_fixes import marker_in_base
 from vitagloc.geometry import rotate_cov, wrap
 from vitagloc.graph.factors import odom_factor_cov, planar_pose, pose_prior_factor, robust
-from vitagloc.graph.keyframes import KeyframeRule, Keyframer, KeyStep, motion_between
+from vitagloc.graph.keyframes import Keyframer, KeyframeRule, KeyStep, motion_between
 from vitagloc.graph.timeline import OdomImuSync, Step
 from vitagloc.messages import ImuYaw, InitialPose, MarkerObs, Measurement, Odom
 from vitagloc.planar_pose import ORIGIN, PlanarPose
 
 MarkerKey = tuple[str, int]  # (family, id)
+Observe = Callable[[MarkerObs], tuple[PlanarPose, np.ndarray, float]]
+"""An observation as the marker's planar pose in base_link, its 3×3 covariance and its height:
+the front end's `marker_in_base` (passed in: the graph does not reach into the front ends)."""
 
 ANCHOR_SIGMA = (1e-3, 1e-3, 1e-3)  # m, m, rad: an anchor's pose is taken as known
 START_SIGMA = (1e-3, 1e-3, 1e-3)  # a known start pose defines the map frame
@@ -67,7 +69,9 @@ class Drive:
         return 0 if self.t0 is None else len(self.steps) + 1
 
 
-def build_drive(ms: Iterable[Measurement], robot: RobotConfig, period: float = 0.2) -> Drive:
+def build_drive(
+    ms: Iterable[Measurement], robot: RobotConfig, observe: Observe, period: float = 0.2
+) -> Drive:
     """Keys every `period` s (sooner on motion) along a log's odometry, each observation on
     the key before it, moved by the encoders' motion in between."""
     sync = OdomImuSync()
@@ -99,11 +103,11 @@ def build_drive(ms: Iterable[Measurement], robot: RobotConfig, period: float = 0
     if frames.steps:
         drive.steps.append(frames.cut())
     drive.counts["observations"] = len(observations)
-    _place(drive, observations)
+    _place(drive, observations, observe)
     return drive
 
 
-def _place(drive: Drive, observations: list[MarkerObs]) -> None:
+def _place(drive: Drive, observations: list[MarkerObs], observe: Observe) -> None:
     """Each observation on the key at or before its time (none outside the drive's keys)."""
     if drive.t0 is None:
         drive.counts["observations_outside_drive"] += len(observations)
@@ -115,7 +119,7 @@ def _place(drive: Drive, observations: list[MarkerObs]) -> None:
             drive.counts["observations_outside_drive"] += 1
             continue
         try:
-            rel, cov, z = marker_in_base(obs)
+            rel, cov, z = observe(obs)
         except (ValueError, ArithmeticError):
             drive.counts["observations_rejected"] += 1
             continue
@@ -255,9 +259,17 @@ class _Builder:
             self.pending[s.marker] = start
             spec = self.anchors.get(s.marker)
             if spec is not None:
-                g.add(pose_prior_factor(self.landmark(s.marker), spec.x, spec.y, spec.yaw, ANCHOR_SIGMA))
+                g.add(
+                    pose_prior_factor(
+                        self.landmark(s.marker), spec.x, spec.y, spec.yaw, ANCHOR_SIGMA
+                    )
+                )
         noise = robust(_noise(s.cov), RobustKernel.HUBER)
-        g.add(gtsam.BetweenFactorPose2(_x(d, s.key), self.landmark(s.marker), gtsam.Pose2(*s.rel), noise))
+        g.add(
+            gtsam.BetweenFactorPose2(
+                _x(d, s.key), self.landmark(s.marker), gtsam.Pose2(*s.rel), noise
+            )
+        )
         self.seen[s.marker] += 1
         self.z.setdefault(s.marker, []).append(s.z)
         self.size[s.marker] = s.size

@@ -313,6 +313,39 @@ def bench_view_target(args: argparse.Namespace) -> dict[str, Any]:
     return bench_view(args.robots, args.seconds, args.repeat, args.chromium, shot)
 
 
+def _survey_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--scenario",
+        type=ConfigRef("scenarios"),
+        default=DEFAULT_SCENARIO,
+        metavar="NAME|FILE",
+        help="scenario (default: %(default)s)",
+    )
+    p.add_argument(
+        "--duration",
+        type=SIM_DURATION,
+        default=None,
+        metavar="S",
+        help="simulated seconds of each drive (default: the scenario's)",
+    )
+    p.add_argument(
+        "--survey-seed", type=SEED, default=11, help="seed of the surveyed drive (default: 11)"
+    )
+    p.add_argument(
+        "--localise-seed",
+        type=SEED,
+        default=12,
+        help="seed of the drive localised on the map (default: 12)",
+    )
+
+
+def bench_survey_target(args: argparse.Namespace) -> dict[str, Any]:
+    """`vitagloc bench survey` from parsed arguments."""
+    from vitagloc.eval.bench_survey import bench_survey
+
+    return bench_survey(args.scenario, args.survey_seed, args.localise_seed, args.duration)
+
+
 TARGETS: dict[str, Target] = {
     "detect": Target(
         "VITag detector vs cv2.aruco on rendered 640x480 frames: reading range by size "
@@ -346,6 +379,12 @@ TARGETS: dict[str, Target] = {
         "memory, first minutes against last",
         _endurance_arguments,
         bench_endurance_target,
+    ),
+    "survey": Target(
+        "survey one drive from two anchors: marker pose errors against the truth, and the "
+        "ATE of another drive on the surveyed map against the true map",
+        _survey_arguments,
+        bench_survey_target,
     ),
     "view": Target(
         "the live view's page frame rate in headless chromium with a synthetic fleet, "

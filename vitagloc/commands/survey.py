@@ -128,6 +128,7 @@ def _summary(result: Any, out: Path) -> dict[str, Any]:
 def run(args: argparse.Namespace) -> int:
     from vitagloc.commands.estimator_args import robot_for_log
     from vitagloc.config.marker_map_write import write_marker_map
+    from vitagloc.frontends.marker_fixes import marker_in_base
     from vitagloc.graph.survey import START_SIGMA, build_drive, survey
     from vitagloc.logfile import LogReader
     from vitagloc.messages import InitialPose
@@ -137,7 +138,11 @@ def run(args: argparse.Namespace) -> int:
     if args.initial is not None and args.anchors is not None:
         raise UserError("give --anchors or --initial, not both")
     anchors = _anchors(args)
-    say = (lambda text: None) if args.quiet else (lambda text: print(f"vitagloc survey: {text}", file=sys.stderr, flush=True))
+    say = (
+        (lambda text: None)
+        if args.quiet
+        else (lambda text: print(f"vitagloc survey: {text}", file=sys.stderr, flush=True))
+    )
     drives = []
     start = None if args.initial is None else InitialPose(*args.initial, sigma=START_SIGMA)
     robot = None
@@ -154,7 +159,7 @@ def run(args: argparse.Namespace) -> int:
             h = reader.header.initial
             start = InitialPose(h.x, h.y, h.yaw, START_SIGMA)
         say(f"reading {log}")
-        drive = build_drive(reader, robot)
+        drive = build_drive(reader, robot, marker_in_base)
         drive.counts["lines_rejected"] += len(reader.problems)
         say(f"{log}: {drive.n_keys} keys, {len(drive.sightings)} marker observations")
         drives.append(drive)
@@ -164,7 +169,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     header = [
         "Surveyed by vitagloc survey from " + ", ".join(Path(p).name for p in args.logs),
-        "anchors: " + (", ".join(str(k[1]) for k in sorted(anchors)) if anchors else "none (start pose)"),
+        "anchors: "
+        + (", ".join(str(k[1]) for k in sorted(anchors)) if anchors else "none (start pose)"),
         "cov: 3x3 of (x, y, yaw) in m², m·rad, rad², row by row",
     ]
     specs = [m.spec for m in result.markers.values()]

@@ -1,0 +1,114 @@
+"""`vitagloc survey`: a drive's marker observations and two anchors give the whole map, written
+as a map file that localises another drive."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vitagloc.cli import main
+from vitagloc.config.marker_map import load_marker_map
+from vitagloc.config.robot import load_robot
+from vitagloc.eval.bench_survey import map_errors, pick_anchors
+from vitagloc.frontends.marker_fixes import marker_in_base
+from vitagloc.graph.survey import build_drive, survey
+from vitagloc.logfile import LogHeader, LogWriter
+from vitagloc.messages import ImuYaw, MarkerObs, Odom
+from vitagloc.sim.scenario_file import load_scenario
+from vitagloc.sim.simulator import SimRun, simulate
+
+ROBOT = load_robot("default")
+SC = load_scenario("warehouse_loop")
+MAP = load_marker_map(SC.map)
+
+
+@pytest.fixture(scope="module")
+def run() -> SimRun:
+    return simulate(SC, MAP, ROBOT, duration=60.0, seed=21)
+
+
+def test_survey_recovers_the_map_within_bounds(run: SimRun) -> None:
+    drive = build_drive((m for _, m in run.events), ROBOT, marker_in_base)
+    anchors = pick_anchors(drive, MAP)
+    result = survey([drive], {k: MAP.markers[k] for k in anchors})
+    assert len(result.markers) >= 15
+    errors = map_errors({k: m.spec for k, m in result.markers.items() if k not in anchors}, MAP)
+    # 60 s of the loop, 2 anchors: measured 5 cm RMSE; the bounds leave room for other seeds
+    assert errors["position_rmse_m"] < 0.10
+    assert errors["position_max_m"] < 0.20
+    assert errors["yaw_max_deg"] < 2.0
+    for key, m in result.markers.items():
+        sigma = math.sqrt(m.cov[0, 0] + m.cov[1, 1])
+        assert np.all(np.isfinite(m.cov)) and sigma < 0.5
+        assert m.anchor == (key in anchors)
+
+
+def test_hostile_observations_are_counted_and_the_survey_goes_on(run: SimRun) -> None:
+    ms = [m for _, m in run.events]
+    bad = [m for m in ms if isinstance(m, MarkerObs)][:5]
+    ms += [dataclasses.replace(o, tvec=(math.nan, 0.0, 1.0)) for o in bad]
+    drive = build_drive(ms, ROBOT, marker_in_base)
+    assert drive.counts["observations_rejected"] == 5
+    anchors = pick_anchors(drive, MAP)
+    assert len(survey([drive], {k: MAP.markers[k] for k in anchors}).markers) >= 15
+
+
+def test_survey_needs_something_to_tie_the_map_down(run: SimRun) -> None:
+    drive = build_drive((m for _, m in run.events), ROBOT, marker_in_base)
+    with pytest.raises(ValueError):
+        survey([drive], {})
+    unseen = next(k for k in MAP.markers if k not in {s.marker for s in drive.sightings})
+    with pytest.raises(ValueError):
+        survey([drive], {unseen: MAP.markers[unseen]})
+
+
+def _write(run: SimRun, path: Path) -> None:
+    w = LogWriter(path, LogHeader(robot="r1", initial=run.initial))
+    for _, m in run.events:
+        if isinstance(m, (Odom, ImuYaw, MarkerObs)):
+            w.write(m)
+    w.close()
+
+
+def test_the_command_writes_a_map_that_replay_reads(
+    run: SimRun, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = tmp_path / "drive.jsonl"
+    _write(run, log)
+    out = tmp_path / "surveyed.yaml"
+    drive = build_drive((m for _, m in run.events), ROBOT, marker_in_base)
+    ids = ",".join(str(k[1]) for k in pick_anchors(drive, MAP))
+    assert (
+        main(["survey", str(log), "--anchors", ids, "--map", "warehouse", "--out", str(out)]) == 0
+    )
+    surveyed = load_marker_map(out)
+    assert len(surveyed) >= 15
+    assert all(m.cov is not None for m in surveyed.markers.values())
+    assert "wrote" in capsys.readouterr().out
+    assert main(["survey", str(log), "--out", str(tmp_path / "start.yaml"), "--quiet"]) == 0
+    tum = tmp_path / "est.tum"
+    assert main(["replay", str(log), "--map", str(out), "--out", str(tum), "--quiet"]) == 0
+    assert tum.stat().st_size > 0
+
+
+@pytest.mark.parametrize(
+    ("extra", "says"),
+    [
+        (["--anchors", "28"], "--anchors needs --map"),
+        (["--anchors", "9999", "--map", "warehouse"], "anchor ids not in"),
+        (["--anchors", "28", "--map", "warehouse", "--initial", "0,0,0"], "not both"),
+    ],
+)
+def test_bad_survey_arguments_are_one_line(
+    run: SimRun, tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str], says: str
+) -> None:
+    log = tmp_path / "drive.jsonl"
+    _write(run, log)
+    assert main(["survey", str(log), "--out", str(tmp_path / "m.yaml"), *extra]) == 2
+    err = capsys.readouterr().err
+    assert says in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1

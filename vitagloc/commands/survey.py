@@ -138,13 +138,17 @@ def run(args: argparse.Namespace) -> int:
     if args.initial is not None and args.anchors is not None:
         raise UserError("give --anchors or --initial, not both")
     anchors = _anchors(args)
-    say = (
-        (lambda text: None)
-        if args.quiet
-        else (lambda text: print(f"vitagloc survey: {text}", file=sys.stderr, flush=True))
-    )
+    quiet = bool(args.quiet)
+
+    def say(text: str) -> None:
+        if not quiet:
+            print(f"vitagloc survey: {text}", file=sys.stderr, flush=True)
+
     drives = []
-    start = None if args.initial is None else InitialPose(*args.initial, sigma=START_SIGMA)
+    start = None
+    if args.initial is not None:
+        x, y, yaw = args.initial
+        start = InitialPose(x, y, yaw, START_SIGMA)
     robot = None
     for i, log in enumerate(args.logs):
         reader = LogReader(log)

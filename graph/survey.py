@@ -25,6 +25,13 @@ from vitagloc.config.robot import RobotConfig
 from vitagloc.geometry import rotate_cov, wrap
 from vitagloc.graph.factors import odom_factor_cov, planar_pose, pose_prior_factor, robust
 from vitagloc.graph.keyframes import Keyframer, KeyframeRule, KeyStep, motion_between
+from vitagloc.graph.survey_gyro import (
+    BIAS_WINDOW,
+    bias_prior_factor,
+    bias_walk_factor,
+    gyro_factor,
+    imu_increments,
+)
 from vitagloc.graph.timeline import OdomImuSync, Step
 from vitagloc.messages import ImuYaw, InitialPose, MarkerObs, Measurement, Odom
 from vitagloc.planar_pose import ORIGIN, PlanarPose
@@ -62,6 +69,7 @@ class Drive:
     t0: float | None = None
     sightings: list[Sighting] = field(default_factory=list)
     counts: Counter[str] = field(default_factory=Counter)
+    imu: list[float | None] = field(default_factory=list)  # imu[k]: heading change, step k
 
     @property
     def n_keys(self) -> int:
@@ -82,6 +90,7 @@ def build_drive(
     )
     drive = Drive()
     observations: list[MarkerObs] = []
+    imu: list[ImuYaw] = []
 
     def take(steps: list[Step]) -> None:
         for s in steps:
@@ -96,12 +105,13 @@ def build_drive(
         if isinstance(m, Odom):
             take(sync.add_odom(m))
         elif isinstance(m, ImuYaw):
-            take(sync.add_imu(m))
+            imu.append(m)  # its own factors, with the gyro's bias (graph/survey_gyro.py)
         elif isinstance(m, MarkerObs):
             observations.append(m)
     take(sync.flush())
     if frames.steps:
         drive.steps.append(frames.cut())
+    drive.imu = imu_increments(imu, [(s.t0, s.t1) for s in drive.steps])
     drive.counts["observations"] = len(observations)
     _place(drive, observations, observe)
     return drive
@@ -158,6 +168,10 @@ def _x(drive: int, key: int) -> int:
     return int(gtsam.symbol("x", drive * 10_000_000 + key))
 
 
+def _b(drive: int, window: int) -> int:
+    return int(gtsam.symbol("b", drive * 10_000_000 + window))
+
+
 def _l(index: int) -> int:
     return int(gtsam.symbol("l", index))
 
@@ -169,7 +183,9 @@ def _noise(cov: np.ndarray) -> gtsam.noiseModel.Base:
 class _Builder:
     """The survey graph as it grows: every factor for the final solve, iSAM2 for the guess."""
 
-    def __init__(self, anchors: dict[MarkerKey, MarkerSpec]) -> None:
+    def __init__(self, anchors: dict[MarkerKey, MarkerSpec], robot: RobotConfig) -> None:
+        self.robot = robot
+        self.biases: set[int] = set()
         self.anchors = anchors
         self.graph = gtsam.NonlinearFactorGraph()
         params = gtsam.ISAM2Params()
@@ -215,7 +231,9 @@ class _Builder:
                 step = drive.steps[k - 1]
                 g.add(odom_factor_cov(_x(d, k - 1), _x(d, k), step.motion, step.cov))
                 prev = planar_pose(self.estimate.atPose2(_x(d, k - 1)))
-                pose = prev.compose(step.motion)
+                turn = self._gyro(g, v, d, k, drive)
+                m = step.motion
+                pose = prev.compose(m if turn is None else PlanarPose(m.x, m.y, turn))
             v.insert(_x(d, k), gtsam.Pose2(*pose))
             for s in by_key.get(k, []):
                 self._sighting(g, v, d, s, pose)
@@ -224,6 +242,31 @@ class _Builder:
             self.isam.update(g, v)
             self.estimate = self.isam.calculateEstimate()
             self.pending.clear()
+
+    def _gyro(
+        self, g: gtsam.NonlinearFactorGraph, v: gtsam.Values, d: int, k: int, drive: Drive
+    ) -> float | None:
+        """The IMU's factor on step k-1 → k with its window's bias (made when first needed)."""
+        turn = drive.imu[k - 1] if k - 1 < len(drive.imu) else None
+        if turn is None or drive.t0 is None:
+            return None
+        step = drive.steps[k - 1]
+        window = int((step.t0 - drive.t0) // BIAS_WINDOW)
+        for w in range(window + 1):
+            key = _b(d, w)
+            if key in self.biases:
+                continue
+            self.biases.add(key)
+            v.insert(key, np.zeros(1))
+            g.add(
+                bias_prior_factor(key)
+                if w == 0
+                else bias_walk_factor(_b(d, w - 1), key, BIAS_WINDOW)
+            )
+        dt = step.t1 - step.t0
+        sigma = self.robot.imu_noise.sigma(dt)
+        g.add(gyro_factor(_x(d, k - 1), _x(d, k), _b(d, window), turn, dt, sigma))
+        return turn
 
     def _first_guess(self, drive: Drive, start: InitialPose | None) -> PlanarPose:
         """Where the drive starts: the known start pose, else where its first sighting of a
@@ -279,6 +322,7 @@ class _Builder:
 def survey(
     drives: list[Drive],
     anchors: dict[MarkerKey, MarkerSpec],
+    robot: RobotConfig,
     start: InitialPose | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> SurveyResult:
@@ -287,7 +331,7 @@ def survey(
     if not anchors and start is None:
         raise ValueError("a survey needs anchors or a known start pose")
     say = progress or (lambda text: None)
-    b = _Builder(anchors)
+    b = _Builder(anchors, robot)
     for d, drive in enumerate(drives):
         b.add_drive(d, drive, start if d == 0 else None, say)
     if anchors and not any(m in b.index for m in anchors):

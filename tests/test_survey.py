@@ -34,7 +34,7 @@ def run() -> SimRun:
 def test_survey_recovers_the_map_within_bounds(run: SimRun) -> None:
     drive = build_drive((m for _, m in run.events), ROBOT, marker_in_base)
     anchors = pick_anchors(drive, MAP)
-    result = survey([drive], {k: MAP.markers[k] for k in anchors})
+    result = survey([drive], {k: MAP.markers[k] for k in anchors}, ROBOT)
     assert len(result.markers) >= 15
     errors = map_errors({k: m.spec for k, m in result.markers.items() if k not in anchors}, MAP)
     # 60 s of the loop, 2 anchors: measured 5 cm RMSE; the bounds leave room for other seeds
@@ -54,16 +54,16 @@ def test_hostile_observations_are_counted_and_the_survey_goes_on(run: SimRun) ->
     drive = build_drive(ms, ROBOT, marker_in_base)
     assert drive.counts["observations_rejected"] == 5
     anchors = pick_anchors(drive, MAP)
-    assert len(survey([drive], {k: MAP.markers[k] for k in anchors}).markers) >= 15
+    assert len(survey([drive], {k: MAP.markers[k] for k in anchors}, ROBOT).markers) >= 15
 
 
 def test_survey_needs_something_to_tie_the_map_down(run: SimRun) -> None:
     drive = build_drive((m for _, m in run.events), ROBOT, marker_in_base)
     with pytest.raises(ValueError):
-        survey([drive], {})
+        survey([drive], {}, ROBOT)
     unseen = next(k for k in MAP.markers if k not in {s.marker for s in drive.sightings})
     with pytest.raises(ValueError):
-        survey([drive], {unseen: MAP.markers[unseen]})
+        survey([drive], {unseen: MAP.markers[unseen]}, ROBOT)
 
 
 def _write(run: SimRun, path: Path) -> None:

@@ -149,11 +149,9 @@ def run(args: argparse.Namespace) -> int:
     if args.initial is not None:
         x, y, yaw = args.initial
         start = InitialPose(x, y, yaw, START_SIGMA)
-    robot = None
-    for i, log in enumerate(args.logs):
-        reader = LogReader(log)
-        if robot is None:
-            robot = robot_for_log(args, reader.header)
+    readers = [LogReader(log) for log in args.logs]  # every header read: a bad log says so now
+    robot = robot_for_log(args, readers[0].header)
+    for i, (log, reader) in enumerate(zip(args.logs, readers, strict=True)):
         if i == 0 and not anchors and start is None:
             if reader.header.initial is None:
                 raise UserError(
@@ -168,7 +166,7 @@ def run(args: argparse.Namespace) -> int:
         say(f"{log}: {drive.n_keys} keys, {len(drive.sightings)} marker observations")
         drives.append(drive)
     try:
-        result = survey(drives, anchors, start, progress=say)
+        result = survey(drives, anchors, robot, start, progress=say)
     except ValueError as exc:
         raise UserError(str(exc)) from None
     header = [

@@ -76,7 +76,7 @@ def bench_survey(
     drive = build_drive((m for _, m in run_a.events), robot, marker_in_base)
     anchors = pick_anchors(drive, truth)
     say(f"drive A (seed {survey_seed}): {drive.n_keys} keys, anchors {[k[1] for k in anchors]}")
-    result = survey([drive], {k: truth.markers[k] for k in anchors}, None, progress=say)
+    result = survey([drive], {k: truth.markers[k] for k in anchors}, robot, progress=say)
     specs = {k: m.spec for k, m in result.markers.items()}
     errors = map_errors({k: s for k, s in specs.items() if k not in anchors}, truth)
     surveyed = MarkerMap(specs, mapped.shelves, "surveyed")

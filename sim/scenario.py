@@ -165,6 +165,7 @@ class Scenario:
     source: str = ""
     clocks: dict[str, Clock] = field(default_factory=lambda: {s: Clock() for s in SENSORS})
     moved_markers: dict[tuple[str, int], PlanarPose] = field(default_factory=dict)
+    moved_at: dict[tuple[str, int], float] = field(default_factory=dict)  # s; absent: before t=0
     robots: tuple[RobotSpec, ...] = ()
     robot_radius: float = 0.35
 

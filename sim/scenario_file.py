@@ -251,21 +251,27 @@ def _parse_clocks(root: Node, rates: dict[str, float]) -> dict[str, Clock]:
     return out
 
 
-def _parse_moved(root: Node) -> dict[tuple[str, int], PlanarPose]:
+def _parse_moved(
+    root: Node,
+) -> tuple[dict[tuple[str, int], PlanarPose], dict[tuple[str, int], float]]:
+    """Where moved markers really are, and when each moved (absent: before the run)."""
     raw = root.data.get("moved_markers") or {}
     if not isinstance(raw, dict):
         root.fail("moved_markers", "a mapping of marker id → {x, y, yaw}", raw)
     out = {}
+    when = {}
     for mid, entry in raw.items():
         if isinstance(mid, bool) or not isinstance(mid, int) or mid < 0:
             root.fail("moved_markers", "non-negative integer marker ids", mid)
         n = Node(entry, root.source, f"moved_markers.{mid}")
-        n.check_unknown({"x", "y", "yaw", "family"})
+        n.check_unknown({"x", "y", "yaw", "family", "at"})
         family = n.string("family", VITAG)
         if FamilyKind.of(family) is None:
             n.fail("family", "vitag, aruco:DICT_… or apriltag:36h11", family)
         out[(family, mid)] = PlanarPose(n.number("x"), n.number("y"), n.number("yaw"))
-    return out
+        if n.has("at"):
+            when[(family, mid)] = n.number("at", minimum=0.0)
+    return out, when
 
 
 def _parse_robots(
@@ -343,6 +349,7 @@ def parse_scenario(data: Any, source: str) -> Scenario:
     robots = _parse_robots(root, robot, start, path, known)
     if path is None:
         path = robots[0].path
+    moved, moved_at = _parse_moved(root)
     return Scenario(
         name=root.string("name", Path(source).stem),
         map=root.string("map"),
@@ -360,7 +367,8 @@ def parse_scenario(data: Any, source: str) -> Scenario:
         render=_parse_render(root.child("render")),
         source=source,
         clocks=_parse_clocks(root, rates),
-        moved_markers=_parse_moved(root),
+        moved_markers=moved,
+        moved_at=moved_at,
         robots=robots,
         robot_radius=root.number("robot_radius", d.robot_radius, minimum=0.0),
     )

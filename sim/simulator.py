@@ -7,6 +7,8 @@ stream, derived from the seed, so a run is deterministic for a seed.
 
 from __future__ import annotations
 
+import itertools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
@@ -25,7 +27,7 @@ from vitagloc.sim.sensors.imu_chip import chip_yaw
 from vitagloc.sim.sensors.marker_camera import camera_fixes
 from vitagloc.sim.sensors.marker_lines import marker_lines
 from vitagloc.sim.sensors.sample_clock import Samples, sample_times, stamp_times
-from vitagloc.sim.world.moved_markers import world_markers
+from vitagloc.sim.world.moved_markers import move_times, world_markers
 from vitagloc.sim.world.trajectory import Trajectory, follow_path, slid
 
 # Ties at the same publish time go in this order: odometry first, so a consumer has the motion
@@ -139,23 +141,33 @@ def _camera_stream(r: _Robot, camera: SimCamera) -> tuple[Stream, Samples, Any]:
     if camera is SimCamera.RENDER:
         from vitagloc.sim.render.rendered_camera import RenderedCamera
 
+        if move_times(sc.moved_at):
+            raise ConfigError(f"{sc.source}: markers that move during the run need --camera model")
         rendered = RenderedCamera(r.markers, r.robot, r.world, sc.render)
         fixes = rendered.run(
             r.traj, tc.true, sc.camera, r.rng("camera"), tc.stamp, r.others, sc.robot_radius
         )
     else:
-        fixes = camera_fixes(
-            r.traj,
-            tc.true,
-            r.markers,
-            r.robot,
-            sc.camera,
-            r.rng("camera"),
-            tc.stamp,
-            r.world,
-            r.others,
-            sc.robot_radius,
-        )
+        fixes = []
+        rng = r.rng("camera")
+        edges = [-math.inf, *move_times(sc.moved_at), math.inf]
+        for lo, hi in itertools.pairwise(edges):  # the world between one move and the next
+            now = (tc.true >= lo) & (tc.true < hi)
+            if not now.any():
+                continue
+            world = world_markers(r.markers, sc.moved_markers, sc.source, sc.moved_at, max(lo, 0.0))
+            fixes += camera_fixes(
+                r.traj,
+                tc.true[now],
+                r.markers,
+                r.robot,
+                sc.camera,
+                rng,
+                tc.stamp[now],
+                world,
+                r.others,
+                sc.robot_radius,
+            )
         fixes = [f for f in fixes if f[0] <= r.duration]
         both: list[tuple[float, Measurement]] = [*fixes, *marker_lines(fixes, r.markers, r.robot)]
         return (np.array([f[0] for f in both]), [f[1] for f in both]), tc, rendered
@@ -260,4 +272,5 @@ def _setting(
     duration = scenario.duration if duration is None else duration
     seed = scenario.seed if seed is None else seed
     trajs = trajectories(scenario, duration)
-    return duration, seed, trajs, world_markers(markers, scenario.moved_markers, scenario.source)
+    world = world_markers(markers, scenario.moved_markers, scenario.source, scenario.moved_at)
+    return duration, seed, trajs, world

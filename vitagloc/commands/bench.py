@@ -346,6 +346,30 @@ def bench_survey_target(args: argparse.Namespace) -> dict[str, Any]:
     return bench_survey(args.scenario, args.survey_seed, args.localise_seed, args.duration)
 
 
+def _moved_marker_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--scenario",
+        type=ConfigRef("scenarios"),
+        default="marker_moved_midrun",
+        metavar="NAME|FILE",
+        help="a scenario with a marker that moves during the run (default: %(default)s)",
+    )
+    p.add_argument(
+        "--duration", type=SIM_DURATION, default=None, metavar="S", help="default: the scenario's"
+    )
+    p.add_argument("--seed", type=SEED, default=None, help="default: the scenario's")
+
+
+def bench_moved_marker_target(args: argparse.Namespace) -> dict[str, Any]:
+    """`vitagloc bench moved-marker` from parsed arguments."""
+    from vitagloc.eval.moved_marker import bench_moved_marker
+
+    try:
+        return bench_moved_marker(args.scenario, args.seed, args.duration)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+
+
 TARGETS: dict[str, Target] = {
     "detect": Target(
         "VITag detector vs cv2.aruco on rendered 640x480 frames: reading range by size "
@@ -385,6 +409,12 @@ TARGETS: dict[str, Target] = {
         "ATE of another drive on the surveyed map against the true map",
         _survey_arguments,
         bench_survey_target,
+    ),
+    "moved-marker": Target(
+        "a marker moves mid-run: when the service flags it, its estimated move, and the "
+        "largest pose jump, against the same drive with the marker left in place",
+        _moved_marker_arguments,
+        bench_moved_marker_target,
     ),
     "view": Target(
         "the live view's page frame rate in headless chromium with a synthetic fleet, "

@@ -24,8 +24,10 @@ import numpy as np
 
 from vitagloc.frontends.fix_source import FixSource
 from vitagloc.graph.estimator import Estimator
+from vitagloc.graph.marker_watch import MarkerWatch
+from vitagloc.graph.recent_poses import RecentPoses
 from vitagloc.graph.stamp_guard import StampGuard, StampLimits, Verdict
-from vitagloc.messages import InitialPose, Measurement, MessageError, Odom, PoseEstimate
+from vitagloc.messages import Fix, InitialPose, Measurement, MessageError, Odom, PoseEstimate
 from vitagloc.nodes.backlog import thin_backlog
 from vitagloc.wire import decode_measurement
 
@@ -97,8 +99,11 @@ class RobotSmoother:
         clock: Callable[[], float] = time.monotonic,
         record_start: Callable[[InitialPose], None] | None = None,
         fix_source: FixSource | None = None,
+        watch: MarkerWatch | None = None,
     ) -> None:
         self.name = name
+        self.watch = watch  # moved markers: every fix judged against the poses published
+        self.recent = RecentPoses()
         self.make = make
         self.limits = limits or ServiceLimits()
         self.warn = warn or (lambda what, message, count: None)
@@ -167,6 +172,9 @@ class RobotSmoother:
                 if chosen is None:
                     continue
                 m = chosen
+            if self.watch is not None and isinstance(m, Fix):
+                self.watch.observe(m, self.recent.at(m.t))
+                m = self.watch.weighted(m)
             d = check(m)
             if d.verdict is Verdict.ACCEPT:
                 out.extend(self._estimate(m))
@@ -206,6 +214,9 @@ class RobotSmoother:
         if poses:
             self.latency_ms.append((time.perf_counter() - t0) * 1e3)
             self.last_pose = poses[-1]
+            if self.watch is not None:
+                for p in poses:
+                    self.recent.add(p)
             self.counts["poses_published"] += len(poses)
         return poses
 
@@ -302,7 +313,16 @@ class RobotSmoother:
             "fixes_from": "markers"
             if self.fix_source is not None and self.fix_source.using_markers
             else "fixes",
+            **(
+                {
+                    "suspect_markers": self.watch.suspects(),
+                    "confirmed_markers": self.watch.confirmed(),
+                }
+                if self.watch is not None
+                else {}
+            ),
             "counts": {
+                **(self.watch.counts if self.watch is not None else {}),
                 **self.counts,
                 **self.guard.counts,
                 **(self.fix_source.counts if self.fix_source is not None else {}),

@@ -170,6 +170,7 @@ def run(args: argparse.Namespace) -> int:
     from vitagloc.config.marker_map import load_marker_map
     from vitagloc.config.robot_configs import RobotConfigs
     from vitagloc.frontends.fix_source import FixSource
+    from vitagloc.graph.marker_watch import MarkerWatch
     from vitagloc.graph.methods import make_estimator
     from vitagloc.nodes.log_limit import limit_library_logs
     from vitagloc.nodes.robot_smoother import RobotSmoother, ServiceLimits
@@ -218,6 +219,7 @@ def run(args: argparse.Namespace) -> int:
             record=record,
             record_start=record_start,
             fix_source=FixSource(fixes_from, markers),
+            watch=MarkerWatch(markers) if markers is not None else None,
         )
         smoother.info = {"config": src.source, "config_default": src.default}
         return smoother

@@ -361,7 +361,7 @@ class SmoothingService:
             if self.map_document is None:
                 query.reply_err(b"vitagloc serve: no marker map in use (serve --map)")
             else:
-                query.reply("vitagloc/map", json.dumps({"v": 1, "map": self.map_document}))
+                query.reply("vitagloc/map", json.dumps(self.map_reply()))
             return
         t0, t1 = _time_range(query) if what == "trajectory" else (-math.inf, math.inf)
         # One reply per robot served here whose key the query names (`vitagloc/*/status`: all
@@ -380,6 +380,18 @@ class SmoothingService:
                 "poses": [[p.t, p.x, p.y, p.yaw] for p in poses],
             }
             query.reply(key(served.name, "trajectory"), json.dumps(body, separators=(",", ":")))
+
+    def map_reply(self) -> dict[str, Any]:
+        """The map query's answer: the map file in use, and the markers this service's robots
+        find suspect (moved, graph/marker_watch.py) or that an operator confirmed as moved."""
+        suspect: list[dict[str, Any]] = []
+        confirmed: list[dict[str, Any]] = []
+        for name, served in sorted(self.robots.items()):
+            watch = served.smoother.watch if served.smoother is not None else None
+            if watch is not None:
+                suspect += [{"robot": name, **s} for s in watch.suspects()]
+                confirmed += [{"robot": name, **c} for c in watch.confirmed()]
+        return {"v": 1, "map": self.map_document, "suspect": suspect, "confirmed": confirmed}
 
     def _asked(self, query: zenoh.Query, what: str) -> list[_Served]:
         """The robots served here whose `what` key the query's key expression names."""

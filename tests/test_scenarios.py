@@ -25,6 +25,7 @@ DURATIONS = {
     "spacing_5m": 20.0,
     "spacing_10m": 20.0,
     "moved_marker": 20.0,
+    "marker_moved_midrun": 20.0,  # before its move; tests/test_moved_marker.py drives past it
     "dark_aisle": 45.0,
     "rotate_in_place": 30.0,
     "standing_still": 60.0,

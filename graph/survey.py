@@ -31,6 +31,7 @@ from vitagloc.graph.survey_gyro import (
     bias_walk_factor,
     gyro_factor,
     imu_increments,
+    scale_prior_factor,
 )
 from vitagloc.graph.timeline import OdomImuSync, Step
 from vitagloc.messages import ImuYaw, InitialPose, MarkerObs, Measurement, Odom
@@ -172,6 +173,10 @@ def _b(drive: int, window: int) -> int:
     return int(gtsam.symbol("b", drive * 10_000_000 + window))
 
 
+def _s(drive: int) -> int:
+    return int(gtsam.symbol("s", drive))
+
+
 def _l(index: int) -> int:
     return int(gtsam.symbol("l", index))
 
@@ -265,7 +270,12 @@ class _Builder:
             )
         dt = step.t1 - step.t0
         sigma = self.robot.imu_noise.sigma(dt)
-        g.add(gyro_factor(_x(d, k - 1), _x(d, k), _b(d, window), turn, dt, sigma))
+        scale = _s(d)
+        if scale not in self.biases:
+            self.biases.add(scale)
+            v.insert(scale, np.zeros(1))
+            g.add(scale_prior_factor(scale))
+        g.add(gyro_factor(_x(d, k - 1), _x(d, k), _b(d, window), scale, turn, dt, sigma))
         return turn
 
     def _first_guess(self, drive: Drive, start: InitialPose | None) -> PlanarPose:

@@ -3,8 +3,9 @@
 Over a drive of minutes a gyro bias of a few hundredths of a degree per second turns a straight
 aisle by tenths of a degree, which bends a surveyed map by centimetres; fused into the odometry
 as white noise (the estimator's way, right over its few seconds of lag) it cannot be taken out.
-Here each key step's IMU heading change is a factor on the two keys' headings and the bias of
-its time window: θ_{k+1} − θ_k = Δψ_imu − b·dt. The bias walks from window to window. Both are
+Here each key step's IMU heading change is a factor on the two keys' headings, the bias of
+its time window and the gyro's scale error: θ_{k+1} − θ_k = (1 + s)·Δψ_imu − b·dt (a 0.2 %
+scale error turns every U-turn by 0.36°). The bias walks from window to window. Both are
 GTSAM CustomFactors with analytic Jacobians (a Pose2's tangent is (x, y, θ) in its own frame,
 so a heading difference has the Jacobian [0, 0, ±1]).
 """
@@ -23,6 +24,7 @@ from vitagloc.messages import ImuYaw
 BIAS_WINDOW = 30.0  # s: one bias variable per window of robot time
 BIAS_PRIOR = 0.01  # rad/s: sigma of the bias before the drive (a few tenths of °/s)
 BIAS_WALK = 1e-4  # rad/s/√s: how fast the bias may wander between windows
+SCALE_PRIOR = 0.02  # sigma of the gyro's scale error (a fraction) before the drive
 
 
 def imu_increments(
@@ -46,24 +48,34 @@ def imu_increments(
 
 
 def gyro_factor(
-    k0: int, k1: int, bias: int, dyaw: float, dt: float, sigma: float
+    k0: int, k1: int, bias: int, scale: int, dyaw: float, dt: float, sigma: float
 ) -> gtsam.CustomFactor:
-    """θ(k1) − θ(k0) = dyaw − b·dt, with `sigma` on the heading change."""
+    """θ(k1) − θ(k0) = (1 + s)·dyaw − b·dt, with `sigma` on the heading change: `s` the
+    gyro's scale error (one per drive), `b` its bias in the step's window."""
 
     def error(
         this: gtsam.CustomFactor, v: gtsam.Values, jac: list[np.ndarray] | None
     ) -> np.ndarray:
         a, b = v.atPose2(k0), v.atPose2(k1)
         bval = float(v.atVector(bias)[0])
-        e = wrap(b.theta() - a.theta() - (dyaw - bval * dt))
+        sval = float(v.atVector(scale)[0])
+        e = wrap(b.theta() - a.theta() - ((1.0 + sval) * dyaw - bval * dt))
         if jac is not None:
             jac[0] = np.array([[0.0, 0.0, -1.0]])
             jac[1] = np.array([[0.0, 0.0, 1.0]])
             jac[2] = np.array([[dt]])
+            jac[3] = np.array([[-dyaw]])
         return np.array([e])
 
     noise = gtsam.noiseModel.Isotropic.Sigma(1, sigma)
-    return gtsam.CustomFactor(noise, [k0, k1, bias], error)
+    return gtsam.CustomFactor(noise, [k0, k1, bias, scale], error)
+
+
+def scale_prior_factor(scale: int) -> gtsam.PriorFactorVector:
+    """What is known of the gyro's scale error before the drive: about zero, within SCALE_PRIOR."""
+    return gtsam.PriorFactorVector(
+        scale, np.zeros(1), gtsam.noiseModel.Isotropic.Sigma(1, SCALE_PRIOR)
+    )
 
 
 def bias_walk_factor(b0: int, b1: int, window: float) -> gtsam.CustomFactor:

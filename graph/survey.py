@@ -45,7 +45,9 @@ the front end's `marker_in_base` (passed in: the graph does not reach into the f
 ANCHOR_SIGMA = (1e-3, 1e-3, 1e-3)  # m, m, rad: an anchor's pose is taken as known
 START_SIGMA = (1e-3, 1e-3, 1e-3)  # a known start pose defines the map frame
 LOOSE_SIGMA = (10.0, 10.0, 1.0)  # a drive's first pose, guessed (looser makes iSAM2 ill-posed)
-GATE_M, GATE_RAD = 1.0, 0.5  # an observation this far from its marker's estimate is refused
+GATE_M, GATE_RAD = 1.0, 0.5  # an observation this far from its marker's estimate is refused,
+GATE_PER_M = 0.02  # plus this fraction of the distance driven since the marker was last seen
+GATE_RAD_PER_M = 0.005  # rad per metre driven since (a loop closure after a long dead reckoning)
 PROGRESS_KEYS = 2000  # a progress line this often
 OBS_FLOOR = 1e-8  # m², rad²: added to an observation's covariance (keeps it invertible)
 
@@ -203,6 +205,8 @@ class _Builder:
         self.counts: Counter[str] = Counter()
         self.estimate = gtsam.Values()
         self.pending: dict[MarkerKey, PlanarPose] = {}  # landmarks inserted by this update
+        self.travelled = 0.0  # m driven so far, every drive
+        self.last_seen: dict[MarkerKey, float] = {}  # `travelled` at each marker's last sighting
 
     def landmark(self, marker: MarkerKey) -> int:
         return _l(self.index[marker])
@@ -239,6 +243,7 @@ class _Builder:
                 turn = self._gyro(g, v, d, k, drive)
                 m = step.motion
                 pose = prev.compose(m if turn is None else PlanarPose(m.x, m.y, turn))
+                self.travelled += math.hypot(m.x, m.y)
             v.insert(_x(d, k), gtsam.Pose2(*pose))
             for s in by_key.get(k, []):
                 self._sighting(g, v, d, s, pose)
@@ -301,10 +306,14 @@ class _Builder:
         seen_at = pose.compose(s.rel)
         known = self.known(s.marker)
         if known is not None and s.marker in self.index:
+            since = self.travelled - self.last_seen.get(s.marker, self.travelled)
             dx, dy = seen_at.x - known.x, seen_at.y - known.y
-            if math.hypot(dx, dy) > GATE_M or abs(wrap(seen_at.yaw - known.yaw)) > GATE_RAD:
+            far = math.hypot(dx, dy) > GATE_M + GATE_PER_M * since
+            turned = abs(wrap(seen_at.yaw - known.yaw)) > GATE_RAD + GATE_RAD_PER_M * since
+            if far or turned:
                 self.counts["sightings_gated"] += 1
                 return
+        self.last_seen[s.marker] = self.travelled
         if s.marker not in self.index:
             self.index[s.marker] = len(self.index)
             start = known if known is not None else seen_at

@@ -116,12 +116,16 @@ def run(args: argparse.Namespace) -> int:
     robot = robot_for_log(args, reader.header)
     served = reader.header.extra.get("recorded_by") == RECORDED_BY
     extra = {}
+    watch = None
     if served and args.map is None and reader.header.map is not None:
         from vitagloc.config.marker_map import load_map_reference
+        from vitagloc.graph.marker_watch import MarkerWatch
 
-        # the map the service ran with: the replay reproduces its pose stream as it is
+        # the map the service ran with: the replay reproduces its pose stream as it is, its
+        # moved-marker watch included (a suspect's fixes were down-weighted live)
         markers = load_map_reference(reader.header.map, str(args.log))
         extra["known_markers"] = frozenset(markers.markers)
+        watch = MarkerWatch(markers)
     opts = options_from_args(
         args,
         **extra,
@@ -152,6 +156,7 @@ def run(args: argparse.Namespace) -> int:
         progress,
         served=served,
         fix_source=source,
+        watch=watch,
     )
     m = result.metrics
     m["log"] = str(args.log)

@@ -15,6 +15,7 @@ from vitagloc.eval.metrics import ate, nees, rpe
 from vitagloc.eval.motion_nees import nees_by_motion
 from vitagloc.frontends.fix_source import FixSource
 from vitagloc.graph.estimator_options import EstimatorOptions
+from vitagloc.graph.marker_watch import MarkerWatch
 from vitagloc.graph.methods import make_estimator
 from vitagloc.messages import Fix, InitialPose, Measurement, Odom, PoseEstimate, Truth
 from vitagloc.nodes.robot_smoother import RobotSmoother
@@ -39,6 +40,7 @@ def run_estimator(
     progress: Callable[[float], None] | None = None,
     served: bool = False,
     fix_source: FixSource | None = None,
+    watch: MarkerWatch | None = None,
 ) -> ReplayResult:
     """Feed measurements in order to a fresh estimator; time each update; score against truth.
 
@@ -47,9 +49,11 @@ def run_estimator(
     messages in the same order then give the same poses as the live stream.
     `fix_source`: which of a sighting's fix and marker observation reaches the estimator
     (without one, observations are not used).
+    `watch`: the service's moved-marker watch (served replays of a service run with a map:
+    its suspects' fixes were down-weighted live, so they are here).
     """
     pipeline = RobotSmoother(
-        "replay", lambda init: make_estimator(method, robot, init, options), initial
+        "replay", lambda init: make_estimator(method, robot, init, options), initial, watch=watch
     )
     est = pipeline.estimator
     online: list[PoseEstimate] = []

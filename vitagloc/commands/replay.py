@@ -12,6 +12,8 @@ from vitagloc.commands import Subparsers
 from vitagloc.commands.arg_types import InputFile, OutputFile, add_json_argument, check_outputs
 from vitagloc.commands.estimator_args import (
     add_estimator_arguments,
+    add_fixes_from_argument,
+    fix_source_for_log,
     options_from_args,
     robot_for_log,
 )
@@ -79,6 +81,7 @@ def register(sub: Subparsers) -> None:
         "comments: wheel_scale, gyro_bias, camera_yaw (docs/graph.md); `online` stays as it was",
     )
     add_estimator_arguments(p)
+    add_fixes_from_argument(p, "markers when the log holds marker lines and a map is in use")
     p.set_defaults(func=run)
 
 
@@ -142,12 +145,16 @@ def run(args: argparse.Namespace) -> int:
     robot = robot_for_log(args, reader.header)
     served = reader.header.extra.get("recorded_by") == RECORDED_BY
     extra = {}
+    watch = None
     if served and args.map is None and reader.header.map is not None:
         from vitagloc.config.marker_map import load_map_reference
+        from vitagloc.graph.marker_watch import MarkerWatch
 
-        # the map the service ran with: the replay reproduces its pose stream as it is
+        # the map the service ran with: the replay reproduces its pose stream as it is, its
+        # moved-marker watch included (a suspect's fixes were down-weighted live)
         markers = load_map_reference(reader.header.map, str(args.log))
         extra["known_markers"] = frozenset(markers.markers)
+        watch = MarkerWatch(markers)
     opts = options_from_args(
         args,
         **extra,
@@ -168,8 +175,17 @@ def run(args: argparse.Namespace) -> int:
         if args.quiet
         else (lambda t: print(f"vitagloc replay: t={t:7.1f} s", file=sys.stderr, flush=True))
     )
+    source = fix_source_for_log(args, reader.header, args.log)
     result = run_estimator(
-        args.method, reader, robot, reader.header.initial, opts, progress, served=served
+        args.method,
+        reader,
+        robot,
+        reader.header.initial,
+        opts,
+        progress,
+        served=served,
+        fix_source=source,
+        watch=watch,
     )
     m = result.metrics
     m["log"] = str(args.log)

@@ -41,7 +41,7 @@ def main(log: Path) -> None:
     for method in (Method.FIXED_LAG, Method.BATCH):
         m = run_estimator(method, measurements, robot, header.initial, options).metrics
         print(
-            f"{method:>9}: online ATE {m['online_ate_rmse_m']:.4f} m, "
+            f"{method:>9}: ATE {m['ate_rmse_m']:.4f} m (online; batch, offline: smoothed), "
             f"smoothed ATE {m['smoothed_ate_rmse_m']:.4f} m, "
             f"RPE 1 s {m['smoothed_rpe_1s_m']:.4f} m, "
             f"NEES {m['online_nees_mean']:.2f}, fixes used {m['fixes_used']}"

@@ -82,7 +82,7 @@ def test_compare_sweep_marker_spacing(tmp_path: Path, capsys: pytest.CaptureFixt
         ]
     )
     assert code == 0
-    rows = json.loads(out.read_text())
+    rows = json.loads(out.read_text())["runs"]
     assert [(r["spacing_m"], r["sensors"], r["method"]) for r in rows] == [
         (10.0, "encoders", "kf"),
         (20.0, "encoders", "kf"),
@@ -92,5 +92,6 @@ def test_compare_sweep_marker_spacing(tmp_path: Path, capsys: pytest.CaptureFixt
     )
     assert rows[0]["counts"]["fixes_received"] > rows[1]["counts"]["fixes_received"]
     assert "NEES tn" in capsys.readouterr().out
-    assert main(["compare", "--sweep", "marker-spacing", "--spacings", "3"]) == 2
+    assert main(["compare", "--sweep", "marker-spacing", "--spacings", "0"]) == 2
+    assert main(["compare", "--sweep", "marker-spacing", "--rates", "1,2"]) == 2
     assert main(["compare"]) == 2

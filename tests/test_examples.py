@@ -31,7 +31,7 @@ def test_every_example_has_a_test() -> None:
 
 def test_replay_and_score() -> None:
     out = run_example("replay_and_score.py")
-    ate = {m: float(v) for m, v in re.findall(r"(\S+): online ATE ([0-9.]+) m", out)}
+    ate = {m: float(v) for m, v in re.findall(r"(\S+): ATE ([0-9.]+) m", out)}
     assert set(ate) == {"fixed-lag", "batch"}
     assert ate["fixed-lag"] < 0.05 and ate["batch"] < 0.05
 

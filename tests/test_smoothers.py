@@ -103,7 +103,14 @@ def test_methods_on_the_default_scenario(sim60: SimRun) -> None:
         # An online pose per odometry step; batch (offline) reports its keys, one per 0.1 s.
         n = 60.0 / FAST.keyframe_period if k == "batch" else sim60.count("odom") - 1
         assert v["n_poses"] >= n, k
-        assert v["smoothed_ate_rmse_m"] <= v["online_ate_rmse_m"] + 1e-3, k
+        if k in ("isam2", "fixed-lag"):
+            assert v["smoothed_ate_rmse_m"] <= v["online_ate_rmse_m"] + 1e-3, k
+    # No number twice: batch has no online estimate, the filters no smoothed one.
+    assert math.isnan(m["batch"]["online_ate_rmse_m"]) and math.isnan(m["batch"]["update_ms_p50"])
+    assert m["batch"]["ate_rmse_m"] == m["batch"]["smoothed_ate_rmse_m"]
+    for k in ("kf", "dr"):
+        assert math.isnan(m[k]["smoothed_ate_rmse_m"]) and math.isnan(m[k]["smoothed_rpe_1m_m"])
+        assert m[k]["ate_rmse_m"] == m[k]["online_ate_rmse_m"] and m[k]["rpe_10m_m"] > 0
 
 
 @pytest.mark.slow

@@ -3,7 +3,6 @@ a live view of the pose stream, then a table of ATE and a plot of truth vs estim
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import shutil
@@ -23,12 +22,14 @@ from vitagloc.config.fleet_ca import ROSTER, issue_node
 from vitagloc.config.marker_map import MarkerMap, load_marker_map
 from vitagloc.config.robot import RobotConfig, load_robot
 from vitagloc.errors import UserError
+from vitagloc.eval.method_colours import COLOURS
 from vitagloc.eval.metrics import ate
-from vitagloc.eval.plots import plot_trajectories
+from vitagloc.eval.plots import plot_comparison
 from vitagloc.eval.replay import run_estimator
 from vitagloc.graph.estimator_options import EstimatorOptions
+from vitagloc.json_out import write_json
 from vitagloc.logfile import LogHeader, read_log
-from vitagloc.messages import MessageError, PoseEstimate, Truth
+from vitagloc.messages import Fix, MessageError, PoseEstimate, Truth
 from vitagloc.nodes.recorder import Recorder
 from vitagloc.secure_profile import as_tls
 from vitagloc.sim.scenario_file import load_scenario
@@ -273,6 +274,15 @@ BASELINES: tuple[tuple[str, Method, bool], ...] = (
     ("batch LM, offline (replay)", Method.BATCH, True),
 )
 LIVE = "fixed-lag iSAM2, live over Zenoh"
+PLOT_COLOURS = {
+    BASELINES[0][0]: COLOURS["dr encoders"],
+    BASELINES[1][0]: COLOURS["dr"],
+    BASELINES[2][0]: COLOURS["kf"],
+    BASELINES[3][0]: COLOURS["isam2"],
+    BASELINES[4][0]: COLOURS["batch"],
+    LIVE: COLOURS["live"],
+}
+"""Every row of the table in the plot, in its method's colour."""
 
 
 def _row(rmse: float, worst: float, n: int) -> dict[str, Any]:
@@ -281,8 +291,9 @@ def _row(rmse: float, worst: float, n: int) -> dict[str, Any]:
 
 def _replay_baselines(
     log_path: Path, robot_cfg: RobotConfig
-) -> tuple[list[Truth], dict[str, dict[str, Any]], dict[str, list[PoseEstimate]]]:
-    """The recorded log's truth, and each baseline's table row and online trajectory."""
+) -> tuple[list[Truth], list[float], dict[str, dict[str, Any]], dict[str, list[PoseEstimate]]]:
+    """The recorded log's truth and fix stamps, and each baseline's table row and trajectory
+    (online; batch: its smoothed one)."""
     header, items, _ = read_log(log_path, warn=lambda _msg: None)
     rows: dict[str, dict[str, Any]] = {}
     online: dict[str, list[PoseEstimate]] = {}
@@ -291,7 +302,8 @@ def _replay_baselines(
         m = run_estimator(method, items, robot_cfg, header.initial, opts)
         rows[label] = _row(m.metrics["ate_rmse_m"], m.metrics["ate_max_m"], m.metrics["n_poses"])
         online[label] = m.online
-    return [m for m in items if isinstance(m, Truth)], rows, online
+    truth = [m for m in items if isinstance(m, Truth)]
+    return truth, [m.t for m in items if isinstance(m, Fix)], rows, online
 
 
 def _print_table(rows: dict[str, dict[str, Any]]) -> None:
@@ -308,17 +320,22 @@ def summarize(
 ) -> dict[str, Any]:
     """Replay the recorded log with the baselines, score the live pose stream beside them, print
     the table, and write the plot, the live trajectory (TUM) and the table (JSON)."""
-    truth, rows, trajectories = _replay_baselines(log_path, robot_cfg)
+    truth, fixes, rows, trajectories = _replay_baselines(log_path, robot_cfg)
     live = ate(view.poses, truth)
     rows[LIVE] = _row(live.rmse, live.max, len(view.poses))
-    trajectories["fixed-lag live"] = view.poses
+    shown: dict[str, Sequence[PoseEstimate]] = {**trajectories, LIVE: view.poses}
     write_tum(out_dir / "live_fixed_lag.tum", view.poses)
-    plot_path = out_dir / "demo.png"
-    shown: dict[str, Sequence[PoseEstimate]] = {
-        k: v for k, v in trajectories.items() if "replay" not in k
-    }
-    plot_trajectories(plot_path, truth, shown, markers, title="vitagloc demo: truth vs estimates")
+    plots = plot_comparison(
+        out_dir / "demo.png",
+        truth,
+        shown,
+        markers,
+        fixes,
+        title="vitagloc demo: truth vs estimates",
+        colours=PLOT_COLOURS,
+    )
     _print_table(rows)
-    print(f"\nplot: {plot_path}\nlog:  {log_path}\nlive poses: {out_dir / 'live_fixed_lag.tum'}")
-    (out_dir / "demo.json").write_text(json.dumps(rows, indent=2) + "\n", encoding="utf-8")
+    print(f"\nplots: {', '.join(str(p) for p in plots)}")
+    print(f"log:  {log_path}\nlive poses: {out_dir / 'live_fixed_lag.tum'}")
+    write_json(out_dir / "demo.json", rows)
     return rows

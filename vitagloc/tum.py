@@ -7,7 +7,7 @@ from pathlib import Path
 
 from vitagloc.errors import UserError
 from vitagloc.geometry import quaternion_to_yaw, yaw_to_quaternion
-from vitagloc.messages import PoseEstimate
+from vitagloc.messages import PoseEstimate, Truth
 
 
 def write_tum(path: str | Path, poses: Iterable[PoseEstimate]) -> int:
@@ -24,6 +24,11 @@ def write_tum(path: str | Path, poses: Iterable[PoseEstimate]) -> int:
     except OSError as exc:
         raise UserError(f"cannot write {path}: {exc.strerror}") from None
     return n
+
+
+def truth_as_poses(truth: Iterable[Truth]) -> list[PoseEstimate]:
+    """Truth samples as poses for `write_tum` (a sample without heading gets yaw 0)."""
+    return [PoseEstimate(m.t, m.x, m.y, 0.0 if m.yaw is None else m.yaw) for m in truth]
 
 
 def read_tum(path: str | Path) -> list[PoseEstimate]:

@@ -1,71 +1,116 @@
-"""`vitagloc compare`: every method on the same log, one table (and plot) against truth."""
+"""`vitagloc compare`: every method on the same logs, one table (TUM files and plots) against
+truth; or a sweep of simulated runs over marker spacing, fix rate or dark time."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
-import sys
 from pathlib import Path
+from typing import Any
 
 from vitagloc.choices import Method
 from vitagloc.commands import Subparsers
 from vitagloc.commands.estimator_args import (
+    DEFAULTS,
     add_estimator_arguments,
     options_from_args,
     robot_for_log,
 )
-from vitagloc.config.marker_map import load_marker_map
+from vitagloc.commands.progress_bars import RunBars
+from vitagloc.config.marker_map import MarkerMap, load_marker_map
 from vitagloc.errors import UserError
 from vitagloc.json_out import write_json
 from vitagloc.logfile import read_log
-from vitagloc.messages import Truth
+from vitagloc.messages import Fix, Truth
+from vitagloc.tum import truth_as_poses, write_tum
 
 COLUMNS = (
     ("online_ate_rmse_m", "ATE on", "{:.4f}"),
     ("online_ate_max_m", "max on", "{:.4f}"),
     ("smoothed_ate_rmse_m", "ATE sm", "{:.4f}"),
-    ("online_rpe_1s_m", "RPE 1s", "{:.4f}"),
+    ("smoothed_ate_max_m", "max sm", "{:.4f}"),
+    ("rpe_1m_m", "RPE 1m", "{:.4f}"),
+    ("rpe_10m_m", "RPE 10m", "{:.4f}"),
+    ("yaw_rmse_deg", "yaw °", "{:.3f}"),
     ("online_nees_mean", "NEES", "{:.2f}"),
     ("update_ms_p50", "p50 ms", "{:.3f}"),
     ("update_ms_p99", "p99 ms", "{:.3f}"),
-    ("fixes_used", "fixes", "{}"),
-    ("fixes_rejected", "rejected", "{}"),
     ("wall_s", "wall s", "{:.1f}"),
 )
+SWEEP_METHODS = ("fixed-lag", "kf")
+SWEEP_VALUE_FLAGS = {"marker-spacing": "spacings", "fix-rate": "rates", "dark-time": "dark"}
 
 
 def register(sub: Subparsers) -> None:
     p = sub.add_parser(
         "compare",
-        help="run several methods on one log: ATE, RPE, NEES, latency, fixes — one table",
+        help="run several methods on logs: ATE, RPE, yaw, NEES, latency — one table; or sweeps",
         description=(
-            "Replay one measurement log through each method (in the same run, so the numbers "
-            "compare) and print online and smoothed ATE, RPE over 1 s, NEES of the online "
-            "estimate, update latency and fix counts; optionally a JSON file and a PNG plot."
+            "Replay each measurement log through each method (in the same run, so the numbers "
+            "compare) and print online and smoothed ATE (RMSE and max), RPE over 1 m and 10 m "
+            "of travel, heading error, NEES of the online estimate, update latency and wall "
+            "time; write every trajectory and the truth as TUM beside the log; optionally a "
+            "JSON file and PNG plots. With --sweep: simulate a scenario at each value of a "
+            "setting and each seed instead, and show where each method crosses 15 cm."
         ),
     )
-    p.add_argument("log", metavar="LOG", nargs="?", help="measurement log (not with --sweep)")
+    p.add_argument("logs", metavar="LOG", nargs="*", help="measurement logs (not with --sweep)")
     p.add_argument(
         "--methods",
         default=None,
         metavar="M,M,…",
-        help=f"comma-separated methods (default: {','.join(Method)}; with --sweep: "
-        f"{','.join(SWEEP_METHODS)})",
+        help=f"comma-separated methods, not with --method (default: {','.join(Method)}; with "
+        f"--sweep: {','.join(SWEEP_METHODS)})",
+    )
+    p.add_argument(
+        "--lags",
+        default=None,
+        metavar="S,S,…",
+        help="one fixed-lag row per lag in seconds, e.g. 0.5,1,2,5 (not with --lag)",
+    )
+    p.add_argument(
+        "--tum-dir",
+        default=None,
+        metavar="DIR",
+        help="where each log's TUM files go, LOG-STEM.METHOD.tum, .smoothed.tum and "
+        ".truth.tum (default: beside the log)",
     )
     s = p.add_argument_group("sweep (instead of LOG)")
     s.add_argument(
         "--sweep",
-        choices=["marker-spacing"],
+        choices=list(SWEEP_VALUE_FLAGS),
         default=None,
-        help="simulate the long-corridor scenarios at each marker spacing and replay them "
-        "through each method, encoder-only and with the IMU: RMSE, max, recovery after gaps, "
-        "NEES in turns and on straights",
+        help="simulate the scenario at each marker spacing (--spacings), camera rate "
+        "(--rates) or time without any fix (--dark), for each seed, and replay each run "
+        "through each method, encoder-only and with the IMU: ATE (median and spread over "
+        "seeds), recovery after gaps, NEES in turns and on straights, where each crosses 15 cm",
     )
     s.add_argument(
         "--spacings",
-        default="2.5,5,10,20",
+        default=None,
         metavar="M,M,…",
-        help="marker spacings in metres (default: %(default)s)",
+        help="marker spacings in metres (default: 2.5,5,10,20)",
+    )
+    s.add_argument(
+        "--rates", default=None, metavar="HZ,HZ,…", help="camera rates in Hz (default: 1,2,5,10)"
+    )
+    s.add_argument(
+        "--dark",
+        default=None,
+        metavar="S,S,…",
+        help="seconds without any fix, each stretch followed by 30 s of fixes (default: "
+        "5,10,30,60)",
+    )
+    s.add_argument(
+        "--scenario",
+        default=None,
+        metavar="NAME|FILE",
+        help="the scenario swept (default: long_corridor; marker-spacing needs one of the "
+        "simulator's generated maps: long_corridor*, warehouse*, corridor)",
+    )
+    s.add_argument(
+        "--seeds", type=int, default=1, metavar="N", help="seeds per value (default: %(default)s)"
     )
     s.add_argument(
         "--sensors",
@@ -74,17 +119,37 @@ def register(sub: Subparsers) -> None:
         help="encoders (encoder-only) and/or imu (default: %(default)s)",
     )
     s.add_argument(
-        "--duration", type=float, default=None, metavar="S", help="simulated seconds (default: 600)"
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="simulated seconds (default: the scenario's, 600 for long_corridor)",
     )
-    s.add_argument("--seed", type=int, default=None, help="simulator seed (default: 1)")
+    s.add_argument(
+        "--seed", type=int, default=None, help="first simulator seed (default: the scenario's, 1)"
+    )
     p.add_argument("--json", metavar="OUT", help="write every method's metrics as JSON")
-    p.add_argument("--plot", metavar="PNG", help="plot truth and each method's online estimate")
+    p.add_argument(
+        "--plot",
+        metavar="PNG",
+        help="trajectories over the map (PNG), error against time (PNG-STEM-error.png) and "
+        "against distance since the last fix (PNG-STEM-since-fix.png); with --sweep the curves",
+    )
     add_estimator_arguments(p, Method.FIXED_LAG)
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, method=None, lag=None)
+
+
+@dataclasses.dataclass(frozen=True)
+class Row:
+    """One row of the table: its label, the method, and the fixed-lag window it runs with."""
+
+    label: str
+    method: str
+    lag: float
 
 
 def _cell(v: object, fmt: str) -> str:
-    if isinstance(v, float) and not math.isfinite(v):
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "—"
     return fmt.format(v)
 
@@ -100,61 +165,156 @@ def _methods(text: str) -> list[str]:
     return methods
 
 
-def run(args: argparse.Namespace) -> int:
-    from vitagloc.eval.replay import run_estimator
+def _numbers(text: str, flag: str, minimum: float = 0.0) -> list[float]:
+    """Comma-separated numbers above `minimum`; anything else is a one-line UserError."""
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise UserError(f"{flag}: expected numbers separated by commas, got '{text}'") from None
+    if not values or any(not (math.isfinite(v) and v > minimum) for v in values):
+        raise UserError(f"{flag}: expected numbers above {minimum:g}, got '{text}'")
+    return values
 
+
+def _rows(args: argparse.Namespace, default_methods: str) -> list[Row]:
+    """The table's rows from --method/--methods and --lag/--lags (each pair exclusive)."""
+    if args.method is not None and args.methods is not None:
+        raise UserError("give --method or --methods, not both")
+    if args.lag is not None and args.lags is not None:
+        raise UserError("give --lag or --lags, not both")
+    methods = (
+        [args.method] if args.method is not None else _methods(args.methods or default_methods)
+    )
+    lag = DEFAULTS.lag if args.lag is None else args.lag
+    if args.lags is None:
+        return [Row(m, m, lag) for m in methods]
+    lags = _numbers(args.lags, "--lags")
+    if Method.FIXED_LAG not in methods:
+        raise UserError("--lags: the fixed-lag rows need fixed-lag among the methods")
+    out: list[Row] = []
+    for m in methods:
+        if m == Method.FIXED_LAG:
+            out.extend(Row(f"fixed-lag {v:g}s", m, v) for v in lags)
+        else:
+            out.append(Row(m, m, lag))
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    """Dispatch: a sweep, or the logs."""
     if args.sweep is not None:
-        if args.log is not None:
+        if args.logs:
             raise UserError("give either LOG or --sweep, not both")
         return run_sweep(args)
-    if args.log is None:
-        raise UserError("compare needs a LOG (or --sweep marker-spacing)")
-    methods = _methods(args.methods or ",".join(Method))
-    header, items, reader = read_log(args.log)
-    robot = robot_for_log(args, header)
+    for flag in ("spacings", "rates", "dark", "scenario"):
+        if getattr(args, flag) is not None:
+            raise UserError(f"--{flag} is for --sweep, not for logs")
+    if not args.logs:
+        raise UserError("compare needs a LOG (or --sweep marker-spacing|fix-rate|dark-time)")
+    rows = _rows(args, ",".join(Method))
+    args.lag = DEFAULTS.lag if args.lag is None else args.lag
     opts = options_from_args(args, covariance=True, covariance_every=10)
-    results = {}
-    for method in methods:
-        print(f"vitagloc compare: {method} …", file=sys.stderr, flush=True)
-        results[method] = run_estimator(method, items, robot, header.initial, opts)
-    widths = [max(len(title), 8) for _, title, _ in COLUMNS]
-    print(
-        f"{'method':<10} "
-        + " ".join(f"{t:>{w}}" for (_, t, _), w in zip(COLUMNS, widths, strict=True))
-    )
-    for method, r in results.items():
-        cells = [_cell(r.metrics[k], f) for k, _, f in COLUMNS]
-        print(f"{method:<10} " + " ".join(f"{c:>{w}}" for c, w in zip(cells, widths, strict=True)))
-    print(
-        f"(ATE on/sm: online/smoothed RMSE, m; lines rejected in the log: {len(reader.problems)})"
-    )
+    tum_dir = None if args.tum_dir is None else Path(args.tum_dir)
+    if tum_dir is not None:
+        try:
+            tum_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"--tum-dir: cannot create '{tum_dir}': {exc.strerror}") from None
+    every: dict[str, dict[str, Any]] = {}
+    for log in args.logs:
+        every[log] = compare_log(log, rows, opts, args, tum_dir, several=len(args.logs) > 1)
     if args.json:
-        write_json(args.json, {m: r.metrics for m, r in results.items()})
-    if args.plot:
-        from vitagloc.eval.plots import plot_trajectories
-
-        truth = [m for m in items if isinstance(m, Truth)]
-        markers = None
-        if isinstance(header.map, str):
-            try:
-                markers = load_marker_map(header.map)
-            except UserError:
-                markers = None
-        plot_trajectories(
-            args.plot,
-            truth,
-            {m: r.online for m, r in results.items()},
-            markers,
-            title=f"vitagloc compare: {Path(args.log).name}",
-        )
-        print(f"plot: {args.plot}")
+        write_json(args.json, every[args.logs[0]] if len(args.logs) == 1 else every)
     return 0
 
 
-SWEEP_METHODS = ("fixed-lag", "kf")
+def _slug(label: str) -> str:
+    return label.replace(" ", "-")
+
+
+def _log_map(name: object) -> MarkerMap | None:
+    if not isinstance(name, str):
+        return None
+    try:
+        return load_marker_map(name)
+    except UserError:
+        return None
+
+
+def compare_log(
+    log: str,
+    rows: list[Row],
+    opts: Any,
+    args: argparse.Namespace,
+    tum_dir: Path | None,
+    several: bool,
+) -> dict[str, Any]:
+    """Replay one log through every row; print its table; write its TUM files and plots."""
+    from vitagloc.eval.replay import SMOOTHERS, run_estimator
+
+    header, items, reader = read_log(log)
+    robot = robot_for_log(args, header)
+    truth = [m for m in items if isinstance(m, Truth)]
+    stamps = [m.t for m in items if hasattr(m, "t")]
+    t0, t1 = (min(stamps), max(stamps)) if stamps else (0.0, 0.0)
+    results = {}
+    with RunBars("vitagloc compare") as bars:
+        for row in rows:
+            follow = bars.run(row.label, t1 - t0, t0)
+            o = dataclasses.replace(opts, lag=row.lag)
+            results[row.label] = run_estimator(row.method, items, robot, header.initial, o, follow)
+    if several:
+        print(f"\n{log}")
+    name_w = max(10, *(len(r.label) for r in rows))
+    widths = [max(len(title), 7) for _, title, _ in COLUMNS]
+    print(
+        f"{'method':<{name_w}} "
+        + " ".join(f"{t:>{w}}" for (_, t, _), w in zip(COLUMNS, widths, strict=True))
+    )
+    for label, r in results.items():
+        cells = [_cell(r.metrics[k], f) for k, _, f in COLUMNS]
+        print(
+            f"{label:<{name_w}} "
+            + " ".join(f"{c:>{w}}" for c, w in zip(cells, widths, strict=True))
+        )
+    print(
+        "(ATE on/sm, max on/sm: online/smoothed RMSE and max, m, — where a method has none: "
+        "batch is offline, kf and dr do not smooth; RPE over 1 m and 10 m of travel, m, and "
+        "yaw (heading RMSE, degrees) of the method's answer; NEES of the online x, y, yaw, "
+        f"3 = honest; lines rejected in the log: {len(reader.problems)})"
+    )
+    folder = tum_dir or Path(log).parent
+    stem = Path(log).stem
+    write_tum(folder / f"{stem}.truth.tum", truth_as_poses(truth))
+    for label, r in results.items():
+        row = next(x for x in rows if x.label == label)
+        if row.method != Method.BATCH:
+            write_tum(folder / f"{stem}.{_slug(label)}.tum", r.online)
+        if row.method in SMOOTHERS:
+            write_tum(folder / f"{stem}.{_slug(label)}.smoothed.tum", r.smoothed)
+    print(f"TUM: {folder / stem}.{{truth,METHOD,METHOD.smoothed}}.tum")
+    if args.plot:
+        from vitagloc.eval.plots import plot_comparison
+
+        path = Path(args.plot)
+        if several:
+            path = path.with_name(f"{path.stem}-{stem}{path.suffix}")
+        fixes = [m.t for m in items if isinstance(m, Fix)]
+        written = plot_comparison(
+            path,
+            truth,
+            {label: r.online for label, r in results.items()},
+            _log_map(header.map),
+            fixes,
+            title=f"vitagloc compare: {Path(log).name}",
+        )
+        print("plots: " + ", ".join(str(p) for p in written))
+    return {label: r.metrics for label, r in results.items()}
+
+
 SWEEP_COLUMNS = (
-    ("online_ate_rmse_m", "RMSE", "{:.3f}"),
-    ("online_ate_max_m", "max", "{:.3f}"),
+    ("ate_rmse_m", "RMSE", "{:.3f}"),
+    ("ate_max_m", "max", "{:.3f}"),
     ("gap_worst_after_3_fixes_m", "3rd fix", "{:.3f}"),
     ("gaps_recovered", "recov", "{}"),
     ("gaps", "gaps", "{}"),
@@ -165,58 +325,114 @@ SWEEP_COLUMNS = (
 )
 
 
-def _numbers(text: str, flag: str) -> list[float]:
-    try:
-        return [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise UserError(f"{flag}: expected numbers separated by commas, got '{text}'") from None
-
-
 def run_sweep(args: argparse.Namespace) -> int:
-    """`compare --sweep marker-spacing`: simulate, replay, one table (and JSON)."""
+    """`compare --sweep KIND`: simulate, replay, print the runs, the summary over seeds and the
+    15 cm crossings (and write JSON and the plot)."""
     from vitagloc.config.robot import load_robot
-    from vitagloc.eval.sweep import SENSORS, SPACING_SCENARIOS, marker_spacing_sweep
+    from vitagloc.eval.sweep import SENSORS, SWEEPS, sweep
+    from vitagloc.eval.sweep_summary import BOUND_M, crossings, summarize
 
-    methods = _methods(args.methods or ",".join(SWEEP_METHODS))
-    spacings = _numbers(args.spacings, "--spacings")
-    bad = [s for s in spacings if s not in SPACING_SCENARIOS]
-    if bad or not spacings:
-        raise UserError(
-            f"--spacings: no scenario for {', '.join(f'{s:g}' for s in bad) or '(none given)'} m "
-            f"(known: {', '.join(f'{s:g}' for s in SPACING_SCENARIOS)})"
-        )
+    kind = SWEEPS[args.sweep]
+    own = SWEEP_VALUE_FLAGS[kind.name]
+    for sweep_name, flag in SWEEP_VALUE_FLAGS.items():
+        if flag != own and getattr(args, flag) is not None:
+            raise UserError(f"--{flag} is for --sweep {sweep_name}, not --sweep {kind.name}")
+    if args.lags is not None:
+        raise UserError("--lags is for logs, not for --sweep")
+    given = getattr(args, own)
+    values = _numbers(given, kind.flag, minimum=0.0) if given is not None else list(kind.defaults)
+    rows = _rows(args, ",".join(SWEEP_METHODS))
     sensors = [s.strip() for s in args.sensors.split(",") if s.strip()]
     if not sensors or any(s not in SENSORS for s in sensors):
         raise UserError(f"--sensors: expected some of {', '.join(SENSORS)}, got '{args.sensors}'")
-    if args.duration is not None and not args.duration > 0:
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise UserError("--duration must be positive")
+    if args.seeds < 1:
+        raise UserError(f"--seeds must be 1 or more, got {args.seeds}")
+    args.lag = rows[0].lag
     robot = load_robot(args.robot_config) if args.robot_config else None
-    rows = marker_spacing_sweep(
-        methods,
-        options_from_args(args, covariance=True, covariance_every=10),
-        spacings,
-        sensors,
-        args.duration,
-        args.seed,
-        robot,
-        lambda what: print(f"vitagloc compare: {what} …", file=sys.stderr, flush=True),
-    )
+    n = len(values) * args.seeds * len(sensors) * len(rows)
+    with RunBars("vitagloc compare", runs=n, keep=False) as bars:
+        runs = sweep(
+            kind,
+            [r.method for r in rows],
+            options_from_args(args, covariance=True, covariance_every=10),
+            values,
+            sensors,
+            args.scenario,
+            args.seed,
+            args.seeds,
+            args.duration,
+            robot,
+            bars.run,
+        )
+    key = kind.key
+    _print_runs(runs, key, kind.unit)
+    summary = summarize(runs, key)
+    crossed = crossings(summary, key)
+    _print_summary(summary, crossed, key, kind.unit, args.seeds)
+    if args.json:
+        write_json(
+            args.json,
+            {
+                "sweep": kind.name,
+                "key": key,
+                "values": values,
+                "scenario": runs[0]["scenario"] if runs else None,
+                "bound_m": BOUND_M,
+                "runs": runs,
+                "summary": summary,
+                "crossings": crossed,
+            },
+        )
+    if args.plot:
+        from vitagloc.eval.sweep_plot import plot_sweep
+
+        scenario = runs[0]["scenario"] if runs else ""
+        plot_sweep(args.plot, summary, key, kind.label, f"{kind.name} sweep, {scenario}")
+        print(f"plot: {args.plot}")
+    return 0
+
+
+def _print_runs(runs: list[dict[str, Any]], key: str, unit: str) -> None:
     widths = [max(len(title), 7) for _, title, _ in SWEEP_COLUMNS]
     print(
-        f"{'spacing':>7} {'sensors':<8} {'method':<10} "
+        f"{key:>9} {'seed':>4} {'sensors':<8} {'method':<10} "
         + " ".join(f"{t:>{w}}" for (_, t, _), w in zip(SWEEP_COLUMNS, widths, strict=True))
     )
-    for r in rows:
+    for r in runs:
         cells = [_cell(r[k], f) for k, _, f in SWEEP_COLUMNS]
         print(
-            f"{r['spacing_m']:>6g}m {r['sensors']:<8} {r['method']:<10} "
+            f"{r[key]:>{8 - len(unit) + 1}g}{unit} {r['seed']:>4} {r['sensors']:<8} "
+            f"{r['method']:<10} "
             + " ".join(f"{c:>{w}}" for c, w in zip(cells, widths, strict=True))
         )
     print(
-        "(online ATE, m; 3rd fix: worst error at the third fix after a gap of 5 s or more; "
-        "recov: gaps after which it was under 0.10 m; NEES of x, y, yaw, 3 = honest, in turns "
-        "and on straights)"
+        "(ATE of each method's answer, m (online; batch: smoothed); 3rd fix: worst error at the "
+        "third fix after a gap of 5 s or more; recov: gaps after which it was under 0.10 m; "
+        "NEES of x, y, yaw, 3 = honest, in turns and on straights)"
     )
-    if args.json:
-        write_json(args.json, rows)
-    return 0
+
+
+def _print_summary(
+    summary: list[dict[str, Any]], crossed: list[dict[str, Any]], key: str, unit: str, seeds: int
+) -> None:
+    print(f"\nover {seeds} seed(s): median [min, max], m")
+    print(f"{key:>9} {'sensors':<8} {'method':<10} {'RMSE':>24} {'max':>24}")
+    for s in summary:
+
+        def spread(stem: str, s: dict[str, Any] = s) -> str:
+            med, lo, hi = (s[f"{stem}_{q}_m"] for q in ("median", "min", "max"))
+            return f"{_cell(med, '{:.3f}')} [{_cell(lo, '{:.3f}')}, {_cell(hi, '{:.3f}')}]"
+
+        print(
+            f"{s[key]:>{8 - len(unit) + 1}g}{unit} {s['sensors']:<8} {s['method']:<10} "
+            f"{spread('ate_rmse'):>24} {spread('ate_max'):>24}"
+        )
+    print()
+    for c in crossed:
+        what = "RMSE" if c["measure"] == "ate_rmse_m" else "max"
+        says = c["says"]
+        if math.isfinite(c["crosses_at"]):
+            says = f"{says} {unit}"
+        print(f"{c['method']}, {c['sensors']}: median {what} {says}")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from collections.abc import Iterator
 
 from vitagloc.choices import Method
 from vitagloc.commands import Subparsers
@@ -16,8 +17,8 @@ from vitagloc.commands.estimator_args import (
 from vitagloc.errors import UserError
 from vitagloc.json_out import write_json
 from vitagloc.logfile import LogReader
-from vitagloc.messages import PoseEstimate
-from vitagloc.tum import write_tum
+from vitagloc.messages import Measurement, PoseEstimate, Truth
+from vitagloc.tum import truth_as_poses, write_tum
 from vitagloc.wire import encode_pose
 
 
@@ -39,6 +40,12 @@ def register(sub: Subparsers) -> None:
     p.add_argument("--out", required=True, metavar="EST.tum", help="online trajectory, TUM format")
     p.add_argument(
         "--smoothed-out", default=None, metavar="EST.tum", help="final smoothed trajectory, TUM"
+    )
+    p.add_argument(
+        "--truth-out",
+        default=None,
+        metavar="GT.tum",
+        help="the log's truth as TUM (for evo_ape against --out: docs/evaluation.md)",
     )
     p.add_argument("--json", default=None, metavar="METRICS.json", help="write metrics as JSON")
     p.add_argument(
@@ -100,8 +107,16 @@ def run(args: argparse.Namespace) -> int:
         if args.quiet
         else (lambda t: print(f"vitagloc replay: t={t:7.1f} s", file=sys.stderr, flush=True))
     )
+    truth: list[Truth] = []
+
+    def kept(reader: LogReader) -> Iterator[Measurement]:
+        for m in reader:
+            if isinstance(m, Truth):
+                truth.append(m)
+            yield m
+
     result = run_estimator(
-        args.method, reader, robot, reader.header.initial, opts, progress, served=served
+        args.method, kept(reader), robot, reader.header.initial, opts, progress, served=served
     )
     m = result.metrics
     m["log"] = str(args.log)
@@ -117,6 +132,8 @@ def run(args: argparse.Namespace) -> int:
         write_poses(args.poses_out, result.online)
     if args.smoothed_out:
         write_tum(args.smoothed_out, result.smoothed)
+    if args.truth_out:
+        write_tum(args.truth_out, truth_as_poses(truth))
     if args.json:
         write_json(args.json, m)
     keys = (

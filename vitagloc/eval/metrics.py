@@ -102,3 +102,70 @@ def rpe(estimate: Sequence[PoseEstimate], truth: Sequence[Truth], delta: float =
 
     err = local(px, py, pyaw) - local(gx, gy, gyaw)
     return float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
+
+
+def _relative(
+    estimate: Sequence[PoseEstimate], truth: Sequence[Truth]
+) -> tuple[np.ndarray, ...] | None:
+    """Truth with yaw inside the estimate's span, and the estimate interpolated at its times:
+    (t, truth x, y, yaw, estimate x, y, yaw), yaws unwrapped; None if too little."""
+    tr = [m for m in truth if m.yaw is not None]
+    if len(estimate) < 2 or len(tr) < 2:
+        return None
+    et, ex, ey, eyaw = _in_time_order(estimate)
+    eyaw = np.unwrap(eyaw)
+    tt = np.array([m.t for m in tr])
+    keep = (tt >= et[0]) & (tt <= et[-1])
+    if keep.sum() < 2:
+        return None
+    tt = tt[keep]
+    gx = np.array([m.x for m in tr])[keep]
+    gy = np.array([m.y for m in tr])[keep]
+    gyaw = np.unwrap(np.array([m.yaw for m in tr], dtype=float)[keep])
+    return (
+        tt,
+        gx,
+        gy,
+        gyaw,
+        np.interp(tt, et, ex),
+        np.interp(tt, et, ey),
+        np.interp(tt, et, eyaw),
+    )
+
+
+def rpe_distance(
+    estimate: Sequence[PoseEstimate], truth: Sequence[Truth], delta_m: float = 1.0
+) -> float:
+    """Relative pose error over `delta_m` metres of travel: RMSE of the translation error of the
+    motion from each truth sample to the first one `delta_m` further along the true path, in
+    the frame of its start (evo's RPE with a distance delta, every start taken); nan if the
+    run never travels that far."""
+    rel = _relative(estimate, truth)
+    if rel is None:
+        return math.nan
+    _, gx, gy, gyaw, px, py, pyaw = rel
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(gx), np.diff(gy)))])
+    j = np.searchsorted(s, s + delta_m - 1e-9)
+    ok = j < len(s)
+    i, j = np.flatnonzero(ok), j[ok]
+    if len(i) == 0:
+        return math.nan
+
+    def local(x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+        dx, dy = x[j] - x[i], y[j] - y[i]
+        c, si = np.cos(yaw[i]), np.sin(yaw[i])
+        return np.stack([c * dx + si * dy, -si * dx + c * dy], axis=1)
+
+    err = local(px, py, pyaw) - local(gx, gy, gyaw)
+    return float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
+
+
+def yaw_error(estimate: Sequence[PoseEstimate], truth: Sequence[Truth]) -> tuple[float, float]:
+    """RMSE and max of the heading error (degrees, wrapped to ±180) at each truth time with a
+    yaw inside the estimate's span, the estimate's heading interpolated; nan if none."""
+    rel = _relative(estimate, truth)
+    if rel is None:
+        return math.nan, math.nan
+    _, _, _, gyaw, _, _, pyaw = rel
+    err = np.degrees(np.abs(np.angle(np.exp(1j * (pyaw - gyaw)))))
+    return float(np.sqrt(np.mean(err**2))), float(err.max())

@@ -11,12 +11,16 @@ import numpy as np
 
 from vitagloc.config.robot import RobotConfig
 from vitagloc.eval.gap_recovery import gap_recovery
-from vitagloc.eval.metrics import ate, nees, rpe
+from vitagloc.eval.metrics import ate, nees, rpe, rpe_distance, yaw_error
 from vitagloc.eval.motion_nees import nees_by_motion
 from vitagloc.graph.estimator_options import EstimatorOptions
 from vitagloc.graph.methods import make_estimator
 from vitagloc.messages import Fix, InitialPose, Measurement, Odom, PoseEstimate, Truth
 from vitagloc.nodes.robot_smoother import RobotSmoother
+
+SMOOTHERS = frozenset({"isam2", "fixed-lag", "batch"})
+"""The methods whose final solution differs from what they published online; the others'
+smoothed metrics are nan (shown as "—"), not the online numbers again."""
 
 
 @dataclass
@@ -81,33 +85,68 @@ def run_estimator(
     if est.offline:
         online = smoothed
     wall = time.perf_counter() - wall0
-    a_on, a_sm = ate(online, truth), ate(smoothed, truth)
-    nees_mean, nees_n = nees(online, truth)
+    metrics = score(method, online, smoothed, truth, update_ms, offline=est.offline)
     stats = est.stats()
     if served:
         stats = {**pipeline.counts, **pipeline.guard.counts, **stats}
-    ms = np.array(update_ms) if update_ms else np.zeros(1)
-    metrics: dict[str, Any] = {
+    metrics.update(
+        {
+            "wall_s": wall,
+            "fixes_used": int(stats.get("fixes_used", 0)),
+            "fixes_rejected": int(
+                sum(v for k, v in stats.items() if k.startswith("fixes_rejected"))
+            ),
+            "counts": stats,
+            **gap_recovery(online, truth, fixes).to_json(),
+            **nees_by_motion(online, truth),
+        }
+    )
+    return ReplayResult(method, online, smoothed, metrics)
+
+
+def _trajectory_metrics(poses: list[PoseEstimate], truth: list[Truth]) -> dict[str, float]:
+    """ATE, RPE over 1 s, 1 m and 10 m, and heading error of one trajectory."""
+    a = ate(poses, truth)
+    yaw_rmse, yaw_max = yaw_error(poses, truth)
+    return {
+        "ate_rmse_m": a.rmse,
+        "ate_max_m": a.max,
+        "rpe_1s_m": rpe(poses, truth),
+        "rpe_1m_m": rpe_distance(poses, truth, 1.0),
+        "rpe_10m_m": rpe_distance(poses, truth, 10.0),
+        "yaw_rmse_deg": yaw_rmse,
+        "yaw_max_deg": yaw_max,
+    }
+
+
+def score(
+    method: str,
+    online: list[PoseEstimate],
+    smoothed: list[PoseEstimate],
+    truth: list[Truth],
+    update_ms: list[float],
+    offline: bool = False,
+) -> dict[str, Any]:
+    """The metrics of a run against truth: `online_*` for what was published live (nan for an
+    offline method), `smoothed_*` for the final solution (nan for a method without one), and
+    the unprefixed ones for the method's answer (online, or smoothed when offline)."""
+    nan = float("nan")
+    on = _trajectory_metrics(online, truth)
+    sm = _trajectory_metrics(smoothed, truth) if method in SMOOTHERS else dict.fromkeys(on, nan)
+    main = sm if offline else on
+    if offline:
+        on = dict.fromkeys(on, nan)
+    nees_mean, nees_n = nees(online, truth) if not offline else (nan, 0)
+    ms = np.array(update_ms) if update_ms and not offline else np.full(1, nan)
+    return {
         "method": method,
         "n_poses": len(online),
-        "ate_rmse_m": a_on.rmse,
-        "ate_max_m": a_on.max,
-        "online_ate_rmse_m": a_on.rmse,
-        "online_ate_max_m": a_on.max,
-        "smoothed_ate_rmse_m": a_sm.rmse,
-        "smoothed_ate_max_m": a_sm.max,
-        "online_rpe_1s_m": rpe(online, truth),
-        "smoothed_rpe_1s_m": rpe(smoothed, truth),
-        "n_truth_matched": a_on.n,
+        **main,
+        **{f"online_{k}": v for k, v in on.items()},
+        **{f"smoothed_{k}": v for k, v in sm.items()},
+        "n_truth_matched": ate(online, truth).n,
         "online_nees_mean": nees_mean,
         "nees_samples": nees_n,
-        "wall_s": wall,
         "update_ms_p50": float(np.percentile(ms, 50)),
         "update_ms_p99": float(np.percentile(ms, 99)),
-        "fixes_used": int(stats.get("fixes_used", 0)),
-        "fixes_rejected": int(sum(v for k, v in stats.items() if k.startswith("fixes_rejected"))),
-        "counts": stats,
-        **gap_recovery(online, truth, fixes).to_json(),
-        **nees_by_motion(online, truth),
     }
-    return ReplayResult(method, online, smoothed, metrics)

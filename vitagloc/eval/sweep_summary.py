@@ -1,0 +1,83 @@
+"""A sweep's runs summed up over seeds (median and spread of the ATE per value, sensor set and
+method) and where each curve crosses a bound (15 cm: the reference's claim)."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+BOUND_M = 0.15
+"""The error the reference claims with markers every 2.5 m (±15 cm)."""
+MEASURES = ("ate_rmse_m", "ate_max_m")
+"""The errors summed up: RMSE and max of each method's answer (online; batch: smoothed)."""
+
+
+def summarize(rows: Sequence[dict[str, Any]], key: str) -> list[dict[str, Any]]:
+    """One entry per (value, sensors, method), in the rows' order: for each measure its median,
+    min and max over the seeds (nan runs left out), and how many seeds."""
+    groups: dict[tuple[float, str, str], list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault((r[key], r["sensors"], r["method"]), []).append(r)
+    out = []
+    for (value, sensors, method), runs in groups.items():
+        entry: dict[str, Any] = {key: value, "sensors": sensors, "method": method}
+        entry["seeds"] = [r["seed"] for r in runs]
+        for m in MEASURES:
+            v = np.array([r[m] for r in runs], dtype=float)
+            v = v[np.isfinite(v)]
+            stem = m.removesuffix("_m")
+            entry[f"{stem}_median_m"] = float(np.median(v)) if len(v) else math.nan
+            entry[f"{stem}_min_m"] = float(v.min()) if len(v) else math.nan
+            entry[f"{stem}_max_m"] = float(v.max()) if len(v) else math.nan
+        out.append(entry)
+    return out
+
+
+def crossing(values: Sequence[float], errors: Sequence[float], bound: float = BOUND_M) -> float:
+    """The value where the error curve first crosses `bound`, linear between the two values
+    around it; nan if it stays on one side (or has no finite point)."""
+    pts = [(v, e) for v, e in sorted(zip(values, errors, strict=True)) if math.isfinite(e)]
+    for (v0, e0), (v1, e1) in itertools.pairwise(pts):
+        if (e0 - bound) * (e1 - bound) <= 0 and e0 != e1:
+            return v0 + (bound - e0) * (v1 - v0) / (e1 - e0)
+    return math.nan
+
+
+def crossings(
+    summary: Sequence[dict[str, Any]], key: str, bound: float = BOUND_M
+) -> list[dict[str, Any]]:
+    """Per (sensors, method) and measure: where its median crosses `bound`, and a sentence
+    saying so ("under … at every value", "crosses at …", "over … at every value")."""
+    curves: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for s in summary:
+        curves.setdefault((s["sensors"], s["method"]), []).append(s)
+    out = []
+    for (sensors, method), pts in curves.items():
+        values = [p[key] for p in pts]
+        for m in MEASURES:
+            stem = m.removesuffix("_m")
+            med = [p[f"{stem}_median_m"] for p in pts]
+            at = crossing(values, med, bound)
+            finite = [e for e in med if math.isfinite(e)]
+            if math.isfinite(at):
+                says = f"crosses {bound * 100:g} cm at {at:.3g}"
+            elif finite and max(finite) <= bound:
+                says = f"under {bound * 100:g} cm at every value"
+            elif finite:
+                says = f"over {bound * 100:g} cm at every value"
+            else:
+                says = "no estimate"
+            out.append(
+                {
+                    "sensors": sensors,
+                    "method": method,
+                    "measure": m,
+                    "crosses_at": at,
+                    "says": says,
+                }
+            )
+    return out

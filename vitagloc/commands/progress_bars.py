@@ -1,5 +1,7 @@
 """Progress of long replays on stderr: a rich bar per run on a terminal (robot seconds done of
-the log's), one line per run elsewhere (logs, pipes, tests)."""
+the log's), one line per run elsewhere (logs, pipes, tests). The bars are redrawn only from
+the replay's own progress callback, between updates, so that no thread competes with the
+updates being timed."""
 
 from __future__ import annotations
 
@@ -24,14 +26,17 @@ class RunBars:
 
     def __enter__(self) -> RunBars:
         if sys.stderr.isatty():
-            from rich.console import Console
-            from rich.progress import (
-                BarColumn,
-                MofNCompleteColumn,
-                Progress,
-                TextColumn,
-                TimeElapsedColumn,
-            )
+            try:
+                from rich.console import Console
+                from rich.progress import (
+                    BarColumn,
+                    MofNCompleteColumn,
+                    Progress,
+                    TextColumn,
+                    TimeElapsedColumn,
+                )
+            except ImportError:  # the server extra brings rich; without it, lines
+                return self
 
             self._progress = Progress(
                 TextColumn("{task.description}"),
@@ -39,6 +44,7 @@ class RunBars:
                 MofNCompleteColumn(),
                 TimeElapsedColumn(),
                 console=Console(stderr=True),
+                auto_refresh=False,  # no refresh thread: it would take the GIL mid-update
             )
             self._progress.start()
             if not self.keep and self.runs:
@@ -58,7 +64,7 @@ class RunBars:
     def _finish_current(self) -> None:
         if self._progress is None or self._current is None:
             return
-        self._progress.update(self._current, completed=self._total)
+        self._progress.update(self._current, completed=self._total, refresh=True)
         if not self.keep:
             self._progress.remove_task(self._current)
         if self._overall is not None:
@@ -74,9 +80,10 @@ class RunBars:
             return None
         self._total = max(round(seconds), 1)
         task = self._progress.add_task(f"{label} [robot s]", total=self._total)
+        self._progress.refresh()
         self._current = task
 
         def follow(t: float) -> None:
-            self._progress.update(task, completed=min(round(t - t0), self._total))
+            self._progress.update(task, completed=min(round(t - t0), self._total), refresh=True)
 
         return follow

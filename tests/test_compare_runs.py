@@ -114,6 +114,9 @@ def test_flag_pairs_are_errors_not_ignored(capsys: pytest.CaptureFixture[str]) -
     assert main(["compare", log, "--spacings", "2.5"]) == 2
     assert main(["compare", "--sweep", "fix-rate", "--dark", "5"]) == 2
     assert main(["compare", "--sweep", "dark-time", "--seeds", "0"]) == 2
+    assert main(["compare", "--sweep", "marker-spacing", "--spacings", "1e-9"]) == 2
+    assert main(["compare", "--sweep", "fix-rate", "--rates", "1e6"]) == 2
+    assert main(["compare", "--sweep", "fix-rate", "--rates", "nan"]) == 2
 
 
 @pytest.mark.slow

@@ -136,7 +136,14 @@ def register(sub: Subparsers) -> None:
         "against distance since the last fix (PNG-STEM-since-fix.png); with --sweep the curves",
     )
     add_estimator_arguments(p, Method.FIXED_LAG)
-    p.set_defaults(func=run, method=None, lag=None)
+    for action in p._actions:  # given or not must show: each is exclusive with its plural
+        if action.dest == "method":
+            action.default = None
+            action.help = "one method, not with --methods (default: those of --methods)"
+        elif action.dest == "lag":
+            action.default = None
+            action.help = f"fixed-lag window, not with --lags (default: {DEFAULTS.lag:g} s)"
+    p.set_defaults(func=run)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -340,7 +347,12 @@ def run_sweep(args: argparse.Namespace) -> int:
     if args.lags is not None:
         raise UserError("--lags is for logs, not for --sweep")
     given = getattr(args, own)
-    values = _numbers(given, kind.flag, minimum=0.0) if given is not None else list(kind.defaults)
+    values = _numbers(given, kind.flag) if given is not None else list(kind.defaults)
+    if any(not kind.low <= v <= kind.high for v in values):
+        raise UserError(
+            f"{kind.flag}: expected values from {kind.low:g} to {kind.high:g} {kind.unit}, "
+            f"got '{given}'"
+        )
     rows = _rows(args, ",".join(SWEEP_METHODS))
     sensors = [s.strip() for s in args.sensors.split(",") if s.strip()]
     if not sensors or any(s not in SENSORS for s in sensors):

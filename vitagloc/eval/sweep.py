@@ -29,7 +29,8 @@ LIGHT_S = 30.0
 
 @dataclass(frozen=True)
 class SweepKind:
-    """One kind of sweep: its flag, the row key of its value, the unit, and its defaults."""
+    """One kind of sweep: its flag, the row key of its value, the unit, its defaults, and the
+    range a value must be in (beyond it a run would be meaningless or never end)."""
 
     name: str
     flag: str
@@ -38,6 +39,8 @@ class SweepKind:
     defaults: tuple[float, ...]
     scenario: str
     label: str
+    low: float
+    high: float
 
 
 SWEEPS = {
@@ -51,6 +54,8 @@ SWEEPS = {
             (2.5, 5.0, 10.0, 20.0),
             "long_corridor",
             "marker spacing [m]",
+            0.5,
+            200.0,
         ),
         SweepKind(
             "fix-rate",
@@ -60,6 +65,8 @@ SWEEPS = {
             (1.0, 2.0, 5.0, 10.0),
             "long_corridor",
             "camera rate [Hz]",
+            0.1,
+            60.0,
         ),
         SweepKind(
             "dark-time",
@@ -69,6 +76,8 @@ SWEEPS = {
             (5.0, 10.0, 30.0, 60.0),
             "long_corridor",
             f"time without any fix [s] (every {LIGHT_S:g} s of light)",
+            0.1,
+            86400.0,
         ),
     )
 }

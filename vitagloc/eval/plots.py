@@ -114,10 +114,8 @@ def plot_map(
     """Truth and every estimate over the map's shelves and markers, and beside it a zoom on the
     worst moment of the most accurate method."""
     plt = _pyplot()
-    from matplotlib.patches import Rectangle
-
     fig, (ax, zoom) = plt.subplots(
-        1, 2, figsize=(14, 6.0), dpi=110, gridspec_kw={"width_ratios": [2.4, 1]}
+        1, 2, figsize=(14, 5.4), dpi=110, gridspec_kw={"width_ratios": [2.4, 1]}
     )
     _draw_world(ax, truth, estimates, markers, pick, scores)
     _draw_world(zoom, truth, estimates, markers, pick, scores)
@@ -156,17 +154,9 @@ def plot_map(
             "(o truth, x estimate)",
             fontsize=9,
         )
-        ax.add_patch(
-            Rectangle(
-                (cx - half, cy - half),
-                2 * half,
-                2 * half,
-                fill=False,
-                ls="--",
-                lw=1.0,
-                color="0.2",
-                zorder=5,
-            )
+        ax.plot([cx], [cy], "o", ms=16, mfc="none", mec="0.15", mew=1.5, zorder=5)
+        ax.annotate(
+            "zoom", (cx, cy), xytext=(10, 10), textcoords="offset points", fontsize=9, zorder=5
         )
     zoom.set_aspect("equal")
     zoom.set_xlabel("x [m]")
@@ -174,7 +164,7 @@ def plot_map(
     zoom.grid(alpha=0.3)
     handles, labels = ax.get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=9)
-    fig.tight_layout(rect=(0, 0.1, 1, 1))
+    fig.tight_layout(rect=(0, 0.11, 1, 1))
     fig.savefig(path)
     plt.close(fig)
 

@@ -298,7 +298,7 @@ def _replay_baselines(
     rows: dict[str, dict[str, Any]] = {}
     online: dict[str, list[PoseEstimate]] = {}
     for label, method, use_imu in BASELINES:
-        opts = EstimatorOptions(use_imu=use_imu, covariance=False)
+        opts = EstimatorOptions(use_imu=use_imu, covariance=True, covariance_every=10)
         m = run_estimator(method, items, robot_cfg, header.initial, opts)
         rows[label] = _row(m.metrics["ate_rmse_m"], m.metrics["ate_max_m"], m.metrics["n_poses"])
         online[label] = m.online
@@ -331,7 +331,7 @@ def summarize(
         shown,
         markers,
         fixes,
-        title="vitagloc demo: truth vs estimates",
+        title="vitagloc demo",
         colours=PLOT_COLOURS,
     )
     _print_table(rows)

@@ -211,14 +211,16 @@ def plot_error_time(
             )
         ax.set_yscale("log")
         ax.axhline(BOUND_M, color="0.3", ls=":", lw=1.0, label="15 cm")
-        note = "" if len(ts) else " (no covariance published)"
+        note = "" if len(ts) else " (no covariance)"
         ax.set_title(f"{name}{note}", fontsize=10, loc="left")
         ax.set_ylabel("error [m]")
         ax.grid(alpha=0.3, which="both")
         ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), fontsize=8, ncol=3, frameon=False)
     axes[-1].set_xlabel("t [s]")
     fig.suptitle(
-        f"{title}: position error against time, with each method's 2σ" if title else "error"
+        f"{title}: position error against time, with the 2σ of each method's covariance"
+        if title
+        else "position error against time"
     )
     fig.tight_layout()
     fig.savefig(path)

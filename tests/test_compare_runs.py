@@ -103,20 +103,35 @@ def test_summary_over_seeds_and_15cm_crossing() -> None:
     }
 
 
-def test_flag_pairs_are_errors_not_ignored(capsys: pytest.CaptureFixture[str]) -> None:
-    log = "no-such.jsonl"  # the flags are checked before the log is read
-    assert main(["compare", log, "--method", "kf", "--methods", "kf,dr"]) == 2
+def exit_code(argv: list[str]) -> int:
+    """`vitagloc ARGV`'s exit code, whether the parser or the command refused it."""
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+
+
+def test_flag_pairs_are_errors_not_ignored(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = tmp_path / "run.jsonl"  # the flags are checked before the log is read
+    log.write_text("{}\n")
+    assert exit_code(["compare", str(log), "--method", "kf", "--methods", "kf,dr"]) == 2
     assert "--method or --methods" in capsys.readouterr().err
-    assert main(["compare", log, "--lag", "2", "--lags", "1,2"]) == 2
+    assert exit_code(["compare", str(log), "--lag", "2", "--lags", "1,2"]) == 2
     assert "--lag or --lags" in capsys.readouterr().err
-    assert main(["compare", log, "--methods", "kf", "--lags", "1,2"]) == 2
-    assert main(["compare", log, "--lags", "1,-2"]) == 2
-    assert main(["compare", log, "--spacings", "2.5"]) == 2
-    assert main(["compare", "--sweep", "fix-rate", "--dark", "5"]) == 2
-    assert main(["compare", "--sweep", "dark-time", "--seeds", "0"]) == 2
-    assert main(["compare", "--sweep", "marker-spacing", "--spacings", "1e-9"]) == 2
-    assert main(["compare", "--sweep", "fix-rate", "--rates", "1e6"]) == 2
-    assert main(["compare", "--sweep", "fix-rate", "--rates", "nan"]) == 2
+    assert exit_code(["compare", str(log), "--methods", "kf", "--lags", "1,2"]) == 2
+    assert "fixed-lag among" in capsys.readouterr().err
+    assert exit_code(["compare", str(log), "--lags", "1,-2"]) == 2
+    assert exit_code(["compare", str(log), "--spacings", "2.5"]) == 2
+    assert "for --sweep" in capsys.readouterr().err
+    assert exit_code(["compare", "--sweep", "fix-rate", "--dark", "5"]) == 2
+    assert "--dark is for --sweep dark-time" in capsys.readouterr().err
+    assert exit_code(["compare", "--sweep", "dark-time", "--seeds", "0"]) == 2
+    assert exit_code(["compare", "--sweep", "marker-spacing", "--spacings", "1e-9"]) == 2
+    assert exit_code(["compare", "--sweep", "fix-rate", "--rates", "1e6"]) == 2
+    assert exit_code(["compare", "--sweep", "fix-rate", "--rates", "nan"]) == 2
+    assert exit_code(["compare", "--sweep", "dark-time", "--scenario", "no-such"]) == 2
 
 
 @pytest.mark.slow

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from vitagloc.errors import UserError
+
+STDOUT = "-"
+"""The --json target that means standard output."""
 
 
 def strict(data: object) -> Any:
@@ -34,9 +38,19 @@ def json_text(data: object) -> str:
 
 
 def write_json(path: str | Path, data: object) -> None:
-    """`data` as indented strict JSON (NaN as null, numpy numbers as plain ones) at `path`; a
-    path that cannot be written is a one-line UserError."""
+    """`data` as indented strict JSON (NaN as null, numpy numbers as plain ones) at `path`, or
+    on stdout when the path is `-`; a path that cannot be written is a one-line UserError."""
+    text = json_text(data)
+    if str(path) == STDOUT:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+        return
     try:
-        Path(path).write_text(json_text(data), encoding="utf-8")
+        Path(path).write_text(text, encoding="utf-8")
     except OSError as exc:
         raise UserError(f"cannot write '{path}': {exc.strerror or exc}") from None
+
+
+def report_stream(json_target: str | None) -> TextIO:
+    """Where a command's human summary goes: stderr when its JSON takes stdout."""
+    return sys.stderr if json_target == STDOUT else sys.stdout

@@ -7,20 +7,36 @@ import argparse
 import dataclasses
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from vitagloc.choices import Method
 from vitagloc.commands import Subparsers
+from vitagloc.commands.arg_types import (
+    SEED,
+    SIM_DURATION,
+    ConfigRef,
+    InputFile,
+    Integer,
+    Number,
+    NumberList,
+    OutputDir,
+    OutputFile,
+    WordList,
+    add_json_argument,
+    check_outputs,
+)
 from vitagloc.commands.estimator_args import (
     DEFAULTS,
+    LAG,
     add_estimator_arguments,
     options_from_args,
     robot_for_log,
 )
 from vitagloc.commands.progress_bars import RunBars
-from vitagloc.config.marker_map import MarkerMap, load_marker_map
+from vitagloc.config.marker_map import MarkerMap, load_map_reference
 from vitagloc.errors import UserError
-from vitagloc.json_out import write_json
+from vitagloc.graph.estimator_options import EstimatorOptions
+from vitagloc.json_out import report_stream, write_json
 from vitagloc.logfile import read_log
 from vitagloc.messages import Fix, Truth
 from vitagloc.tum import truth_as_poses, write_tum
@@ -39,7 +55,14 @@ COLUMNS = (
     ("wall_s", "wall s", "{:.1f}"),
 )
 SWEEP_METHODS = ("fixed-lag", "kf")
+SWEEP_SENSORS = ("encoders", "imu")  # eval/sweep.py's SENSORS, without loading the solver here
 SWEEP_VALUE_FLAGS = {"marker-spacing": "spacings", "fix-rate": "rates", "dark-time": "dark"}
+# The values a sweep takes: beyond them a run is meaningless or never ends (a map of 10^11
+# markers, a camera at 1 MHz).
+SPACING = Number(0.5, 200.0, "m")
+CAMERA_RATE = Number(0.1, 60.0, "Hz")
+DARK_TIME = Number(0.1, 86400.0, "s")
+SEEDS = Integer(1, 1000, "a number of seeds")
 
 
 def register(sub: Subparsers) -> None:
@@ -55,9 +78,16 @@ def register(sub: Subparsers) -> None:
             "setting and each seed instead, and show where each method crosses 15 cm."
         ),
     )
-    p.add_argument("logs", metavar="LOG", nargs="*", help="measurement logs (not with --sweep)")
+    p.add_argument(
+        "logs",
+        type=InputFile("log"),
+        metavar="LOG",
+        nargs="*",
+        help="measurement logs (not with --sweep)",
+    )
     p.add_argument(
         "--methods",
+        type=WordList(tuple(Method)),
         default=None,
         metavar="M,M,…",
         help=f"comma-separated methods, not with --method (default: {','.join(Method)}; with "
@@ -65,12 +95,14 @@ def register(sub: Subparsers) -> None:
     )
     p.add_argument(
         "--lags",
+        type=NumberList(LAG),
         default=None,
         metavar="S,S,…",
         help="one fixed-lag row per lag in seconds, e.g. 0.5,1,2,5 (not with --lag)",
     )
     p.add_argument(
         "--tum-dir",
+        type=OutputDir(),
         default=None,
         metavar="DIR",
         help="where each log's TUM files go, LOG-STEM.METHOD.tum, .smoothed.tum and "
@@ -88,15 +120,21 @@ def register(sub: Subparsers) -> None:
     )
     s.add_argument(
         "--spacings",
+        type=NumberList(SPACING),
         default=None,
         metavar="M,M,…",
         help="marker spacings in metres (default: 2.5,5,10,20)",
     )
     s.add_argument(
-        "--rates", default=None, metavar="HZ,HZ,…", help="camera rates in Hz (default: 1,2,5,10)"
+        "--rates",
+        type=NumberList(CAMERA_RATE),
+        default=None,
+        metavar="HZ,HZ,…",
+        help="camera rates in Hz (default: 1,2,5,10)",
     )
     s.add_argument(
         "--dark",
+        type=NumberList(DARK_TIME),
         default=None,
         metavar="S,S,…",
         help="seconds without any fix, each stretch followed by 30 s of fixes (default: "
@@ -104,38 +142,41 @@ def register(sub: Subparsers) -> None:
     )
     s.add_argument(
         "--scenario",
+        type=ConfigRef("scenarios"),
         default=None,
         metavar="NAME|FILE",
         help="the scenario swept (default: long_corridor; marker-spacing needs one of the "
         "simulator's generated maps: long_corridor*, warehouse*, corridor)",
     )
     s.add_argument(
-        "--seeds", type=int, default=1, metavar="N", help="seeds per value (default: %(default)s)"
+        "--seeds", type=SEEDS, default=1, metavar="N", help="seeds per value (default: %(default)s)"
     )
     s.add_argument(
         "--sensors",
-        default="encoders,imu",
+        type=WordList(SWEEP_SENSORS),
+        default=SWEEP_SENSORS,
         metavar="S,S",
-        help="encoders (encoder-only) and/or imu (default: %(default)s)",
+        help=f"encoders (encoder-only) and/or imu (default: {','.join(SWEEP_SENSORS)})",
     )
     s.add_argument(
         "--duration",
-        type=float,
+        type=SIM_DURATION,
         default=None,
         metavar="S",
         help="simulated seconds (default: the scenario's, 600 for long_corridor)",
     )
     s.add_argument(
-        "--seed", type=int, default=None, help="first simulator seed (default: the scenario's, 1)"
+        "--seed", type=SEED, default=None, help="first simulator seed (default: the scenario's, 1)"
     )
-    p.add_argument("--json", metavar="OUT", help="write every method's metrics as JSON")
+    add_json_argument(p, "every method's metrics (a sweep: its runs, summary and crossings)")
     p.add_argument(
         "--plot",
+        type=OutputFile((".png", ".pdf", ".svg")),
         metavar="PNG",
         help="trajectories over the map (PNG), error against time (PNG-STEM-error.png) and "
         "against distance since the last fix (PNG-STEM-since-fix.png); with --sweep the curves",
     )
-    add_estimator_arguments(p, Method.FIXED_LAG)
+    add_estimator_arguments(p)
     for action in p._actions:  # given or not must show: each is exclusive with its plural
         if action.dest == "method":
             action.default = None
@@ -161,41 +202,17 @@ def _cell(v: object, fmt: str) -> str:
     return fmt.format(v)
 
 
-def _methods(text: str) -> list[str]:
-    methods = [m.strip() for m in text.split(",") if m.strip()]
-    unknown = [m for m in methods if m not in set(Method)]
-    if unknown or not methods:
-        raise UserError(
-            f"--methods: unknown {', '.join(unknown) or '(none given)'} "
-            f"(known: {', '.join(Method)})"
-        )
-    return methods
-
-
-def _numbers(text: str, flag: str, minimum: float = 0.0) -> list[float]:
-    """Comma-separated numbers above `minimum`; anything else is a one-line UserError."""
-    try:
-        values = [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise UserError(f"{flag}: expected numbers separated by commas, got '{text}'") from None
-    if not values or any(not (math.isfinite(v) and v > minimum) for v in values):
-        raise UserError(f"{flag}: expected numbers above {minimum:g}, got '{text}'")
-    return values
-
-
-def _rows(args: argparse.Namespace, default_methods: str) -> list[Row]:
+def _rows(args: argparse.Namespace, default_methods: tuple[str, ...]) -> list[Row]:
     """The table's rows from --method/--methods and --lag/--lags (each pair exclusive)."""
     if args.method is not None and args.methods is not None:
         raise UserError("give --method or --methods, not both")
     if args.lag is not None and args.lags is not None:
         raise UserError("give --lag or --lags, not both")
-    methods = (
-        [args.method] if args.method is not None else _methods(args.methods or default_methods)
-    )
+    methods = [args.method] if args.method is not None else list(args.methods or default_methods)
     lag = DEFAULTS.lag if args.lag is None else args.lag
     if args.lags is None:
         return [Row(m, m, lag) for m in methods]
-    lags = _numbers(args.lags, "--lags")
+    lags = list(args.lags)
     if Method.FIXED_LAG not in methods:
         raise UserError("--lags: the fixed-lag rows need fixed-lag among the methods")
     out: list[Row] = []
@@ -218,7 +235,8 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"--{flag} is for --sweep, not for logs")
     if not args.logs:
         raise UserError("compare needs a LOG (or --sweep marker-spacing|fix-rate|dark-time)")
-    rows = _rows(args, ",".join(Method))
+    rows = _rows(args, tuple(Method))
+    check_outputs(args.logs, {"--json": args.json, "--plot": args.plot})
     args.lag = DEFAULTS.lag if args.lag is None else args.lag
     opts = options_from_args(args, covariance=True, covariance_every=10)
     tum_dir = None if args.tum_dir is None else Path(args.tum_dir)
@@ -239,11 +257,11 @@ def _slug(label: str) -> str:
     return label.replace(" ", "-")
 
 
-def _log_map(name: object) -> MarkerMap | None:
+def _log_map(name: object, log: str) -> MarkerMap | None:
     if not isinstance(name, str):
         return None
     try:
-        return load_marker_map(name)
+        return load_map_reference(name, log)
     except UserError:
         return None
 
@@ -251,7 +269,7 @@ def _log_map(name: object) -> MarkerMap | None:
 def compare_log(
     log: str,
     rows: list[Row],
-    opts: Any,
+    opts: EstimatorOptions,
     args: argparse.Namespace,
     tum_dir: Path | None,
     several: bool,
@@ -259,6 +277,7 @@ def compare_log(
     """Replay one log through every row; print its table; write its TUM files and plots."""
     from vitagloc.eval.replay import SMOOTHERS, run_estimator
 
+    report = report_stream(args.json)
     header, items, reader = read_log(log)
     robot = robot_for_log(args, header)
     truth = [m for m in items if isinstance(m, Truth)]
@@ -271,24 +290,27 @@ def compare_log(
             o = dataclasses.replace(opts, lag=row.lag)
             results[row.label] = run_estimator(row.method, items, robot, header.initial, o, follow)
     if several:
-        print(f"\n{log}")
+        print(f"\n{log}", file=report)
     name_w = max(10, *(len(r.label) for r in rows))
     widths = [max(len(title), 7) for _, title, _ in COLUMNS]
     print(
         f"{'method':<{name_w}} "
-        + " ".join(f"{t:>{w}}" for (_, t, _), w in zip(COLUMNS, widths, strict=True))
+        + " ".join(f"{t:>{w}}" for (_, t, _), w in zip(COLUMNS, widths, strict=True)),
+        file=report,
     )
     for label, r in results.items():
         cells = [_cell(r.metrics[k], f) for k, _, f in COLUMNS]
         print(
             f"{label:<{name_w}} "
-            + " ".join(f"{c:>{w}}" for c, w in zip(cells, widths, strict=True))
+            + " ".join(f"{c:>{w}}" for c, w in zip(cells, widths, strict=True)),
+            file=report,
         )
     print(
         "(ATE on/sm, max on/sm: online/smoothed RMSE and max, m, — where a method has none: "
         "batch is offline, kf and dr do not smooth; RPE over 1 m and 10 m of travel, m, and "
         "yaw (heading RMSE, degrees) of the method's answer; NEES of the online x, y, yaw, "
-        f"3 = honest; lines rejected in the log: {len(reader.problems)})"
+        f"3 = honest; lines rejected in the log: {len(reader.problems)})",
+        file=report,
     )
     folder = tum_dir or Path(log).parent
     stem = Path(log).stem
@@ -299,7 +321,7 @@ def compare_log(
             write_tum(folder / f"{stem}.{_slug(label)}.tum", r.online)
         if row.method in SMOOTHERS:
             write_tum(folder / f"{stem}.{_slug(label)}.smoothed.tum", r.smoothed)
-    print(f"TUM: {folder / stem}.{{truth,METHOD,METHOD.smoothed}}.tum")
+    print(f"TUM: {folder / stem}.{{truth,METHOD,METHOD.smoothed}}.tum", file=report)
     if args.plot:
         from vitagloc.eval.plots import plot_comparison
 
@@ -311,11 +333,11 @@ def compare_log(
             path,
             truth,
             {label: r.online for label, r in results.items()},
-            _log_map(header.map),
+            _log_map(header.map, log),
             fixes,
             title=f"vitagloc compare: {Path(log).name}",
         )
-        print("plots: " + ", ".join(str(p) for p in written))
+        print("plots: " + ", ".join(str(p) for p in written), file=report)
     return {label: r.metrics for label, r in results.items()}
 
 
@@ -346,21 +368,16 @@ def run_sweep(args: argparse.Namespace) -> int:
             raise UserError(f"--{flag} is for --sweep {sweep_name}, not --sweep {kind.name}")
     if args.lags is not None:
         raise UserError("--lags is for logs, not for --sweep")
+    if args.tum_dir is not None:
+        raise UserError("--tum-dir is for logs, not for --sweep")
     given = getattr(args, own)
-    values = _numbers(given, kind.flag) if given is not None else list(kind.defaults)
-    if any(not kind.low <= v <= kind.high for v in values):
-        raise UserError(
-            f"{kind.flag}: expected values from {kind.low:g} to {kind.high:g} {kind.unit}, "
-            f"got '{given}'"
-        )
-    rows = _rows(args, ",".join(SWEEP_METHODS))
-    sensors = [s.strip() for s in args.sensors.split(",") if s.strip()]
-    if not sensors or any(s not in SENSORS for s in sensors):
-        raise UserError(f"--sensors: expected some of {', '.join(SENSORS)}, got '{args.sensors}'")
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise UserError("--duration must be positive")
-    if args.seeds < 1:
-        raise UserError(f"--seeds must be 1 or more, got {args.seeds}")
+    values = list(given) if given is not None else list(kind.defaults)
+    rows = _rows(args, SWEEP_METHODS)
+    sensors = list(args.sensors)
+    if set(sensors) - set(SENSORS):  # SWEEP_SENSORS is the parser's copy of SENSORS
+        raise UserError(f"--sensors: the sweep knows {', '.join(SENSORS)}")
+    check_outputs([], {"--json": args.json, "--plot": args.plot})
+    report = report_stream(args.json)
     args.lag = rows[0].lag
     robot = load_robot(args.robot_config) if args.robot_config else None
     n = len(values) * args.seeds * len(sensors) * len(rows)
@@ -379,10 +396,10 @@ def run_sweep(args: argparse.Namespace) -> int:
             bars.run,
         )
     key = kind.key
-    _print_runs(runs, key, kind.unit)
+    _print_runs(runs, key, kind.unit, report)
     summary = summarize(runs, key)
     crossed = crossings(summary, key)
-    _print_summary(summary, crossed, key, kind.unit, args.seeds)
+    _print_summary(summary, crossed, key, kind.unit, args.seeds, report)
     if args.json:
         write_json(
             args.json,
@@ -402,35 +419,43 @@ def run_sweep(args: argparse.Namespace) -> int:
 
         scenario = runs[0]["scenario"] if runs else ""
         plot_sweep(args.plot, summary, key, kind.label, f"{kind.name} sweep, {scenario}")
-        print(f"plot: {args.plot}")
+        print(f"plot: {args.plot}", file=report)
     return 0
 
 
-def _print_runs(runs: list[dict[str, Any]], key: str, unit: str) -> None:
+def _print_runs(runs: list[dict[str, Any]], key: str, unit: str, out: TextIO) -> None:
     widths = [max(len(title), 7) for _, title, _ in SWEEP_COLUMNS]
     print(
         f"{key:>9} {'seed':>4} {'sensors':<8} {'method':<10} "
-        + " ".join(f"{t:>{w}}" for (_, t, _), w in zip(SWEEP_COLUMNS, widths, strict=True))
+        + " ".join(f"{t:>{w}}" for (_, t, _), w in zip(SWEEP_COLUMNS, widths, strict=True)),
+        file=out,
     )
     for r in runs:
         cells = [_cell(r[k], f) for k, _, f in SWEEP_COLUMNS]
         print(
             f"{r[key]:>{8 - len(unit) + 1}g}{unit} {r['seed']:>4} {r['sensors']:<8} "
             f"{r['method']:<10} "
-            + " ".join(f"{c:>{w}}" for c, w in zip(cells, widths, strict=True))
+            + " ".join(f"{c:>{w}}" for c, w in zip(cells, widths, strict=True)),
+            file=out,
         )
     print(
         "(ATE of each method's answer, m (online; batch: smoothed); 3rd fix: worst error at the "
         "third fix after a gap of 5 s or more; recov: gaps after which it was under 0.10 m; "
-        "NEES of x, y, yaw, 3 = honest, in turns and on straights)"
+        "NEES of x, y, yaw, 3 = honest, in turns and on straights)",
+        file=out,
     )
 
 
 def _print_summary(
-    summary: list[dict[str, Any]], crossed: list[dict[str, Any]], key: str, unit: str, seeds: int
+    summary: list[dict[str, Any]],
+    crossed: list[dict[str, Any]],
+    key: str,
+    unit: str,
+    seeds: int,
+    out: TextIO,
 ) -> None:
-    print(f"\nover {seeds} seed(s): median [min, max], m")
-    print(f"{key:>9} {'sensors':<8} {'method':<10} {'RMSE':>24} {'max':>24}")
+    print(f"\nover {seeds} seed(s): median [min, max], m", file=out)
+    print(f"{key:>9} {'sensors':<8} {'method':<10} {'RMSE':>24} {'max':>24}", file=out)
     for s in summary:
 
         def spread(stem: str, s: dict[str, Any] = s) -> str:
@@ -439,12 +464,13 @@ def _print_summary(
 
         print(
             f"{s[key]:>{8 - len(unit) + 1}g}{unit} {s['sensors']:<8} {s['method']:<10} "
-            f"{spread('ate_rmse'):>24} {spread('ate_max'):>24}"
+            f"{spread('ate_rmse'):>24} {spread('ate_max'):>24}",
+            file=out,
         )
-    print()
+    print(file=out)
     for c in crossed:
         what = "RMSE" if c["measure"] == "ate_rmse_m" else "max"
         says = c["says"]
         if math.isfinite(c["crosses_at"]):
             says = f"{says} {unit}"
-        print(f"{c['method']}, {c['sensors']}: median {what} {says}")
+        print(f"{c['method']}, {c['sensors']}: median {what} {says}", file=out)

@@ -5,34 +5,52 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
+import sys
+from pathlib import Path
 
 from vitagloc.choices import ImuMode, Method, RobustKernel
+from vitagloc.commands.arg_types import Choice, ConfigRef, Number
 from vitagloc.config.marker_map import load_marker_map
+from vitagloc.config.paths import resolve
 from vitagloc.config.robot import RobotConfig, load_robot
 from vitagloc.errors import UserError
 from vitagloc.graph.estimator_options import EstimatorOptions
 from vitagloc.logfile import LogHeader
 
 DEFAULTS = EstimatorOptions()
+DEFAULT_METHOD = Method.FIXED_LAG
+"""The method of every command that runs one (serve, replay): what the service runs live."""
+
+METHOD = Choice(tuple(m.value for m in Method))
+ROBUST = Choice(tuple(m.value for m in RobustKernel))
+IMU_MODE = Choice(tuple(m.value for m in ImuMode))
+LAG = Number(0.0, 600.0, "s", lo_open=True)
+KEYFRAME_PERIOD = Number(0.0, 10.0, "s", hint="0 makes a key per odometry step")
+GATE = Number(
+    0.0, 1.0, hi_open=True, hint="a probability now, e.g. 0.999, not a χ² value; 0 turns it off"
+)
 
 
 def add_estimator_arguments(
-    parser: argparse.ArgumentParser, default_method: Method, robot_config_help: str | None = None
+    parser: argparse.ArgumentParser,
+    robot_config_help: str | None = None,
+    robot_config_dirs: bool = False,
 ) -> None:
-    """--method, --lag, --keyframe-period, --robust, --gate, --imu-mode, --map, --robot-config."""
+    """--method, --lag, --keyframe-period, --robust, --gate, --imu-mode, --map, --robot-config
+    (a directory of robot files too with `robot_config_dirs`)."""
     g = parser.add_argument_group("estimator")
     g.add_argument(
         "--method",
-        default=default_method,
-        choices=[m.value for m in Method],
+        default=DEFAULT_METHOD.value,
+        type=METHOD,
+        metavar=METHOD.metavar,
         help="isam2: iSAM2 over the whole history; fixed-lag: GTSAM's incremental "
         "fixed-lag smoother; batch: Levenberg–Marquardt over everything (offline); "
         "dr: dead reckoning; kf: the reference's Kalman filter (default: %(default)s)",
     )
     g.add_argument(
         "--lag",
-        type=float,
+        type=LAG,
         default=DEFAULTS.lag,
         metavar="SECONDS",
         help="fixed-lag window in robot time (default: %(default)s s: covers the camera's "
@@ -40,7 +58,7 @@ def add_estimator_arguments(
     )
     g.add_argument(
         "--keyframe-period",
-        type=float,
+        type=KEYFRAME_PERIOD,
         default=DEFAULTS.keyframe_period,
         metavar="SECONDS",
         help="a graph key at most this often in robot time, sooner on "
@@ -51,12 +69,13 @@ def add_estimator_arguments(
     g.add_argument(
         "--robust",
         default=DEFAULTS.robust,
-        choices=[m.value for m in RobustKernel],
+        type=ROBUST,
+        metavar=ROBUST.metavar,
         help="robust kernel on marker-fix priors (default: %(default)s)",
     )
     g.add_argument(
         "--gate",
-        type=float,
+        type=GATE,
         default=DEFAULTS.gate_probability,
         metavar="P",
         help="Mahalanobis gate on fixes: the probability a correct fix passes (its χ² threshold "
@@ -66,18 +85,21 @@ def add_estimator_arguments(
     g.add_argument(
         "--imu-mode",
         default=DEFAULTS.imu_mode,
-        choices=[m.value for m in ImuMode],
+        type=IMU_MODE,
+        metavar=IMU_MODE.metavar,
         help="IMU heading as increments between steps, or as an absolute heading with "
         "one estimated offset (default: %(default)s)",
     )
     g.add_argument(
         "--map",
+        type=ConfigRef("maps"),
         default=None,
         metavar="NAME|FILE",
         help="marker map: fixes of markers not in it are rejected (default: no check)",
     )
     g.add_argument(
         "--robot-config",
+        type=ConfigRef("robots", directory=robot_config_dirs),
         default=None,
         metavar="NAME|FILE",
         help=robot_config_help
@@ -88,13 +110,6 @@ def add_estimator_arguments(
 
 def options_from_args(args: argparse.Namespace, **overrides: object) -> EstimatorOptions:
     """EstimatorOptions from the flags (plus per-command overrides)."""
-    if args.lag <= 0:
-        raise UserError("--lag must be positive")
-    if not args.keyframe_period >= 0 or not math.isfinite(args.keyframe_period):
-        raise UserError(f"--keyframe-period must be 0 or more, got {args.keyframe_period:g}")
-    if not 0.0 <= args.gate < 1.0:
-        hint = " (it is a probability now, e.g. 0.999, not a χ² value)" if args.gate >= 1 else ""
-        raise UserError(f"--gate must be a probability in [0, 1), got {args.gate:g}{hint}")
     known = None
     if args.map is not None:
         known = frozenset(load_marker_map(args.map).markers)
@@ -110,6 +125,24 @@ def options_from_args(args: argparse.Namespace, **overrides: object) -> Estimato
 
 
 def robot_for_log(args: argparse.Namespace, header: LogHeader) -> RobotConfig:
-    """The robot of a log: --robot-config, else the header's robot_config, else 'default'."""
+    """The robot of a log: --robot-config, else the header's robot_config, else 'default'. A
+    header's path from another machine falls back to the installed robot file of its name,
+    with a warning; without one it is a UserError asking for --robot-config."""
+    if args.robot_config is not None:
+        return load_robot(args.robot_config)
     named = header.extra.get("robot_config")
-    return load_robot(args.robot_config or (named if isinstance(named, str) else "default"))
+    if not isinstance(named, str) or not named:
+        return load_robot("default")
+    if resolve(named, "robots").is_file():
+        return load_robot(named)
+    installed = resolve(Path(named).stem, "robots")
+    if not installed.is_file():
+        raise UserError(
+            f"the log's robot file {named} is not on this machine: give --robot-config FILE"
+        )
+    print(
+        f"vitagloc {args.command}: the log's robot file {named} is not on this machine; using "
+        f"the installed '{installed.stem}' (--robot-config FILE to choose)",
+        file=sys.stderr,
+    )
+    return load_robot(installed)

@@ -29,8 +29,7 @@ LIGHT_S = 30.0
 
 @dataclass(frozen=True)
 class SweepKind:
-    """One kind of sweep: its flag, the row key of its value, the unit, its defaults, and the
-    range a value must be in (beyond it a run would be meaningless or never end)."""
+    """One kind of sweep: its flag, the row key of its value, the unit, and its defaults."""
 
     name: str
     flag: str
@@ -39,8 +38,6 @@ class SweepKind:
     defaults: tuple[float, ...]
     scenario: str
     label: str
-    low: float
-    high: float
 
 
 SWEEPS = {
@@ -54,8 +51,6 @@ SWEEPS = {
             (2.5, 5.0, 10.0, 20.0),
             "long_corridor",
             "marker spacing [m]",
-            0.5,
-            200.0,
         ),
         SweepKind(
             "fix-rate",
@@ -65,8 +60,6 @@ SWEEPS = {
             (1.0, 2.0, 5.0, 10.0),
             "long_corridor",
             "camera rate [Hz]",
-            0.1,
-            60.0,
         ),
         SweepKind(
             "dark-time",
@@ -76,8 +69,6 @@ SWEEPS = {
             (5.0, 10.0, 30.0, 60.0),
             "long_corridor",
             f"time without any fix [s] (every {LIGHT_S:g} s of light)",
-            0.1,
-            86400.0,
         ),
     )
 }

@@ -257,11 +257,12 @@ def _slug(label: str) -> str:
     return label.replace(" ", "-")
 
 
-def _log_map(name: object, log: str) -> MarkerMap | None:
-    if not isinstance(name, str):
+def _log_map(ref: str | dict[str, Any] | None, log: str) -> MarkerMap | None:
+    """The map a log's header names or embeds, for the plot; None when it has none here."""
+    if ref is None:
         return None
     try:
-        return load_map_reference(name, log)
+        return load_map_reference(ref, log)
     except UserError:
         return None
 

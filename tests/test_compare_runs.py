@@ -18,7 +18,7 @@ from vitagloc.eval.method_colours import COLOURS, TRUTH, colour
 from vitagloc.eval.metrics import rpe_distance, yaw_error
 from vitagloc.eval.plots import distance_since_fix
 from vitagloc.eval.sweep import LIGHT_S, SWEEPS, dark_windows, spaced_map, variant
-from vitagloc.eval.sweep_summary import crossing, crossings, summarize
+from vitagloc.eval.sweep_summary import crossing, crossing_points, crossings, summarize
 from vitagloc.json_out import json_text
 from vitagloc.messages import PoseEstimate, Truth
 from vitagloc.sim.scenario_file import load_scenario
@@ -93,6 +93,8 @@ def test_summary_over_seeds_and_15cm_crossing() -> None:
     # the median goes from 0.03 at 1 to 0.2 at 5: crosses 0.15 at 1 + 4 · 0.12 / 0.17
     assert crossing([1, 5, 10], [0.03, 0.2, 0.35]) == pytest.approx(1 + 4 * 0.12 / 0.17)
     assert math.isnan(crossing([1, 5], [0.01, 0.02]))
+    # one bad seed: over at 5, back under at 10; both crossings are reported
+    assert crossing_points([1, 5, 10], [0.1, 0.3, 0.1]) == pytest.approx([2.0, 8.75])
     says = {c["measure"]: c["says"] for c in crossings(summary, "v")}
     assert says["ate_rmse_m"].startswith("crosses 15 cm at 3.8")
     low = [dict(s, ate_rmse_median_m=0.01, ate_max_median_m=0.3) for s in summary]

@@ -123,7 +123,7 @@ def register(sub: Subparsers) -> None:
         type=NumberList(SPACING),
         default=None,
         metavar="M,M,…",
-        help="marker spacings in metres (default: 2.5,5,10,20)",
+        help="marker spacings in metres (default: 1,2.5,5,10,20)",
     )
     s.add_argument(
         "--rates",
@@ -419,7 +419,8 @@ def run_sweep(args: argparse.Namespace) -> int:
         from vitagloc.eval.sweep_plot import plot_sweep
 
         scenario = runs[0]["scenario"] if runs else ""
-        plot_sweep(args.plot, summary, key, kind.label, f"{kind.name} sweep, {scenario}")
+        title = f"{kind.name} sweep, {scenario}, {args.seeds} seed(s) per value"
+        plot_sweep(args.plot, summary, key, kind.label, title, crossed)
         print(f"plot: {args.plot}", file=report)
     return 0
 
@@ -472,6 +473,6 @@ def _print_summary(
     for c in crossed:
         what = "RMSE" if c["measure"] == "ate_rmse_m" else "max"
         says = c["says"]
-        if math.isfinite(c["crosses_at"]):
+        if c["crosses_at_every"]:
             says = f"{says} {unit}"
         print(f"{c['method']}, {c['sensors']}: median {what} {says}", file=out)

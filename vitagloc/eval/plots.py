@@ -114,6 +114,8 @@ def plot_map(
     """Truth and every estimate over the map's shelves and markers, and beside it a zoom on the
     worst moment of the most accurate method."""
     plt = _pyplot()
+    from matplotlib.ticker import MaxNLocator
+
     fig, (ax, zoom) = plt.subplots(
         1, 2, figsize=(14, 5.4), dpi=110, gridspec_kw={"width_ratios": [2.4, 1]}
     )
@@ -150,7 +152,7 @@ def plot_map(
         j = int(np.argmin(np.abs(pt - t)))
         zoom.plot([poses[j].x], [poses[j].y], "x", color=pick[name], ms=9, mew=2, zorder=4)
         zoom.set_title(
-            f"worst moment of the most accurate, {name}:\nt = {t:.1f} s, error {err:.3f} m "
+            f"worst moment of the most accurate:\n{name}\nt = {t:.1f} s, error {err:.3f} m "
             "(o truth, x estimate)",
             fontsize=9,
         )
@@ -159,12 +161,13 @@ def plot_map(
             "zoom", (cx, cy), xytext=(10, 10), textcoords="offset points", fontsize=9, zorder=5
         )
     zoom.set_aspect("equal")
+    zoom.xaxis.set_major_locator(MaxNLocator(5))
     zoom.set_xlabel("x [m]")
     zoom.set_ylabel("y [m]")
     zoom.grid(alpha=0.3)
     handles, labels = ax.get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=9)
-    fig.tight_layout(rect=(0, 0.11, 1, 1))
+    fig.tight_layout(rect=(0, 0.11, 0.98, 1))
     fig.savefig(path)
     plt.close(fig)
 
@@ -214,7 +217,7 @@ def plot_error_time(
         note = "" if len(ts) else " (no covariance)"
         ax.set_title(f"{name}{note}", fontsize=10, loc="left")
         ax.set_ylabel("error [m]")
-        ax.grid(alpha=0.3, which="both")
+        ax.grid(alpha=0.3)
         ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), fontsize=8, ncol=3, frameon=False)
     axes[-1].set_xlabel("t [s]")
     fig.suptitle(
@@ -283,7 +286,7 @@ def plot_error_since_fix(
     ax.set_yscale("log")
     ax.set_xlabel("distance travelled since the last fix [m]")
     ax.set_ylabel("position error [m]")
-    ax.grid(alpha=0.3, which="both")
+    ax.grid(alpha=0.3)
     ax.set_title(f"{title}: error against distance since the last fix" if title else "")
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     fig.tight_layout()

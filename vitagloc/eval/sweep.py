@@ -48,7 +48,7 @@ SWEEPS = {
             "--spacings",
             "spacing_m",
             "m",
-            (2.5, 5.0, 10.0, 20.0),
+            (1.0, 2.5, 5.0, 10.0, 20.0),
             "long_corridor",
             "marker spacing [m]",
         ),

@@ -1,5 +1,5 @@
 """The curves of a sweep (PNG): each method's ATE against the swept value, median over seeds
-with the spread, encoder-only and with the IMU, and the 15 cm line."""
+with the spread, encoder-only and with the IMU, the 15 cm line and where each curve crosses it."""
 
 from __future__ import annotations
 
@@ -14,10 +14,16 @@ STYLES = {"encoders": "-", "imu": "--"}
 
 
 def plot_sweep(
-    path: str | Path, summary: Sequence[dict[str, Any]], key: str, label: str, title: str
+    path: str | Path,
+    summary: Sequence[dict[str, Any]],
+    key: str,
+    label: str,
+    title: str,
+    crossed: Sequence[dict[str, Any]] = (),
 ) -> None:
     """Two panels, RMSE and max: per (method, sensors) the median against the value (log
-    axes), a bar from the smallest to the largest seed's, and the 15 cm line."""
+    axes), a bar from the smallest to the largest seed's, the 15 cm line, and on it a tick
+    where each median crosses it (`crossed`: sweep_summary.crossings)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -49,7 +55,12 @@ def plot_sweep(
                 lw=1.4,
                 label=f"{method}, {sensors}",
             )
-        ax.axhline(BOUND_M, color="black", ls=":", lw=1.2, label="15 cm")
+        for c in crossed:
+            if c["measure"] != f"{stem}_m":
+                continue
+            for at in c.get("crosses_at_every", ()):
+                ax.plot([at], [BOUND_M], "|", color=colour(c["method"]), ms=14, mew=2.5)
+        ax.axhline(BOUND_M, color="black", ls=":", lw=1.2, label="15 cm (| where a median crosses)")
         ax.annotate(
             "15 cm",
             (0.005, BOUND_M),
@@ -65,11 +76,11 @@ def plot_sweep(
         ax.set_xticklabels([f"{v:g}" for v in values])
         ax.set_xlabel(label)
         ax.set_title(f"ATE {what}")
-        ax.grid(alpha=0.3, which="both")
+        ax.grid(alpha=0.3)
     axes[0].set_ylabel("position error [m]")
     handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="center right", fontsize=9)
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 5), fontsize=9)
     fig.suptitle(f"{title}: median over seeds, bars from the best to the worst seed")
-    fig.tight_layout(rect=(0, 0, 0.84, 1))
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     fig.savefig(path)
     plt.close(fig)

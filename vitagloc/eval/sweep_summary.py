@@ -37,14 +37,26 @@ def summarize(rows: Sequence[dict[str, Any]], key: str) -> list[dict[str, Any]]:
     return out
 
 
-def crossing(values: Sequence[float], errors: Sequence[float], bound: float = BOUND_M) -> float:
-    """The value where the error curve first crosses `bound`, linear between the two values
-    around it; nan if it stays on one side (or has no finite point)."""
+def crossing_points(
+    values: Sequence[float], errors: Sequence[float], bound: float = BOUND_M
+) -> list[float]:
+    """Every value where the error curve crosses `bound`, linear between the two values around
+    each crossing, in order: a curve that is not monotone (one bad seed) may cross twice."""
     pts = [(v, e) for v, e in sorted(zip(values, errors, strict=True)) if math.isfinite(e)]
+    out = []
     for (v0, e0), (v1, e1) in itertools.pairwise(pts):
         if (e0 - bound) * (e1 - bound) <= 0 and e0 != e1:
-            return v0 + (bound - e0) * (v1 - v0) / (e1 - e0)
-    return math.nan
+            at = v0 + (bound - e0) * (v1 - v0) / (e1 - e0)
+            if not out or at != out[-1]:  # a point exactly on the bound ends one pair, starts one
+                out.append(at)
+    return out
+
+
+def crossing(values: Sequence[float], errors: Sequence[float], bound: float = BOUND_M) -> float:
+    """The value where the error curve first crosses `bound`; nan if it stays on one side
+    (or has no finite point)."""
+    at = crossing_points(values, errors, bound)
+    return at[0] if at else math.nan
 
 
 def crossings(
@@ -61,10 +73,11 @@ def crossings(
         for m in MEASURES:
             stem = m.removesuffix("_m")
             med = [p[f"{stem}_median_m"] for p in pts]
-            at = crossing(values, med, bound)
+            every = crossing_points(values, med, bound)
+            at = every[0] if every else math.nan
             finite = [e for e in med if math.isfinite(e)]
-            if math.isfinite(at):
-                says = f"crosses {bound * 100:g} cm at {at:.3g}"
+            if every:
+                says = f"crosses {bound * 100:g} cm at " + " and ".join(f"{v:.3g}" for v in every)
             elif finite and max(finite) <= bound:
                 says = f"under {bound * 100:g} cm at every value"
             elif finite:
@@ -77,6 +90,7 @@ def crossings(
                     "method": method,
                     "measure": m,
                     "crosses_at": at,
+                    "crosses_at_every": every,
                     "says": says,
                 }
             )

@@ -43,7 +43,7 @@ def crossing_points(
     """Every value where the error curve crosses `bound`, linear between the two values around
     each crossing, in order: a curve that is not monotone (one bad seed) may cross twice."""
     pts = [(v, e) for v, e in sorted(zip(values, errors, strict=True)) if math.isfinite(e)]
-    out = []
+    out: list[float] = []
     for (v0, e0), (v1, e1) in itertools.pairwise(pts):
         if (e0 - bound) * (e1 - bound) <= 0 and e0 != e1:
             at = v0 + (bound - e0) * (v1 - v0) / (e1 - e0)

@@ -90,13 +90,18 @@ def test_summary_over_seeds_and_15cm_crossing() -> None:
     summary = summarize(runs, "v")
     assert [(s["v"], s["ate_rmse_median_m"]) for s in summary] == [(1, 0.03), (5, 0.2), (10, 0.35)]
     assert (summary[1]["ate_rmse_min_m"], summary[1]["ate_rmse_max_m"]) == (0.1, 0.5)
-    # the median goes from 0.03 at 1 to 0.2 at 5: crosses 0.15 at 1 + 4 · 0.12 / 0.17
-    assert crossing([1, 5, 10], [0.03, 0.2, 0.35]) == pytest.approx(1 + 4 * 0.12 / 0.17)
+    # the median goes from 0.03 at 1 to 0.2 at 5: on log-log axes it crosses 0.15 at
+    # 5^(log(0.15 / 0.03) / log(0.2 / 0.03))
+    at = 5 ** (math.log(5) / math.log(0.2 / 0.03))
+    assert crossing([1, 5, 10], [0.03, 0.2, 0.35]) == pytest.approx(at)
     assert math.isnan(crossing([1, 5], [0.01, 0.02]))
     # one bad seed: over at 5, back under at 10; both crossings are reported
-    assert crossing_points([1, 5, 10], [0.1, 0.3, 0.1]) == pytest.approx([2.0, 8.75])
+    assert crossing_points([1, 4, 16], [0.1, 0.4, 0.1]) == pytest.approx(
+        [4 ** (math.log(1.5) / math.log(4)), 16 / 4 ** (math.log(1.5) / math.log(4))]
+    )
+    assert crossing_points([0, 1], [0.0, 0.3]) == pytest.approx([0.5])  # 0: linear axes
     says = {c["measure"]: c["says"] for c in crossings(summary, "v")}
-    assert says["ate_rmse_m"].startswith("crosses 15 cm at 3.8")
+    assert says["ate_rmse_m"] == f"crosses 15 cm at {at:.3g}"
     low = [dict(s, ate_rmse_median_m=0.01, ate_max_median_m=0.3) for s in summary]
     says = {c["measure"]: c["says"] for c in crossings(low, "v")}
     assert says == {

@@ -37,17 +37,27 @@ def summarize(rows: Sequence[dict[str, Any]], key: str) -> list[dict[str, Any]]:
     return out
 
 
+def _between(v0: float, e0: float, v1: float, e1: float, bound: float) -> float:
+    """Where the segment from (v0, e0) to (v1, e1) meets `bound`: straight on log–log axes
+    (as the sweep plot draws it) when all four are positive, else straight on linear ones."""
+    if min(v0, v1, e0, e1, bound) > 0:
+        lv0, lv1, le0, le1 = (math.log(x) for x in (v0, v1, e0, e1))
+        return math.exp(lv0 + (math.log(bound) - le0) * (lv1 - lv0) / (le1 - le0))
+    return v0 + (bound - e0) * (v1 - v0) / (e1 - e0)
+
+
 def crossing_points(
     values: Sequence[float], errors: Sequence[float], bound: float = BOUND_M
 ) -> list[float]:
-    """Every value where the error curve crosses `bound`, linear between the two values around
-    each crossing, in order: a curve that is not monotone (one bad seed) may cross twice."""
+    """Every value where the error curve crosses `bound`, interpolated between the two values
+    around each crossing, in order: a curve that is not monotone (one bad seed) may cross
+    twice."""
     pts = [(v, e) for v, e in sorted(zip(values, errors, strict=True)) if math.isfinite(e)]
     out: list[float] = []
     for (v0, e0), (v1, e1) in itertools.pairwise(pts):
         if (e0 - bound) * (e1 - bound) <= 0 and e0 != e1:
-            at = v0 + (bound - e0) * (v1 - v0) / (e1 - e0)
-            if not out or at != out[-1]:  # a point exactly on the bound ends one pair, starts one
+            at = _between(v0, e0, v1, e1, bound)
+            if not out or not math.isclose(at, out[-1]):  # a point on the bound: one crossing
                 out.append(at)
     return out
 

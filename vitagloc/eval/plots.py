@@ -91,7 +91,7 @@ def _draw_world(
     )
     for name, poses in estimates.items():
         a = scores[name]
-        label = f"{name} (RMSE {a.rmse:.3f} m)" if a.n else name
+        label = f"{name} (ATE RMSE {a.rmse:.3f} m)" if a.n else name
         ax.plot(
             [p.x for p in poses],
             [p.y for p in poses],

@@ -59,16 +59,11 @@ def plot_sweep(
             if c["measure"] != f"{stem}_m":
                 continue
             for at in c.get("crosses_at_every", ()):
-                ax.plot([at], [BOUND_M], "|", color=colour(c["method"]), ms=14, mew=2.5)
-        ax.axhline(BOUND_M, color="black", ls=":", lw=1.2, label="15 cm (| where a median crosses)")
-        ax.annotate(
-            "15 cm",
-            (0.005, BOUND_M),
-            xycoords=("axes fraction", "data"),
-            xytext=(0, 3),
-            textcoords="offset points",
-            fontsize=8,
-        )
+                ax.plot(
+                    [at], [BOUND_M], "D", ms=7, mfc="white", mec=colour(c["method"]), mew=1.8,
+                    zorder=5,
+                )  # fmt: skip
+        ax.axhline(BOUND_M, color="black", ls=":", lw=1.2, label="15 cm (◇ where a median crosses)")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.xaxis.set_major_locator(FixedLocator(values))

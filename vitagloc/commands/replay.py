@@ -6,6 +6,7 @@ import argparse
 import math
 import os
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 from vitagloc.commands import Subparsers
@@ -20,8 +21,8 @@ from vitagloc.commands.estimator_args import (
 from vitagloc.errors import UserError
 from vitagloc.json_out import report_stream, write_json
 from vitagloc.logfile import LogReader
-from vitagloc.messages import PoseEstimate
-from vitagloc.tum import write_tum
+from vitagloc.messages import Measurement, PoseEstimate, Truth
+from vitagloc.tum import truth_as_poses, write_tum
 from vitagloc.wire import encode_pose
 
 
@@ -53,6 +54,13 @@ def register(sub: Subparsers) -> None:
         default=None,
         metavar="EST.tum",
         help="final smoothed trajectory, TUM",
+    )
+    p.add_argument(
+        "--truth-out",
+        type=OutputFile(),
+        default=None,
+        metavar="GT.tum",
+        help="the log's truth as TUM (for evo_ape against --out: docs/evaluation.md)",
     )
     add_json_argument(p, "the metrics")
     p.add_argument(
@@ -131,6 +139,7 @@ def run(args: argparse.Namespace) -> int:
             "--out": out,
             "--smoothed-out": args.smoothed_out,
             "--poses-out": args.poses_out,
+            "--truth-out": args.truth_out,
             "--json": args.json,
             "--write-calibration": args.write_calibration,
         },
@@ -176,9 +185,17 @@ def run(args: argparse.Namespace) -> int:
         else (lambda t: print(f"vitagloc replay: t={t:7.1f} s", file=sys.stderr, flush=True))
     )
     source = fix_source_for_log(args, reader.header, args.log)
+    truth: list[Truth] = []
+
+    def kept(reader: LogReader) -> Iterator[Measurement]:
+        for m in reader:
+            if isinstance(m, Truth):
+                truth.append(m)
+            yield m
+
     result = run_estimator(
         args.method,
-        reader,
+        kept(reader),
         robot,
         reader.header.initial,
         opts,
@@ -201,6 +218,8 @@ def run(args: argparse.Namespace) -> int:
         write_poses(args.poses_out, result.online)
     if args.smoothed_out:
         write_tum(args.smoothed_out, result.smoothed)
+    if args.truth_out:
+        write_tum(args.truth_out, truth_as_poses(truth))
     if args.write_calibration is not None:
         if "calibration" not in m:
             raise UserError(f"{args.log}: no calibration was learnt (a graph method, and fixes)")

@@ -161,7 +161,7 @@ class VitagDetector:
         threshold_offset: float = 9.0,
         max_levels: int = 5,
         search_step: int = 2,
-        min_side_px: float = 14.0,
+        min_side_px: float = 12.0,
         px_per_unit: int = 8,
         min_contrast: float = 0.3,
         blur_unit_px: float = 4.5,

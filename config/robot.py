@@ -108,18 +108,22 @@ class PhysicalLimits:
 @dataclass(frozen=True)
 class RobotCalibration:
     """What online calibration estimates (graph/calibration_factors.py), as the robot file
-    keeps it: the wheels' scale errors (fractions; left/right, or x/y for dead wheels), the
-    gyro bias (rad/s) and the camera's yaw error about base_link z (rad). The estimator applies
+    keeps it: the wheels' scale errors (fractions; travel/turn, or x/y for dead wheels), the
+    gyro bias (rad/s), the camera's yaw error about base_link z (rad) and a differential
+    drive's heading drift per metre of travel (rad/m: its wheels' diameters differ). The estimator applies
     them; with `online` it also goes on estimating them from the fixes, starting here."""
 
     online: bool = False
     wheel_scale: tuple[float, float] = (0.0, 0.0)
     gyro_bias: float = 0.0
     camera_yaw: float = 0.0
+    heading_drift: float = 0.0
 
-    def vector(self) -> tuple[float, float, float, float]:
-        """As the estimator's calibration vector [scale_a, scale_b, gyro_bias, camera_yaw]."""
-        return (self.wheel_scale[0], self.wheel_scale[1], self.gyro_bias, self.camera_yaw)
+    def vector(self) -> tuple[float, float, float, float, float]:
+        """As the estimator's calibration vector
+        [scale_a, scale_b, gyro_bias, camera_yaw, heading_drift]."""
+        w = self.wheel_scale
+        return (w[0], w[1], self.gyro_bias, self.camera_yaw, self.heading_drift)
 
     def applied(self) -> bool:
         """Whether the estimator has anything to do with it (estimating, or a correction)."""
@@ -304,7 +308,7 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
 def _calibration(n: Node) -> RobotCalibration:
     """`calibration`: what `vitagloc calibrate online` wrote (bounded: a wheel 50 % off or a
     gyro drifting a radian a second is a broken file, not a calibration)."""
-    n.check_unknown({"online", "wheel_scale", "gyro_bias", "camera_yaw"})
+    n.check_unknown({"online", "wheel_scale", "gyro_bias", "camera_yaw", "heading_drift"})
     d = RobotCalibration()
     scale = n.pair("wheel_scale", d.wheel_scale)
     if not all(abs(v) < 0.5 for v in scale):
@@ -314,6 +318,7 @@ def _calibration(n: Node) -> RobotCalibration:
         wheel_scale=scale,
         gyro_bias=n.number("gyro_bias", d.gyro_bias, minimum=-1.0, maximum=1.0),
         camera_yaw=n.number("camera_yaw", d.camera_yaw, minimum=-0.5, maximum=0.5),
+        heading_drift=n.number("heading_drift", d.heading_drift, minimum=-0.2, maximum=0.2),
     )
 
 

@@ -1,11 +1,12 @@
 """Factors of online calibration: the odometry and the marker fixes through a calibration
 vector estimated with the poses, and the random walk that lets it vary slowly.
 
-The calibration vector c (a 4-vector key) is [scale_a, scale_b, gyro_bias, camera_yaw]:
-the wheels' scale errors as fractions (left/right for a differential drive, x/y for dead
-wheels; the true travel is the counted one times 1 + scale), the gyro's bias in rad/s (the
-IMU's heading change less bias·dt is the true one) and how far the camera is turned about
-base_link z from its configured yaw (rad). Each factor is a `gtsam.CustomFactor` whose
+The calibration vector c (a 5-vector key) is [scale_a, scale_b, gyro_bias, camera_yaw,
+heading_drift]: the wheels' scale errors as fractions (travel/turn for a differential drive,
+x/y for dead wheels; the true motion is the counted one times 1 + scale), the gyro's bias in
+rad/s (the IMU's heading change less bias·dt is the true one), how far the camera is turned
+about base_link z from its configured yaw (rad), and a differential drive's heading drift
+per metre of travel (rad/m: the wheels' diameters differ). Each factor is a `gtsam.CustomFactor` whose
 Jacobians are written out from GTSAM's own Pose2 Jacobians (tests check them numerically).
 """
 

@@ -4,7 +4,12 @@ increment and of the IMU's heading change with respect to the calibration vector
 
 Differential drive: a scale on the travel and one on the encoders' turn (per axis of the
 increment rather than per wheel: a wheel-base error and the wheels' slip in turns look like a
-turn scale, and left/right scales would take them in as a difference that is not there).
+turn scale, and left/right scales would take them in as a difference that is not there), and
+a heading drift per metre of travel: the two wheels' diameters differ (UMBmark's type-A error,
+E_d), so a drive the encoders count as straight curves, or one that is straight is counted
+as a curve. The turn scale applies only to steps turning faster than the odometry noise's
+`turn_deadband`: on a straight the counted turn is that drift (or the wheels' noise), and a
+turn scale on it would be the heading drift again, which the few turns could not tell apart.
 Dead wheels: the x and y wheels scale their own axis; the encoders' heading is the IMU's, so
 the gyro bias is in it too. The gyro bias takes bias·dt off every IMU heading change.
 """
@@ -21,9 +26,10 @@ from vitagloc.config.robot import RobotConfig
 from vitagloc.graph.timeline import Step
 from vitagloc.planar_pose import PlanarPose
 
-CAL_DIM = 4
-"""The calibration vector: [scale_a, scale_b, gyro_bias, camera_yaw] (calibration_factors)."""
-SCALE_A, SCALE_B, GYRO_BIAS, CAMERA_YAW = range(CAL_DIM)
+CAL_DIM = 5
+"""The calibration vector: [scale_a, scale_b, gyro_bias, camera_yaw, heading_drift]
+(calibration_factors)."""
+SCALE_A, SCALE_B, GYRO_BIAS, CAMERA_YAW, HEADING_DRIFT = range(CAL_DIM)
 
 
 @dataclass(frozen=True)
@@ -31,12 +37,14 @@ class CalibrationModel:
     """What a robot's kinematics make of a scale error and a gyro bias."""
 
     dead_wheels: bool
+    turn_deadband: float = 0.0
+    """rad/s: a step turning slower than this is not scaled by the turn scale."""
 
     @classmethod
     def of(cls, robot: RobotConfig) -> CalibrationModel:
         """The model of a robot file's kinematics."""
         k = robot.kinematics
-        return cls(k.model is KinematicModel.DEAD_WHEELS)
+        return cls(k.model is KinematicModel.DEAD_WHEELS, robot.odom_noise.turn_deadband)
 
     def encoder_derivative(self, s: Step) -> np.ndarray:
         """d(dx, dy, dyaw)/dc of one step's encoder increment (3 × CAL_DIM)."""
@@ -48,7 +56,9 @@ class CalibrationModel:
             return d
         d[0, SCALE_A] = s.dx
         d[1, SCALE_A] = s.dy
-        d[2, SCALE_B] = s.dyaw
+        if abs(s.dyaw) > self.turn_deadband * max(s.t1 - s.t0, 0.0):
+            d[2, SCALE_B] = s.dyaw
+        d[2, HEADING_DRIFT] = s.dx
         return d
 
     def step_derivative(self, s: Step, fused: PlanarPose, imu_gain: float | None) -> np.ndarray:
@@ -84,8 +94,8 @@ def no_derivative() -> np.ndarray:
 class CalibrationEstimate:
     """The calibration now: the vector and the sigma of each component (None: not solved)."""
 
-    vector: tuple[float, float, float, float]
-    sigma: tuple[float, float, float, float] | None
+    vector: tuple[float, float, float, float, float]
+    sigma: tuple[float, float, float, float, float] | None
     online: bool
 
     def as_dict(self) -> dict[str, object]:
@@ -96,6 +106,7 @@ class CalibrationEstimate:
             "wheel_scale": [v[0], v[1]],
             "gyro_bias": v[2],
             "camera_yaw": v[3],
+            "heading_drift": v[4],
         }
         if self.sigma is not None:
             out["sigma"] = list(self.sigma)

@@ -1,4 +1,4 @@
-"""The calibration keys of a run: one 4-vector key per `CAL_PERIOD` seconds, a random walk
+"""The calibration keys of a run: one vector key per `CAL_PERIOD` seconds, a random walk
 between successive ones, and which calibration key each pose key's factors use.
 
 Online, the calibration starts from the robot file's values with a loose prior and drifts
@@ -19,12 +19,14 @@ from vitagloc.graph.calibration_model import CAL_DIM
 
 CAL_PERIOD = 1.0
 """s of robot time between calibration keys."""
-PRIOR_SIGMA = (0.05, 0.05, 0.02, 0.1)
+PRIOR_SIGMA = (0.05, 0.05, 0.02, 0.1, 0.02)
 """What is known before the run: a wheel within 5 %, a gyro within 0.02 rad/s (1.1 °/s), a
-camera within 0.1 rad (6°) of the robot file's values."""
-WALK_PER_SQRT_S = (2e-5, 2e-5, 2e-5, 1e-5)
+camera within 0.1 rad (6°), a heading drift within 0.02 rad/m (wheels 0.8 % apart on a 0.4 m
+base) of the robot file's values."""
+WALK_PER_SQRT_S = (2e-5, 2e-5, 2e-5, 1e-5, 5e-5)
 """How fast each drifts (per √s): in an hour 0.12 % of wheel scale, 0.07 °/s of gyro bias (a
-MEMS gyro's bias instability with temperature), 0.03° of camera yaw."""
+MEMS gyro's bias instability with temperature), 0.03° of camera yaw, 3 mrad/m of heading
+drift (one tyre wearing 0.12 % more than the other on a 0.4 m base)."""
 PINNED_SIGMA = 1e-7
 """The prior of a calibration applied as given (not estimated)."""
 

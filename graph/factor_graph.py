@@ -36,9 +36,9 @@ from vitagloc.graph.relocalize import FLOOR, INFLATION
 from vitagloc.messages import Fix
 from vitagloc.planar_pose import PlanarPose
 
-# What a calibration estimate can physically be (scale, scale, rad/s, rad), as the robot file's
+# What a calibration estimate can physically be (scale, scale, rad/s, rad, rad/m), as the robot file's
 # `calibration` section allows: beyond, the solver has gone astray and its estimate is not used.
-CAL_BOUNDS = np.array([0.5, 0.5, 1.0, 0.5])
+CAL_BOUNDS = np.array([0.5, 0.5, 1.0, 0.5, 0.2])
 # Fixes remembered with the camera yaw taken out of them, until they are added (or dropped).
 TURNED_HELD = 1000
 # The heading-offset variable of the absolute IMU mode; pose keys count up from 0.
@@ -247,8 +247,10 @@ class FactorGraphEstimator(Estimator):
         v = self._cal_now
         s = self._cal_sigma
         return CalibrationEstimate(
-            (float(v[0]), float(v[1]), float(v[2]), float(v[3])),
-            None if s is None else (float(s[0]), float(s[1]), float(s[2]), float(s[3])),
+            (float(v[0]), float(v[1]), float(v[2]), float(v[3]), float(v[4])),
+            None
+            if s is None
+            else (float(s[0]), float(s[1]), float(s[2]), float(s[3]), float(s[4])),
             self.cal.online,
         )
 

@@ -78,7 +78,7 @@ def register(sub: Subparsers) -> None:
         metavar="ROBOT.yaml",
         help="learn the calibration while replaying (implies --online-calibration) and write "
         "it into this robot file's calibration section, keeping the rest of the file and its "
-        "comments: wheel_scale, gyro_bias, camera_yaw (docs/graph.md); `online` stays as it was",
+        "comments: wheel_scale, gyro_bias, camera_yaw, heading_drift (docs/graph.md); `online` stays as it was",
     )
     add_estimator_arguments(p)
     add_fixes_from_argument(p, "markers when the log holds marker lines and a map is in use")
@@ -96,6 +96,7 @@ def write_calibration(path: str, learnt: dict[str, object], online: bool) -> Non
         "wheel_scale": [round(float(v), 6) for v in scale],
         "gyro_bias": round(float(str(learnt["gyro_bias"])), 7),
         "camera_yaw": round(float(str(learnt["camera_yaw"])), 6),
+        "heading_drift": round(float(str(learnt["heading_drift"])), 7),
     }
     update_robot_file(path, "calibration", values)
 
@@ -220,13 +221,14 @@ def run(args: argparse.Namespace) -> int:
     print("vitagloc replay: " + "  ".join(f"{k}={_fmt(m[k])}" for k in keys), file=report)
     if "calibration" in m:
         c = m["calibration"]
-        s = c.get("sigma") or [math.nan] * 4
+        s = c.get("sigma") or [math.nan] * 5
         a, b = c["wheel_scale"]
         print(
             f"vitagloc replay: calibration: wheel scale {a * 100:+.3f} % ± {s[0] * 100:.3f}, "
             f"{b * 100:+.3f} % ± {s[1] * 100:.3f}; gyro bias "
             f"{math.degrees(c['gyro_bias']):+.4f} ± {math.degrees(s[2]):.4f} °/s; camera yaw "
-            f"{math.degrees(c['camera_yaw']):+.3f} ± {math.degrees(s[3]):.3f}°",
+            f"{math.degrees(c['camera_yaw']):+.3f} ± {math.degrees(s[3]):.3f}°; heading drift "
+            f"{c['heading_drift'] * 1e3:+.3f} ± {s[4] * 1e3:.3f} mrad/m",
             file=report,
         )
     if args.write_calibration is not None:

@@ -20,7 +20,7 @@ from vitagloc.graph.calibration_factors import (
     fix_error,
     odom_error,
 )
-from vitagloc.graph.calibration_model import CalibrationModel
+from vitagloc.graph.calibration_model import HEADING_DRIFT, SCALE_B, CalibrationModel
 from vitagloc.graph.keyframes import Keyframer, KeyframeRule, KeyStep
 from vitagloc.graph.timeline import Step
 
@@ -53,12 +53,12 @@ CASES = [
     (
         gtsam.Pose2(1.0, 2.0, 0.3),
         gtsam.Pose2(1.1, 2.03, 0.35),
-        np.array([0.02, -0.01, 0.009, 0.035]),
+        np.array([0.02, -0.01, 0.009, 0.035, 0.004]),
     ),
     (
         gtsam.Pose2(-3.0, 0.5, 2.9),
         gtsam.Pose2(-3.2, 0.52, -3.0),
-        np.array([-0.03, 0.01, -0.01, -0.1]),
+        np.array([-0.03, 0.01, -0.01, -0.1, -0.006]),
     ),
     (gtsam.Pose2(0.0, 0.0, 0.0), gtsam.Pose2(0.0, 0.0, 0.2), np.zeros(CAL_DIM)),
 ]
@@ -67,7 +67,7 @@ CASES = [
 @pytest.mark.parametrize(("xi", "xj", "c"), CASES)
 def test_odom_jacobians_match_numerical(xi: gtsam.Pose2, xj: gtsam.Pose2, c: np.ndarray) -> None:
     z = gtsam.Pose2(0.1, 0.01, 0.04)
-    g = np.arange(12.0).reshape(3, CAL_DIM) * 0.01
+    g = np.arange(3.0 * CAL_DIM).reshape(3, CAL_DIM) * 0.01
     jac: list[np.ndarray] = [np.zeros(0)] * 3
     odom_error(xi, xj, c, z, g, jac)
     n_i = _numeric(lambda p: odom_error(p, xj, c, z, g), xi, _retract_pose, 3)
@@ -94,7 +94,7 @@ def test_odom_residual_is_zero_for_the_calibrated_motion() -> None:
     z = gtsam.Pose2(0.1, 0.0, 0.02)
     g = np.zeros((3, CAL_DIM))
     g[0, 0] = 0.1  # a scale error of the forward travel
-    c = np.array([0.02, 0.0, 0.0, 0.0])
+    c = np.array([0.02, 0.0, 0.0, 0.0, 0.0])
     xi = gtsam.Pose2(1.0, 1.0, 0.5)
     xj = xi.compose(z.compose(gtsam.Pose2.Expmap(g @ c)))
     np.testing.assert_allclose(odom_error(xi, xj, c, z, g), 0.0, atol=1e-12)
@@ -111,7 +111,7 @@ def test_fix_residual_is_zero_through_the_turned_camera() -> None:
     moved = np.array(e.transformFrom(gtsam.Point2(*cam)))
     np.testing.assert_allclose(moved, cam, atol=1e-12)  # the camera is the fixed point
     f = x.compose(e)
-    c = np.array([0.0, 0.0, 0.0, delta])
+    c = np.array([0.0, 0.0, 0.0, delta, 0.0])
     np.testing.assert_allclose(fix_error(x, c, f, CAMERA_XY), 0.0, atol=1e-12)
     assert abs(fix_error(x, np.zeros(CAL_DIM), f, CAMERA_XY)[2]) == pytest.approx(delta)
 
@@ -124,7 +124,7 @@ def test_custom_factors_linearize_with_their_jacobians() -> None:
     v.insert(0, xi)
     v.insert(1, xj)
     ck = gtsam.symbol("c", 0)
-    v.insert(ck, np.array([0.01, 0.0, 0.0, 0.02]))
+    v.insert(ck, np.array([0.01, 0.0, 0.0, 0.02, 0.003]))
     g = np.ones((3, CAL_DIM)) * 0.1
     f = calibrated_odom_factor(0, 1, ck, (0.1, 0.0, 0.0), g, np.eye(3) * 1e-4)
     a, _ = f.linearize(v).jacobian()
@@ -138,11 +138,11 @@ def test_custom_factors_linearize_with_their_jacobians() -> None:
 def test_small_graph_recovers_scale_bias_and_camera_yaw() -> None:
     """A drive along a square with scaled odometry, biased heading and a turned camera; fixes
     every few metres: the batch solution finds the three."""
-    true_c = np.array([0.02, 0.0, 0.0087, math.radians(2.0)])
+    true_c = np.array([0.02, 0.0, 0.0087, math.radians(2.0), 0.0])
     ck = gtsam.symbol("c", 0)
     graph = gtsam.NonlinearFactorGraph()
     values = gtsam.Values()
-    graph.add(calibration_prior(ck, np.zeros(CAL_DIM), (0.05, 0.05, 0.02, 0.1)))
+    graph.add(calibration_prior(ck, np.zeros(CAL_DIM), (0.05, 0.05, 0.02, 0.1, 0.02)))
     values.insert(ck, np.zeros(CAL_DIM))
     rng = np.random.default_rng(3)
     pose = gtsam.Pose2(0, 0, 0)
@@ -180,10 +180,10 @@ def test_walk_and_prior_residuals() -> None:
     a, b = gtsam.symbol("c", 0), gtsam.symbol("c", 1)
     v = gtsam.Values()
     v.insert(a, np.zeros(CAL_DIM))
-    v.insert(b, np.array([0.0, 0.0, 0.0, 0.01]))
-    walk = calibration_walk(a, b, 4.0, (1e-4, 1e-4, 1e-5, 0.005))
+    v.insert(b, np.array([0.0, 0.0, 0.0, 0.01, 0.0]))
+    walk = calibration_walk(a, b, 4.0, (1e-4, 1e-4, 1e-5, 0.005, 1e-4))
     assert walk.error(v) == pytest.approx(0.5 * (0.01 / 0.01) ** 2)
-    prior = calibration_prior(a, np.zeros(CAL_DIM), (0.05, 0.05, 0.02, 0.1))
+    prior = calibration_prior(a, np.zeros(CAL_DIM), (0.05, 0.05, 0.02, 0.1, 0.02))
     assert prior.error(v) == 0.0
 
 
@@ -206,7 +206,8 @@ def _perturbed(s: Step, c: np.ndarray, dead_wheels: bool) -> Step:
     if dead_wheels:
         dx, dy, dyaw = s.dx * (1 + c[0]), s.dy * (1 + c[1]), s.dyaw - c[2] * dt
     else:
-        dx, dy, dyaw = s.dx * (1 + c[0]), s.dy * (1 + c[0]), s.dyaw * (1 + c[1])
+        dx, dy = s.dx * (1 + c[0]), s.dy * (1 + c[0])
+        dyaw = s.dyaw * (1 + c[1]) + c[HEADING_DRIFT] * s.dx
     imu = None if s.imu_dyaw is None else s.imu_dyaw - c[2] * dt
     return Step(s.t0, s.t1, dx, dy, dyaw, s.sigma, imu, s.imu_sigma)
 
@@ -239,3 +240,49 @@ def test_keyframe_calibration_derivative_matches_recomposed_steps(dead_wheels: b
         moved = _composed([_perturbed(s, c, dead_wheels) for s in steps], None)
         numeric = gtsam.Pose2.Logmap(z.between(gtsam.Pose2(*moved.motion))) / h
         np.testing.assert_allclose(key.cal_g[:, k], numeric, atol=2e-5)
+
+
+def test_turn_scale_only_in_turns_and_heading_drift_per_metre() -> None:
+    """A differential drive's step on a straight (turning below the deadband) takes the heading
+    drift per metre and no turn scale; a step of a turn in place takes the turn scale."""
+    model = CalibrationModel(dead_wheels=False, turn_deadband=0.2)
+    straight = Step(0.0, 0.01, 0.005, 0.0, 0.0004, None, None, None)
+    turn = Step(0.0, 0.01, 0.0, 0.0, 0.008, None, None, None)
+    g = model.encoder_derivative(straight)
+    assert g[2, SCALE_B] == 0.0
+    assert g[2, HEADING_DRIFT] == pytest.approx(0.005)
+    g = model.encoder_derivative(turn)
+    assert g[2, SCALE_B] == pytest.approx(0.008)
+    assert g[2, HEADING_DRIFT] == 0.0
+
+
+def test_small_graph_recovers_heading_drift() -> None:
+    """Encoder-only straights that the encoders count straight but that curve by a wheel
+    diameter error, fixes every 2 m: the batch solution finds the drift per metre."""
+    drift = -0.0075
+    ck = gtsam.symbol("c", 0)
+    graph = gtsam.NonlinearFactorGraph()
+    values = gtsam.Values()
+    graph.add(calibration_prior(ck, np.zeros(CAL_DIM), (0.05, 0.05, 0.02, 0.1, 0.02)))
+    values.insert(ck, np.zeros(CAL_DIM))
+    model = CalibrationModel(dead_wheels=False, turn_deadband=0.2)
+    pose = gtsam.Pose2(0, 0, 0)
+    graph.add(gtsam.PriorFactorPose2(0, pose, gtsam.noiseModel.Isotropic.Sigma(3, 0.01)))
+    values.insert(0, pose)
+    rng = np.random.default_rng(4)
+    for k in range(1, 400):
+        step = Step(0.0, 0.1, 0.05, 0.0, 0.0, None, None, None)
+        g = model.encoder_derivative(step)
+        graph.add(
+            calibrated_odom_factor(k - 1, k, ck, (0.05, 0.0, 0.0), g, np.diag([1e-6, 1e-6, 1e-8]))
+        )
+        pose = pose.compose(gtsam.Pose2(0.05, 0.0, drift * 0.05))
+        values.insert(k, gtsam.Pose2(pose.x(), pose.y() + rng.normal(0, 0.05), 0.0))
+        if k % 40 == 0:
+            noisy = (pose.x() + rng.normal(0, 0.01), pose.y() + rng.normal(0, 0.01), pose.theta())
+            fix = calibrated_fix_factor(k, ck, noisy, np.diag([1e-4, 1e-4, 1e-4]), (0.0, 0.0))
+            graph.add(fix)
+    result = gtsam.LevenbergMarquardtOptimizer(graph, values).optimize()
+    c = result.atVector(ck)
+    assert c[HEADING_DRIFT] == pytest.approx(drift, abs=5e-4)
+    assert c[SCALE_B] == pytest.approx(0.0, abs=1e-3)

@@ -82,7 +82,7 @@ def test_replay_writes_the_learnt_calibration_into_the_robot_file(tmp_path: Path
     assert cal.gyro_bias == pytest.approx(math.radians(0.5), abs=math.radians(0.05))
     assert cal.camera_yaw == pytest.approx(math.radians(2.0), abs=math.radians(0.3))
     learnt = json.loads(js.read_text())["calibration"]
-    assert learnt["online"] is True and len(learnt["sigma"]) == 4
+    assert learnt["online"] is True and len(learnt["sigma"]) == 5
     plain, applied = tmp_path / "plain.json", tmp_path / "applied.json"
     assert main(["replay", str(log), "--json", str(plain), *out]) == 0
     assert (
@@ -98,9 +98,25 @@ def test_status_carries_the_calibration_and_a_restart_keeps_it() -> None:
     robot = replace(load_robot("default"), calibration=RobotCalibration(True, (0.0, 0.0), 0.0, 0.0))
     pipe = RobotSmoother("r1", lambda init: make_estimator("fixed-lag", robot, init), None)
     assert pipe.status()["calibration"]["wheel_scale"] == [0.0, 0.0]
-    learnt = CalibrationEstimate((0.01, 0.0, 0.002, 0.03), (0.001, 0.05, 1e-4, 0.002), True)
+    learnt = CalibrationEstimate(
+        (0.01, 0.0, 0.002, 0.03, 0.001), (0.001, 0.05, 1e-4, 0.002, 0.01), True
+    )
     pipe.estimator.calibration = lambda covariance=True: learnt  # type: ignore[method-assign]  # stands for a run that learnt it
     pipe._restart("test")
     status = pipe.status()["calibration"]
     assert status["wheel_scale"] == [0.01, 0.0]
     assert status["camera_yaw"] == pytest.approx(0.03)
+    assert status["heading_drift"] == pytest.approx(0.001)
+
+
+def test_robot_file_keeps_a_heading_drift_and_refuses_an_absurd_one(tmp_path: Path) -> None:
+    """`calibration.heading_drift` (rad/m) is read into the fifth component; a drift of a
+    radian a metre is a broken file."""
+    good = tmp_path / "good.yaml"
+    good.write_text("calibration:\n  heading_drift: -0.0075\n")
+    cal = load_robot(good).calibration
+    assert cal.vector()[4] == pytest.approx(-0.0075) and cal.applied()
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("calibration:\n  heading_drift: 1.0\n")
+    with pytest.raises(UserError, match="heading_drift"):
+        load_robot(bad)

@@ -110,8 +110,9 @@ class RobotCalibration:
     """What online calibration estimates (graph/calibration_factors.py), as the robot file
     keeps it: the wheels' scale errors (fractions; travel/turn, or x/y for dead wheels), the
     gyro bias (rad/s), the camera's yaw error about base_link z (rad) and a differential
-    drive's heading drift per metre of travel (rad/m: its wheels' diameters differ). The estimator applies
-    them; with `online` it also goes on estimating them from the fixes, starting here."""
+    drive's heading drift per metre of travel (rad/m: its wheels' diameters differ). The
+    estimator applies them; with `online` it also goes on estimating them from the fixes,
+    starting here."""
 
     online: bool = False
     wheel_scale: tuple[float, float] = (0.0, 0.0)

@@ -6,8 +6,9 @@ heading_drift]: the wheels' scale errors as fractions (travel/turn for a differe
 x/y for dead wheels; the true motion is the counted one times 1 + scale), the gyro's bias in
 rad/s (the IMU's heading change less bias·dt is the true one), how far the camera is turned
 about base_link z from its configured yaw (rad), and a differential drive's heading drift
-per metre of travel (rad/m: the wheels' diameters differ). Each factor is a `gtsam.CustomFactor` whose
-Jacobians are written out from GTSAM's own Pose2 Jacobians (tests check them numerically).
+per metre of travel (rad/m: the wheels' diameters differ). Each factor is a
+`gtsam.CustomFactor` whose Jacobians are written out from GTSAM's own Pose2 Jacobians (tests
+check them numerically).
 """
 
 from __future__ import annotations

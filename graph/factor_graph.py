@@ -36,8 +36,9 @@ from vitagloc.graph.relocalize import FLOOR, INFLATION
 from vitagloc.messages import Fix
 from vitagloc.planar_pose import PlanarPose
 
-# What a calibration estimate can physically be (scale, scale, rad/s, rad, rad/m), as the robot file's
-# `calibration` section allows: beyond, the solver has gone astray and its estimate is not used.
+# What a calibration estimate can physically be (scale, scale, rad/s, rad, rad/m), as the robot
+# file's `calibration` section allows: beyond, the solver has gone astray and its estimate is
+# not used.
 CAL_BOUNDS = np.array([0.5, 0.5, 1.0, 0.5, 0.2])
 # Fixes remembered with the camera yaw taken out of them, until they are added (or dropped).
 TURNED_HELD = 1000

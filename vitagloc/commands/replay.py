@@ -78,7 +78,8 @@ def register(sub: Subparsers) -> None:
         metavar="ROBOT.yaml",
         help="learn the calibration while replaying (implies --online-calibration) and write "
         "it into this robot file's calibration section, keeping the rest of the file and its "
-        "comments: wheel_scale, gyro_bias, camera_yaw, heading_drift (docs/graph.md); `online` stays as it was",
+        "comments: wheel_scale, gyro_bias, camera_yaw, heading_drift (docs/graph.md); "
+        "`online` stays as it was",
     )
     add_estimator_arguments(p)
     add_fixes_from_argument(p, "markers when the log holds marker lines and a map is in use")

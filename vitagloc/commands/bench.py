@@ -401,6 +401,14 @@ def _survey_arguments(p: argparse.ArgumentParser) -> None:
         "--survey-seed", type=SEED, default=11, help="seed of the surveyed drive (default: 11)"
     )
     p.add_argument(
+        "--anchors",
+        type=Integer(1, 1000, "a count"),
+        default=2,
+        metavar="N",
+        help="how many anchor markers the survey knows: the first seen, then each time the one "
+        "farthest from those chosen (default: 2)",
+    )
+    p.add_argument(
         "--localise-seed",
         type=SEED,
         default=12,
@@ -412,7 +420,9 @@ def bench_survey_target(args: argparse.Namespace) -> dict[str, Any]:
     """`vitagloc bench survey` from parsed arguments."""
     from vitagloc.eval.bench_survey import bench_survey
 
-    return bench_survey(args.scenario, args.survey_seed, args.localise_seed, args.duration)
+    return bench_survey(
+        args.scenario, args.survey_seed, args.localise_seed, args.duration, n_anchors=args.anchors
+    )
 
 
 def _moved_marker_arguments(p: argparse.ArgumentParser) -> None:

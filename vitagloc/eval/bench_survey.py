@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -21,23 +22,28 @@ from vitagloc.eval.replay import run_estimator
 from vitagloc.frontends.fix_source import FixSource
 from vitagloc.frontends.marker_fixes import marker_in_base
 from vitagloc.geometry import wrap
-from vitagloc.graph.survey import Drive, MarkerKey, build_drive, survey
+from vitagloc.graph.survey import Drive, MarkerKey, SurveyedMarker, build_drive, survey
 from vitagloc.sim.scenario_file import load_scenario
 from vitagloc.sim.simulator import simulate
 from vitagloc.sim.world.moved_markers import world_markers
 
 
-def pick_anchors(drive: Drive, truth: MarkerMap) -> list[MarkerKey]:
-    """Two anchors as a site would choose them: the first marker the drive saw and the one it
-    saw farthest from it."""
+def pick_anchors(drive: Drive, truth: MarkerMap, n: int = 2) -> list[MarkerKey]:
+    """`n` anchors as a site would choose them: the first marker the drive saw, then each time
+    the seen marker farthest from every anchor chosen so far (spread over the site)."""
     seen = list(dict.fromkeys(s.marker for s in drive.sightings))
     if not seen:
         raise ValueError("the survey drive saw no marker")
-    first = truth.markers[seen[0]]
-    far = max(
-        seen, key=lambda k: math.hypot(truth.markers[k].x - first.x, truth.markers[k].y - first.y)
-    )
-    return [seen[0], far]
+    xy = {k: (truth.markers[k].x, truth.markers[k].y) for k in seen}
+    chosen = [seen[0]]
+    while len(chosen) < min(n, len(seen)):
+        chosen.append(
+            max(
+                (k for k in seen if k not in chosen),
+                key=lambda k: min(math.dist(xy[k], xy[a]) for a in chosen),
+            )
+        )
+    return chosen
 
 
 def map_errors(surveyed: dict[MarkerKey, MarkerSpec], truth: MarkerMap) -> dict[str, float]:
@@ -56,14 +62,23 @@ def map_errors(surveyed: dict[MarkerKey, MarkerSpec], truth: MarkerMap) -> dict[
     }
 
 
+def predicted_rmse(markers: Iterable[SurveyedMarker]) -> float:
+    """The position RMSE the survey's own marginal covariances predict (m): sqrt(mean(σx² + σy²)).
+    Near the measured RMSE, the map is as good as the drive's information allows."""
+    var = [float(m.cov[0, 0] + m.cov[1, 1]) for m in markers]
+    return math.sqrt(sum(var) / len(var)) if var else math.nan
+
+
 def bench_survey(
     scenario_name: str,
     survey_seed: int,
     localise_seed: int,
     duration: float | None,
     method: str = Method.FIXED_LAG.value,
+    n_anchors: int = 2,
 ) -> dict[str, Any]:
-    """Survey drive A, score its map, localise drive B on it and on the true map."""
+    """Survey drive A from `n_anchors` anchors, score its map (and what its own covariance
+    predicts of that score), localise drive B on it and on the true map."""
     scenario = load_scenario(scenario_name)
     mapped = load_marker_map(scenario.map)
     truth = world_markers(mapped, scenario.moved_markers, scenario.source)
@@ -74,11 +89,12 @@ def bench_survey(
 
     run_a = simulate(scenario, mapped, robot, duration, survey_seed)
     drive = build_drive((m for _, m in run_a.events), robot, marker_in_base)
-    anchors = pick_anchors(drive, truth)
+    anchors = pick_anchors(drive, truth, n_anchors)
     say(f"drive A (seed {survey_seed}): {drive.n_keys} keys, anchors {[k[1] for k in anchors]}")
     result = survey([drive], {k: truth.markers[k] for k in anchors}, robot, progress=say)
     specs = {k: m.spec for k, m in result.markers.items()}
     errors = map_errors({k: s for k, s in specs.items() if k not in anchors}, truth)
+    predicted = predicted_rmse(m for k, m in result.markers.items() if k not in anchors)
     surveyed = MarkerMap(specs, mapped.shelves, "surveyed")
     run_b = simulate(scenario, mapped, robot, duration, localise_seed)
     ate = {}
@@ -100,6 +116,7 @@ def bench_survey(
         "path_m": float(run_a.trajectory.s[-1]),
         "anchors": [k[1] for k in anchors],
         **errors,
+        "predicted_position_rmse_m": predicted,
         "markers_surveyed": len(specs),
         "method": method,
         "ate_surveyed_map_m": ate["surveyed"],
@@ -109,7 +126,8 @@ def bench_survey(
     print(
         f"survey of {scenario.name} seed {survey_seed} ({out['path_m']:.0f} m): "
         f"{errors['markers']} markers "
-        f"(+2 anchors), position RMSE {errors['position_rmse_m'] * 100:.1f} cm, max "
+        f"(+{len(anchors)} anchors), position RMSE {errors['position_rmse_m'] * 100:.1f} cm "
+        f"(its covariance predicts {predicted * 100:.1f}), max "
         f"{errors['position_max_m'] * 100:.1f} cm, yaw max {errors['yaw_max_deg']:.2f} deg"
     )
     print(

@@ -83,8 +83,10 @@ class Drive:
 def build_drive(
     ms: Iterable[Measurement], robot: RobotConfig, observe: Observe, period: float = 0.2
 ) -> Drive:
-    """Keys every `period` s (sooner on motion) along a log's odometry, each observation on
-    the key before it, moved by the encoders' motion in between."""
+    """Keys every `period` s (sooner on motion) along a log's odometry and at every camera
+    frame's odometry step, so that each observation sits on a key of its own time (moving it
+    there by the encoders, a drive's worth of key spacing, would blur its bearing, its best
+    part, by the encoders' heading error)."""
     sync = OdomImuSync()
     frames = Keyframer(
         KeyframeRule(period, 0.5, 0.3),
@@ -92,8 +94,10 @@ def build_drive(
         lambda s: s.imu_sigma or robot.imu_noise.sigma(s.t1 - s.t0),
     )
     drive = Drive()
-    observations: list[MarkerObs] = []
-    imu: list[ImuYaw] = []
+    measurements = list(ms)
+    observations = [m for m in measurements if isinstance(m, MarkerObs)]
+    frame_times = sorted({o.t for o in observations if math.isfinite(o.t)}, reverse=True)
+    imu = [m for m in measurements if isinstance(m, ImuYaw)]  # own factors (survey_gyro)
 
     def take(steps: list[Step]) -> None:
         for s in steps:
@@ -101,16 +105,18 @@ def build_drive(
                 drive.t0 = s.t0
                 frames.start(s.t0)
             frames.add(s)
-            if frames.due():
+            frame = None
+            while frame_times and frame_times[-1] <= s.t1:
+                frame = frame_times.pop()
+            if frame is not None and frame - s.t0 < s.t1 - frame:
+                if len(frames.steps) > 1:  # else the newest key is at s.t0 already
+                    drive.steps.append(frames.cut(len(frames.steps) - 1))
+            elif frame is not None or frames.due():
                 drive.steps.append(frames.cut())
 
-    for m in ms:
+    for m in measurements:
         if isinstance(m, Odom):
             take(sync.add_odom(m))
-        elif isinstance(m, ImuYaw):
-            imu.append(m)  # its own factors, with the gyro's bias (graph/survey_gyro.py)
-        elif isinstance(m, MarkerObs):
-            observations.append(m)
     take(sync.flush())
     if frames.steps:
         drive.steps.append(frames.cut())
@@ -121,16 +127,17 @@ def build_drive(
 
 
 def _place(drive: Drive, observations: list[MarkerObs], observe: Observe) -> None:
-    """Each observation on the key at or before its time (none outside the drive's keys)."""
+    """Each observation on the key nearest its time (none outside the drive's keys), moved
+    there by the encoders' motion in between (at most one odometry step)."""
     if drive.t0 is None:
         drive.counts["observations_outside_drive"] += len(observations)
         return
     starts = np.array([drive.t0] + [s.t1 for s in drive.steps])
     for obs in observations:
-        k = int(np.searchsorted(starts, obs.t, side="right")) - 1
-        if k < 0 or k >= len(starts) or (k == len(starts) - 1 and obs.t > starts[-1]):
+        if not (math.isfinite(obs.t) and starts[0] <= obs.t <= starts[-1]):
             drive.counts["observations_outside_drive"] += 1
             continue
+        k = int(np.argmin(np.abs(starts - obs.t)))
         try:
             rel, cov, z = observe(obs)
         except (ValueError, ArithmeticError):
@@ -139,9 +146,14 @@ def _place(drive: Drive, observations: list[MarkerObs], observe: Observe) -> Non
         if not (np.all(np.isfinite(cov)) and all(math.isfinite(v) for v in rel)):
             drive.counts["observations_rejected"] += 1
             continue
-        moved = ORIGIN
-        if k < len(drive.steps) and obs.t > starts[k]:
-            moved = motion_between(drive.steps[k].steps, starts[k], obs.t)
+        if obs.t >= starts[k]:
+            moved = (
+                ORIGIN
+                if k == len(drive.steps)
+                else motion_between(drive.steps[k].steps, starts[k], obs.t)
+            )
+        else:
+            moved = motion_between(drive.steps[k - 1].steps, obs.t, starts[k]).inverse()
         cov_local = rotate_cov(cov, -rel.yaw) + OBS_FLOOR * np.eye(3)
         drive.sightings.append(
             Sighting(k, (obs.family, obs.marker), moved.compose(rel), cov_local, z, obs.size)

@@ -13,7 +13,7 @@ import pytest
 from vitagloc.cli import main
 from vitagloc.config.marker_map import load_marker_map
 from vitagloc.config.robot import load_robot
-from vitagloc.eval.bench_survey import map_errors, pick_anchors
+from vitagloc.eval.bench_survey import map_errors, pick_anchors, predicted_rmse
 from vitagloc.frontends.marker_fixes import marker_in_base
 from vitagloc.graph.survey import build_drive, survey
 from vitagloc.logfile import LogHeader, LogWriter
@@ -45,6 +45,26 @@ def test_survey_recovers_the_map_within_bounds(run: SimRun) -> None:
         sigma = math.sqrt(m.cov[0, 0] + m.cov[1, 1])
         assert np.all(np.isfinite(m.cov)) and sigma < 0.5
         assert m.anchor == (key in anchors)
+    # the map is as good as its own covariance says (within a factor of the seed's luck)
+    predicted = predicted_rmse(m for k, m in result.markers.items() if k not in anchors)
+    assert 0.33 * predicted < errors["position_rmse_m"] < 3.0 * predicted
+
+
+def test_each_observation_sits_on_a_key_of_its_own_time(run: SimRun) -> None:
+    drive = build_drive((m for _, m in run.events), ROBOT, marker_in_base)
+    assert drive.t0 is not None
+    starts = np.array([drive.t0] + [s.t1 for s in drive.steps])
+    observed = sorted(m.t for _, m in run.events if isinstance(m, MarkerObs))
+    assert len(drive.sightings) == len(observed)
+    # the key is the odometry step boundary nearest the frame: half a (jittered) 100 Hz step
+    assert max(float(np.min(np.abs(starts - t))) for t in observed) <= 0.006
+
+
+def test_more_anchors_spread_over_the_drive(run: SimRun) -> None:
+    drive = build_drive((m for _, m in run.events), ROBOT, marker_in_base)
+    two, four = pick_anchors(drive, MAP), pick_anchors(drive, MAP, 4)
+    assert four[:2] == two and len(set(four)) == 4
+    assert two[0] == drive.sightings[0].marker
 
 
 def test_hostile_observations_are_counted_and_the_survey_goes_on(run: SimRun) -> None:

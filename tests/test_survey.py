@@ -132,3 +132,18 @@ def test_bad_survey_arguments_are_one_line(
     err = capsys.readouterr().err
     assert says in err and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
+
+
+BUDGET = {
+    "ideal_imu": lambda sc: sc.imu.gyro_bias == 0.0 and sc.imu.mag_tau == 0.0,
+    "ideal_encoders": lambda sc: sc.encoders.wheel_base_error == 0.0 and sc.encoders.noise == 0.0,
+    "fine_camera": lambda sc: sc.camera.bearing_sigma == SC.camera.bearing_sigma / 10,
+}
+
+
+@pytest.mark.parametrize("name", sorted(BUDGET))
+def test_error_budget_scenarios_change_one_sensor(name: str) -> None:
+    path = Path(__file__).resolve().parents[1] / "docs" / "survey-budget" / f"{name}.yaml"
+    sc = load_scenario(path)
+    assert sc.map == SC.map and sc.path == SC.path and sc.robot == SC.robot
+    assert BUDGET[name](sc)

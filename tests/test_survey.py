@@ -37,10 +37,11 @@ def test_survey_recovers_the_map_within_bounds(run: SimRun) -> None:
     result = survey([drive], {k: MAP.markers[k] for k in anchors}, ROBOT)
     assert len(result.markers) >= 15
     errors = map_errors({k: m.spec for k, m in result.markers.items() if k not in anchors}, MAP)
-    # 60 s of the loop, 2 anchors: measured 5 cm RMSE; the bounds leave room for other seeds
-    assert errors["position_rmse_m"] < 0.10
+    # 60 s of the loop, 2 anchors: measured 3.7 cm RMSE (4.1 predicted), 10.7 cm max, 0.82°
+    # yaw max; the bounds leave room for other seeds
+    assert errors["position_rmse_m"] < 0.08
     assert errors["position_max_m"] < 0.20
-    assert errors["yaw_max_deg"] < 2.0
+    assert errors["yaw_max_deg"] < 1.5
     for key, m in result.markers.items():
         sigma = math.sqrt(m.cov[0, 0] + m.cov[1, 1])
         assert np.all(np.isfinite(m.cov)) and sigma < 0.5

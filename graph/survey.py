@@ -170,6 +170,14 @@ class SurveyedMarker:
     anchor: bool
 
 
+def predicted_rmse(markers: Iterable[SurveyedMarker]) -> float:
+    """The position RMSE the survey's own marginal covariances predict (m): sqrt(mean(σx² + σy²))
+    over `markers` (the non-anchors); NaN for none. A site reads it to know when a map needs
+    another anchor or lap; on simulated drives it is near the measured RMSE."""
+    var = [float(m.cov[0, 0] + m.cov[1, 1]) for m in markers]
+    return math.sqrt(sum(var) / len(var)) if var else math.nan
+
+
 @dataclass
 class SurveyResult:
     """Every marker the drives saw, and what the survey counted."""

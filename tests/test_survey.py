@@ -13,9 +13,9 @@ import pytest
 from vitagloc.cli import main
 from vitagloc.config.marker_map import load_marker_map
 from vitagloc.config.robot import load_robot
-from vitagloc.eval.bench_survey import map_errors, pick_anchors, predicted_rmse
+from vitagloc.eval.bench_survey import map_errors, pick_anchors
 from vitagloc.frontends.marker_fixes import marker_in_base
-from vitagloc.graph.survey import build_drive, survey
+from vitagloc.graph.survey import build_drive, predicted_rmse, survey
 from vitagloc.logfile import LogHeader, LogWriter
 from vitagloc.messages import ImuYaw, MarkerObs, Odom
 from vitagloc.sim.scenario_file import load_scenario
@@ -109,7 +109,8 @@ def test_the_command_writes_a_map_that_replay_reads(
     surveyed = load_marker_map(out)
     assert len(surveyed) >= 15
     assert all(m.cov is not None for m in surveyed.markers.values())
-    assert "wrote" in capsys.readouterr().out
+    said = capsys.readouterr().out
+    assert "wrote" in said and "position RMSE predicted" in said
     assert main(["survey", str(log), "--out", str(tmp_path / "start.yaml"), "--quiet"]) == 0
     tum = tmp_path / "est.tum"
     assert main(["replay", str(log), "--map", str(out), "--out", str(tum), "--quiet"]) == 0

@@ -122,7 +122,15 @@ def _summary(result: Any, out: Path) -> dict[str, Any]:
                 "anchor": m.anchor,
             }
         )
-    return {"out": str(out), "counts": dict(result.counts), "markers": markers}
+    from vitagloc.graph.survey import predicted_rmse
+
+    predicted = predicted_rmse(m for m in result.markers.values() if not m.anchor)
+    return {
+        "out": str(out),
+        "counts": dict(result.counts),
+        "predicted_position_rmse_m": None if math.isnan(predicted) else predicted,
+        "markers": markers,
+    }
 
 
 def run(args: argparse.Namespace) -> int:
@@ -185,10 +193,13 @@ def run(args: argparse.Namespace) -> int:
         write_json(args.json, summary)
     sig = [max(s["sigma"][0], s["sigma"][1]) for s in summary["markers"] if not s["anchor"]]
     worst = f"{max(sig) * 100:.1f} cm" if sig else "-"
+    rmse = summary["predicted_position_rmse_m"]
+    predicted = f"{rmse * 100:.1f} cm" if rmse is not None else "-"
     print(
         f"vitagloc survey: {len(specs)} markers ({len(anchors)} anchors), "
         f"{result.counts['sightings_used']} sightings used, "
-        f"{result.counts['sightings_gated']} gated; largest position sigma {worst}; wrote {out}",
+        f"{result.counts['sightings_gated']} gated; position RMSE predicted {predicted}, "
+        f"largest sigma {worst}; wrote {out}",
         file=report_stream(args.json),
     )
     return 0

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -22,7 +21,7 @@ from vitagloc.eval.replay import run_estimator
 from vitagloc.frontends.fix_source import FixSource
 from vitagloc.frontends.marker_fixes import marker_in_base
 from vitagloc.geometry import wrap
-from vitagloc.graph.survey import Drive, MarkerKey, SurveyedMarker, build_drive, survey
+from vitagloc.graph.survey import Drive, MarkerKey, build_drive, predicted_rmse, survey
 from vitagloc.sim.scenario_file import load_scenario
 from vitagloc.sim.simulator import simulate
 from vitagloc.sim.world.moved_markers import world_markers
@@ -60,13 +59,6 @@ def map_errors(surveyed: dict[MarkerKey, MarkerSpec], truth: MarkerMap) -> dict[
         "position_max_m": float(p.max()),
         "yaw_max_deg": math.degrees(max(yaw)),
     }
-
-
-def predicted_rmse(markers: Iterable[SurveyedMarker]) -> float:
-    """The position RMSE the survey's own marginal covariances predict (m): sqrt(mean(σx² + σy²)).
-    Near the measured RMSE, the map is as good as the drive's information allows."""
-    var = [float(m.cov[0, 0] + m.cov[1, 1]) for m in markers]
-    return math.sqrt(sum(var) / len(var)) if var else math.nan
 
 
 def bench_survey(

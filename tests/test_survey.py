@@ -15,7 +15,7 @@ from vitagloc.config.marker_map import load_marker_map
 from vitagloc.config.robot import load_robot
 from vitagloc.eval.bench_survey import map_errors, pick_anchors
 from vitagloc.frontends.marker_fixes import marker_in_base
-from vitagloc.graph.survey import build_drive, survey
+from vitagloc.graph.survey import build_drive, predicted_rmse, survey
 from vitagloc.logfile import LogHeader, LogWriter
 from vitagloc.messages import ImuYaw, MarkerObs, Odom
 from vitagloc.sim.scenario_file import load_scenario
@@ -37,14 +37,35 @@ def test_survey_recovers_the_map_within_bounds(run: SimRun) -> None:
     result = survey([drive], {k: MAP.markers[k] for k in anchors}, ROBOT)
     assert len(result.markers) >= 15
     errors = map_errors({k: m.spec for k, m in result.markers.items() if k not in anchors}, MAP)
-    # 60 s of the loop, 2 anchors: measured 5 cm RMSE; the bounds leave room for other seeds
-    assert errors["position_rmse_m"] < 0.10
+    # 60 s of the loop, 2 anchors: measured 3.7 cm RMSE (4.1 predicted), 10.7 cm max, 0.82°
+    # yaw max; the bounds leave room for other seeds
+    assert errors["position_rmse_m"] < 0.08
     assert errors["position_max_m"] < 0.20
-    assert errors["yaw_max_deg"] < 2.0
+    assert errors["yaw_max_deg"] < 1.5
     for key, m in result.markers.items():
         sigma = math.sqrt(m.cov[0, 0] + m.cov[1, 1])
         assert np.all(np.isfinite(m.cov)) and sigma < 0.5
         assert m.anchor == (key in anchors)
+    # the map is as good as its own covariance says (within a factor of the seed's luck)
+    predicted = predicted_rmse(m for k, m in result.markers.items() if k not in anchors)
+    assert 0.33 * predicted < errors["position_rmse_m"] < 3.0 * predicted
+
+
+def test_each_observation_sits_on_a_key_of_its_own_time(run: SimRun) -> None:
+    drive = build_drive((m for _, m in run.events), ROBOT, marker_in_base)
+    assert drive.t0 is not None
+    starts = np.array([drive.t0] + [s.t1 for s in drive.steps])
+    observed = sorted(m.t for _, m in run.events if isinstance(m, MarkerObs))
+    assert len(drive.sightings) == len(observed)
+    # the key is the odometry step boundary nearest the frame: half a (jittered) 100 Hz step
+    assert max(float(np.min(np.abs(starts - t))) for t in observed) <= 0.006
+
+
+def test_more_anchors_spread_over_the_drive(run: SimRun) -> None:
+    drive = build_drive((m for _, m in run.events), ROBOT, marker_in_base)
+    two, four = pick_anchors(drive, MAP), pick_anchors(drive, MAP, 4)
+    assert four[:2] == two and len(set(four)) == 4
+    assert two[0] == drive.sightings[0].marker
 
 
 def test_hostile_observations_are_counted_and_the_survey_goes_on(run: SimRun) -> None:
@@ -88,7 +109,8 @@ def test_the_command_writes_a_map_that_replay_reads(
     surveyed = load_marker_map(out)
     assert len(surveyed) >= 15
     assert all(m.cov is not None for m in surveyed.markers.values())
-    assert "wrote" in capsys.readouterr().out
+    said = capsys.readouterr().out
+    assert "wrote" in said and "position RMSE predicted" in said
     assert main(["survey", str(log), "--out", str(tmp_path / "start.yaml"), "--quiet"]) == 0
     tum = tmp_path / "est.tum"
     assert main(["replay", str(log), "--map", str(out), "--out", str(tum), "--quiet"]) == 0
@@ -112,3 +134,18 @@ def test_bad_survey_arguments_are_one_line(
     err = capsys.readouterr().err
     assert says in err and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
+
+
+BUDGET = {
+    "ideal_imu": lambda sc: sc.imu.gyro_bias == 0.0 and sc.imu.mag_tau == 0.0,
+    "ideal_encoders": lambda sc: sc.encoders.wheel_base_error == 0.0 and sc.encoders.noise == 0.0,
+    "fine_camera": lambda sc: sc.camera.bearing_sigma == SC.camera.bearing_sigma / 10,
+}
+
+
+@pytest.mark.parametrize("name", sorted(BUDGET))
+def test_error_budget_scenarios_change_one_sensor(name: str) -> None:
+    path = Path(__file__).resolve().parents[1] / "docs" / "survey-budget" / f"{name}.yaml"
+    sc = load_scenario(path)
+    assert sc.map == SC.map and sc.path == SC.path and sc.robot == SC.robot
+    assert BUDGET[name](sc)

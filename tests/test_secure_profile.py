@@ -29,6 +29,7 @@ from vitagloc.config.paths import CONFIG_DIR
 from vitagloc.config.yamlio import Node, load_yaml
 from vitagloc.config.zenoh_secure import SecureProfile, access_control, load_secure, parse_secure
 from vitagloc.errors import UserError
+from vitagloc.wire import INPUT_STREAMS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -151,9 +152,11 @@ def test_one_rule_set_per_role() -> None:
         "vitagloc/r1/odom",
         "vitagloc/r1/imu",
         "vitagloc/r1/fix",
+        "vitagloc/r1/marker",
         "vitagloc/r1/camera/**",
         "vitagloc/r1/status",
     }
+    assert {f"vitagloc/r1/{s}" for s in INPUT_STREAMS} <= robot  # what the service takes in
     assert _allowed(acl, "robot.r1", "put") == robot
     assert _allowed(acl, "robot.r2", "put") == {k.replace("r1", "r2") for k in robot}
     assert _allowed(acl, "sim.r1", "put") == robot | {"vitagloc/r1/sim/truth"}

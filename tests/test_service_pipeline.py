@@ -22,6 +22,7 @@ from vitagloc.nodes.inbox import Inbox
 from vitagloc.nodes.robot_smoother import RobotSmoother, restart_pose
 from vitagloc.sim.scenario_file import load_scenario
 from vitagloc.sim.simulator import simulate
+from vitagloc.wire import INPUT_STREAMS
 
 ROBOT = load_robot("default")
 SC = load_scenario("warehouse_loop")
@@ -152,6 +153,14 @@ def test_the_inbox_is_bounded_per_stream_and_keeps_arrival_order() -> None:
     odom_at = {p: i for i, (s, p) in enumerate(items)}
     assert odom_at[b"o45"] < odom_at[b"f45"] < odom_at[b"o46"]  # arrival order across streams
     assert len(box) == 0
+
+
+def test_every_input_stream_has_a_queue_and_an_unknown_one_is_counted() -> None:
+    box = Inbox()
+    for stream in INPUT_STREAMS:  # the service subscribes to each: each needs its queue
+        box.put(stream, stream.encode())
+    assert [s for s, _ in box.take_all()] == list(INPUT_STREAMS)
+    assert box.put("bogus", b"x") is False and box.refused["bogus"] == 1 and len(box) == 0
 
 
 # --- the pipeline on a simulated run ---------------------------------------------------------

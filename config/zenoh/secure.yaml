@@ -23,6 +23,7 @@ secure:
         - vitagloc/{robot}/odom
         - vitagloc/{robot}/imu
         - vitagloc/{robot}/fix
+        - vitagloc/{robot}/marker
         - vitagloc/{robot}/camera/**
         - vitagloc/{robot}/status
       # Its own nodes' tokens only: never vitagloc/alive/serve/R, which tells a standby
@@ -37,6 +38,7 @@ secure:
         - vitagloc/{robot}/odom
         - vitagloc/{robot}/imu
         - vitagloc/{robot}/fix
+        - vitagloc/{robot}/marker
         - vitagloc/{robot}/camera/**
         - vitagloc/{robot}/status
         - vitagloc/{robot}/sim/truth

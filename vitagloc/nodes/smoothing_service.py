@@ -424,6 +424,9 @@ class SmoothingService:
             fields["counts"].update(
                 {f"dropped_{s}_inbox": n for s, n in served.inbox.dropped.items() if n}
             )
+            fields["counts"].update(
+                {f"refused_{s}_inbox": n for s, n in served.inbox.refused.items() if n}
+            )
         fields["other_robots"] = sorted(self.other_robots)[:100]
         fields["service"] = dict(self.counts)
         served.last_status = encode_status(fields)

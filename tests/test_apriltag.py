@@ -43,6 +43,7 @@ def test_reader_names_the_library_for_its_families_only():
     assert reader("aruco:DICT_4X4_50") == "cv2.aruco"
 
 
+@pytest.mark.slow  # four processes, each loading the library
 def test_detectors_are_released_without_crashing():
     """The binding's own destructor reads freed memory; ours detaches the families first."""
     code = (

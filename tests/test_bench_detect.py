@@ -58,6 +58,7 @@ def test_mirror_frames_read_as_the_mirror_id():
     assert ids in ([], [mirror_id(frame.markers[0].id)])
 
 
+@pytest.mark.slow  # a whole run: `make test` has it, `make test-fast` not
 def test_bench_detect_reports_every_reader_by_size_class(tmp_path, capsys):
     out = tmp_path / "bench.json"
     args = ["--frames", "1", "--clutter", "3", "--hard", "2", "--mirrors", "2", "--seconds", "0.2"]

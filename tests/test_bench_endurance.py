@@ -21,6 +21,7 @@ def log(tmp_path_factory: pytest.TempPathFactory) -> str:
     return str(path)
 
 
+@pytest.mark.slow  # a whole run: `make test` has it, `make test-fast` not
 @pytest.mark.parametrize("method", ["fixed-lag", "kf"])
 def test_a_run_reports_every_minute_keys_and_memory(method: str, log: str) -> None:
     r = run_method(method, log, progress=False)
@@ -35,6 +36,7 @@ def test_a_run_reports_every_minute_keys_and_memory(method: str, log: str) -> No
     assert r["rss_end_mb"] >= r["rss_before_robot_mb"] > 50  # gtsam and numpy are in
 
 
+@pytest.mark.slow  # a process per method, each importing gtsam
 def test_the_command_runs_each_method_in_its_own_process(log: str, tmp_path: Path) -> None:
     out = tmp_path / "e.json"
     args = ["bench", "endurance", "--log", log, "--methods", "dr,kf", "--json", str(out)]

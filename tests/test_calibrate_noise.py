@@ -51,6 +51,7 @@ def synthetic(noise: OdomNoise, seed: int) -> tuple[list[Odom], list[Truth]]:
     return odom, truth
 
 
+@pytest.mark.slow  # a whole run: `make test` has it, `make test-fast` not
 def test_the_fit_finds_the_noise_the_odometry_has() -> None:
     odom, truth = synthetic(TRUE, 1)
     start = replace(TRUE, per_sqrt_m=(0.001, 0.001, 0.001), per_sqrt_rad=0.01, per_sqrt_rad_xy=0.1)
@@ -74,6 +75,7 @@ def test_the_turn_deadband_keeps_noise_from_counting_as_turns() -> None:
     assert jitter.sigma(0.005, 0.0, 0.0005, 0.01) == jitter.sigma(0.005, 0.0, 0.0, 0.01)
 
 
+@pytest.mark.slow  # a whole run: `make test` has it, `make test-fast` not
 def test_calibrate_noise_writes_the_robot_file(tmp_path: Path) -> None:
     log = tmp_path / "run.jsonl"
     assert main(["sim", "--scenario", "long_corridor", "--duration", "120", "--out", str(log)]) == 0

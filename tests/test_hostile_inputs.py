@@ -103,6 +103,7 @@ def test_an_absurd_first_fix_is_not_taken_as_the_truth(method: str) -> None:
     assert abs(out[-1].x - (5.0 + 2.99)) < 0.05 and abs(out[-1].y - 1.0) < 0.05
 
 
+@pytest.mark.slow  # a whole run: `make test` has it, `make test-fast` not
 @pytest.mark.parametrize("method", ["fixed-lag", "isam2"])
 def test_a_burst_of_absurd_fixes_never_gets_past_the_gate(method: str) -> None:
     import numpy as np

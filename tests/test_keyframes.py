@@ -200,6 +200,7 @@ def wrap_pi(a: float) -> float:
     return math.remainder(a, 2 * math.pi)
 
 
+@pytest.mark.slow  # a whole run: `make test` has it, `make test-fast` not
 @pytest.mark.parametrize("method", ["fixed-lag", "kf", "dr"])
 def test_what_an_estimator_holds_is_bounded_by_time_not_by_the_run(method: str) -> None:
     est = make_estimator(method, ROBOT, InitialPose(0, 0, 0), EstimatorOptions())

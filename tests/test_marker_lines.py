@@ -156,6 +156,7 @@ def mean_dx(run: SimRun, source: FixSource) -> float:
     return float(np.mean([p.x - np.interp(p.t, tt, tx) for p in late]))
 
 
+@pytest.mark.slow  # a whole run: `make test` has it, `make test-fast` not
 def test_a_drive_is_localised_on_another_map_from_its_observations(run: SimRun) -> None:
     """Every marker 0.5 m further along x in the map given: from the observations the robot
     is placed 0.5 m along x; from the log's fix lines (made with the true map) it is not."""

@@ -28,6 +28,7 @@ def result() -> dict:
     return bench_moved_marker("marker_moved_midrun")
 
 
+@pytest.mark.slow  # two 700 s drives through the service's pipeline
 def test_the_moved_marker_is_flagged_within_a_few_passes(result: dict) -> None:
     assert result["flagged_on_pass"] is not None and result["flagged_on_pass"] <= 3
     dx, dy, dyaw = result["estimated_move"]
@@ -39,6 +40,7 @@ def test_the_moved_marker_is_flagged_within_a_few_passes(result: dict) -> None:
     assert result["control_suspects"] == []
 
 
+@pytest.mark.slow  # two 700 s drives through the service's pipeline
 def test_the_pose_never_jumps_because_of_it(result: dict) -> None:
     assert result["max_jump_near_marker_m"] < 0.05
     assert result["ate_rmse_m"] < 1.5 * result["ate_control_rmse_m"] + 0.005

@@ -95,6 +95,7 @@ def _write(run: SimRun, path: Path) -> None:
     w.close()
 
 
+@pytest.mark.slow  # a whole run: `make test` has it, `make test-fast` not
 def test_the_command_writes_a_map_that_replay_reads(
     run: SimRun, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

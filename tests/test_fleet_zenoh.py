@@ -22,6 +22,7 @@ from typing import Any
 
 import pytest
 import zenoh
+from processes import text
 from waiting import wait_until
 
 from vitagloc.bus import ZenohSettings, open_session
@@ -48,27 +49,12 @@ Process = subprocess.Popen[bytes]
 # ------------------------------------------------------------------ processes
 
 
-@pytest.fixture
-def procs() -> Iterator[list[Process]]:
-    """The processes a test started; whatever still runs at its end is killed."""
-    started: list[Process] = []
-    yield started
-    for p in started:
-        if p.poll() is None:
-            p.kill()
-            p.wait(timeout=30)
-
-
 def script(name: str, args: list[str], log: Path) -> Process:
     """Start one of the helper scripts beside this file (its output in `log`)."""
     fh = log.open("w", encoding="utf-8")
     return subprocess.Popen(
         [sys.executable, "-u", str(TESTS / name), *args], stdout=fh, stderr=subprocess.STDOUT
     )
-
-
-def text(log: Path) -> str:
-    return log.read_text(encoding="utf-8", errors="replace") if log.exists() else ""
 
 
 def wait_line(log: Path, line: str, proc: Process, timeout: float = 120.0) -> None:

@@ -14,12 +14,12 @@ import struct
 import subprocess
 import threading
 from collections import Counter
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 import zenoh
+from processes import text
 from waiting import wait_until
 
 from vitagloc.bus import ZenohSettings, open_session
@@ -27,20 +27,6 @@ from vitagloc.demo import free_port, vitagloc_process
 from vitagloc.nodes.rmw_zenoh_format import POSE_HASH, POSE_TYPE, TF_HASH, TF_TYPE
 
 pytestmark = pytest.mark.slow
-
-
-@pytest.fixture
-def procs() -> Iterator[list[subprocess.Popen[bytes]]]:
-    started: list[subprocess.Popen[bytes]] = []
-    yield started
-    for p in started:
-        if p.poll() is None:
-            p.kill()
-            p.wait(timeout=30)
-
-
-def text(path: Path) -> str:
-    return path.read_text(encoding="utf-8", errors="replace") if path.exists() else ""
 
 
 class FoxgloveClient:

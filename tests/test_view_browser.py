@@ -12,10 +12,10 @@ import os
 import shutil
 import signal
 import subprocess
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from processes import text
 from waiting import wait_until
 
 from vitagloc.demo import free_port, vitagloc_process
@@ -37,20 +37,6 @@ def chromium_or_skip() -> str:
             "as root), or point VITAGLOC_CHROMIUM at a Chromium executable"
         )
     return CHROMIUM
-
-
-@pytest.fixture
-def procs() -> Iterator[list[subprocess.Popen[bytes]]]:
-    started: list[subprocess.Popen[bytes]] = []
-    yield started
-    for p in started:
-        if p.poll() is None:
-            p.kill()
-            p.wait(timeout=30)
-
-
-def text(path: Path) -> str:
-    return path.read_text(encoding="utf-8", errors="replace") if path.exists() else ""
 
 
 def colour_pixels(png: Path, rgb: tuple[int, int, int]) -> int:

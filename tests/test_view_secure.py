@@ -9,10 +9,10 @@ import json
 import signal
 import subprocess
 import urllib.request
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from processes import text
 from secure_fleet import make_fleet
 from waiting import wait_until
 
@@ -40,20 +40,6 @@ def test_serve_refuses_the_view_under_the_secure_profile(
     for flag in ("--view", "--foxglove"):
         assert main(["serve", "--secure", str(fleet / "service"), flag, "0"]) == 2
         assert "vitagloc view --secure CLIENT_DIR" in capsys.readouterr().err
-
-
-@pytest.fixture
-def procs() -> Iterator[list[subprocess.Popen[bytes]]]:
-    started: list[subprocess.Popen[bytes]] = []
-    yield started
-    for p in started:
-        if p.poll() is None:
-            p.kill()
-            p.wait(timeout=30)
-
-
-def text(path: Path) -> str:
-    return path.read_text(encoding="utf-8", errors="replace") if path.exists() else ""
 
 
 @pytest.mark.slow

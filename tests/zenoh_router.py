@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import signal
 import sys
-import time
 
 import zenoh
 
@@ -20,12 +19,11 @@ def main() -> None:
     cfg.insert_json5("mode", json.dumps("router"))
     cfg.insert_json5("scouting/multicast/enabled", "false")
     cfg.insert_json5("listen/endpoints", json.dumps([sys.argv[1]]))
+    # SIGTERM blocked before Zenoh starts its threads (they inherit the mask), then waited for
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
     session = zenoh.open(cfg)
-    stop = []
-    signal.signal(signal.SIGTERM, lambda *_: stop.append(True))
     print("router ready", flush=True)
-    while not stop:
-        time.sleep(0.1)
+    signal.sigwait({signal.SIGTERM})
     session.close()
     print("router stopped", flush=True)
 

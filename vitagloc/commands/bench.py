@@ -73,14 +73,20 @@ def _detect_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=SEED, default=0, help="frame generator seed (default: 0)")
 
 
-def _smoother_arguments(p: argparse.ArgumentParser) -> None:
+def _duration_argument(p: argparse.ArgumentParser, default: float | None, help: str) -> None:
+    """--duration S: simulated seconds (units accepted, checked)."""
+    p.add_argument("--duration", type=SIM_DURATION, default=default, metavar="S", help=help)
+
+
+def _scenario_argument(p: argparse.ArgumentParser, default: str, help: str) -> None:
+    """--scenario NAME|FILE: a shipped scenario or a scenario file."""
     p.add_argument(
-        "--duration",
-        type=SIM_DURATION,
-        default=120.0,
-        metavar="S",
-        help="simulated seconds of the default scenario (default: %(default)s)",
+        "--scenario", type=ConfigRef("scenarios"), default=default, metavar="NAME|FILE", help=help
     )
+
+
+def _smoother_arguments(p: argparse.ArgumentParser) -> None:
+    _duration_argument(p, 120.0, "simulated seconds of the default scenario (default: %(default)s)")
     p.add_argument(
         "--lag",
         type=LAG,
@@ -106,13 +112,7 @@ def bench_smoother_target(args: argparse.Namespace) -> dict[str, Any]:
 
 def _sim_arguments(p: argparse.ArgumentParser) -> None:
     """The options of `vitagloc bench sim`."""
-    p.add_argument(
-        "--duration",
-        type=SIM_DURATION,
-        default=300.0,
-        metavar="S",
-        help="simulated seconds (default: %(default)s)",
-    )
+    _duration_argument(p, 300.0, "simulated seconds (default: %(default)s)")
     p.add_argument("--seed", type=SEED, default=1, help="random seed (default: %(default)s)")
     p.add_argument(
         "--repeat",
@@ -121,13 +121,7 @@ def _sim_arguments(p: argparse.ArgumentParser) -> None:
         metavar="N",
         help="runs, the best one counts (default: %(default)s)",
     )
-    p.add_argument(
-        "--scenario",
-        type=ConfigRef("scenarios"),
-        default=DEFAULT_SCENARIO,
-        metavar="NAME|FILE",
-        help="scenario (default: %(default)s)",
-    )
+    _scenario_argument(p, DEFAULT_SCENARIO, "scenario (default: %(default)s)")
     p.add_argument(
         "--camera",
         default=BOTH_CAMERAS,
@@ -222,13 +216,7 @@ def bench_service_target(args: argparse.Namespace) -> dict[str, Any]:
 
 def _wire_arguments(p: argparse.ArgumentParser) -> None:
     """The options of `vitagloc bench wire`."""
-    p.add_argument(
-        "--duration",
-        type=SIM_DURATION,
-        default=60.0,
-        metavar="S",
-        help="simulated seconds (default: %(default)s)",
-    )
+    _duration_argument(p, 60.0, "simulated seconds (default: %(default)s)")
     p.add_argument("--seed", type=SEED, default=1, help="random seed (default: %(default)s)")
     p.add_argument(
         "--robots",
@@ -327,12 +315,10 @@ GRAPH_METHODS = ("fixed-lag", "isam2", "batch")
 
 def _calibration_arguments(p: argparse.ArgumentParser, seeds: str, scenario: str) -> None:
     """The options of `vitagloc bench calibration` and `bench sparse-markers`."""
-    p.add_argument(
-        "--scenario",
-        type=ConfigRef("scenarios"),
-        default=scenario,
-        metavar="NAME|FILE",
-        help="scenario (default: %(default)s: 2 %% wheel scale, 0.5 °/s gyro bias, camera 2° off)",
+    _scenario_argument(
+        p,
+        scenario,
+        "scenario (default: %(default)s: 2 %% wheel scale, 0.5 °/s gyro bias, camera 2° off)",
     )
     p.add_argument(
         "--seeds",
@@ -341,13 +327,7 @@ def _calibration_arguments(p: argparse.ArgumentParser, seeds: str, scenario: str
         metavar="N,N-M,…",
         help="simulator seeds, one run each (default: %(default)s)",
     )
-    p.add_argument(
-        "--duration",
-        type=SIM_DURATION,
-        default=None,
-        metavar="S",
-        help="simulated seconds (default: the scenario's)",
-    )
+    _duration_argument(p, None, "simulated seconds (default: the scenario's)")
     p.add_argument(
         "--method",
         type=Choice(GRAPH_METHODS),
@@ -383,20 +363,8 @@ def _progress(text: str) -> None:
 
 
 def _survey_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--scenario",
-        type=ConfigRef("scenarios"),
-        default=DEFAULT_SCENARIO,
-        metavar="NAME|FILE",
-        help="scenario (default: %(default)s)",
-    )
-    p.add_argument(
-        "--duration",
-        type=SIM_DURATION,
-        default=None,
-        metavar="S",
-        help="simulated seconds of each drive (default: the scenario's)",
-    )
+    _scenario_argument(p, DEFAULT_SCENARIO, "scenario (default: %(default)s)")
+    _duration_argument(p, None, "simulated seconds of each drive (default: the scenario's)")
     p.add_argument(
         "--survey-seed", type=SEED, default=11, help="seed of the surveyed drive (default: 11)"
     )
@@ -426,16 +394,12 @@ def bench_survey_target(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _moved_marker_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--scenario",
-        type=ConfigRef("scenarios"),
-        default="marker_moved_midrun",
-        metavar="NAME|FILE",
-        help="a scenario with a marker that moves during the run (default: %(default)s)",
+    _scenario_argument(
+        p,
+        "marker_moved_midrun",
+        "a scenario with a marker that moves during the run (default: %(default)s)",
     )
-    p.add_argument(
-        "--duration", type=SIM_DURATION, default=None, metavar="S", help="default: the scenario's"
-    )
+    _duration_argument(p, None, "default: the scenario's")
     p.add_argument("--seed", type=SEED, default=None, help="default: the scenario's")
 
 

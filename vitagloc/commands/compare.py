@@ -56,7 +56,6 @@ COLUMNS = (
     ("wall_s", "wall s", "{:.1f}"),
 )
 SWEEP_METHODS = ("fixed-lag", "kf")
-CALIBRATING_METHODS = ("isam2", "fixed-lag", "batch")  # the graph methods (graph/methods.py)
 SWEEP_SENSORS = ("encoders", "imu")  # eval/sweep.py's SENSORS, without loading the solver here
 SWEEP_VALUE_FLAGS = {"marker-spacing": "spacings", "fix-rate": "rates", "dark-time": "dark"}
 # The values a sweep takes: beyond them a run is meaningless or never ends (a map of 10^11
@@ -279,6 +278,9 @@ def compare_log(
 ) -> dict[str, Any]:
     """Replay one log through every row; print its table; write its TUM files and plots."""
     from vitagloc.eval.replay import SMOOTHERS, run_estimator
+    from vitagloc.graph.methods import METHODS
+
+    calibrating = {m for m, cls in METHODS.items() if cls.supports_calibration}
 
     report = report_stream(args.json)
     header, items, reader = read_log(log)
@@ -288,7 +290,7 @@ def compare_log(
     t0, t1 = (min(stamps), max(stamps)) if stamps else (0.0, 0.0)
     results = {}
     if opts.online_calibration:
-        for method in sorted({r.method for r in rows} - set(CALIBRATING_METHODS)):
+        for method in sorted({r.method for r in rows} - calibrating):
             print(
                 f"vitagloc compare: {method} has no online calibration: runs without it",
                 file=sys.stderr,
@@ -299,7 +301,7 @@ def compare_log(
             o = dataclasses.replace(
                 opts,
                 lag=row.lag,
-                online_calibration=opts.online_calibration and row.method in CALIBRATING_METHODS,
+                online_calibration=opts.online_calibration and row.method in calibrating,
             )
             results[row.label] = run_estimator(row.method, items, robot, header.initial, o, follow)
     if several:

@@ -66,6 +66,8 @@ class PlacedFix:
 
 def _finite(m: Measurement) -> bool:
     """Whether every number in a measurement is finite (decoders check; direct callers may not)."""
+    if type(m) is Odom and m.sigma is None:  # the common case, without the generic walk
+        return m.t - m.t + m.dx - m.dx + m.dy - m.dy + m.dyaw - m.dyaw == 0.0  # nan if any is not
     for v in vars(m).values():
         if isinstance(v, float) and not math.isfinite(v):
             return False
@@ -89,6 +91,9 @@ class Estimator(ABC):
     stale_fix_reason: ClassVar[str] = "older_than_history"
     # The backend estimates or applies a calibration (graph/calibration_track.py).
     supports_calibration: ClassVar[bool] = False
+    # The backend's update costs enough that keys made on odometry alone are solved together
+    # (`solve_period`): between them the odometry says all there is to say.
+    defers_solving: ClassVar[bool] = False
 
     def __init__(
         self,
@@ -115,12 +120,15 @@ class Estimator(ABC):
         self._waiting: list[tuple[float, int, Fix]] = []  # fixes ahead of the odometry
         self._seq = 0
         self._published = 0
+        self._unsolved = 0  # keys made since the last update (all of them on odometry alone)
+        self._solve_period = min(o.solve_period, o.lag / 4) if self.defers_solving else 0.0
         self._t_start: float | None = None  # time of key 0
         self.started = False
         self.gate = MahalanobisGate(3, o.gate_probability)
         self.consensus: Consensus[PlacedFix] = Consensus(robot.odom_noise, self.gate.threshold)
         self._latest: tuple[int, PlanarPose] = (-1, ORIGIN)  # the newest key's last estimate
         self._cache: tuple[int, PlanarPose, Cov | None] | None = None  # …until an update
+        self._solved: tuple[int, PlanarPose, Cov | None] | None = None  # the newest solved key
         self.counts: Counter[str] = Counter()
         self.admission = Admission(robot.limits)
         if initial is not None and not (
@@ -233,6 +241,8 @@ class Estimator(ABC):
         out = self._on_steps(self.sync.flush())
         if self.frames.steps:
             self._make_key()
+        if self._unsolved:
+            self._run_update()
         dropped = len(self._waiting)
         if dropped:
             self.counts["fixes_after_end"] += dropped
@@ -326,7 +336,9 @@ class Estimator(ABC):
         self.consensus.on_key(key, step.t1, step.motion)
         if self.started:
             self._add_step(key, step, self._guess(step))
-            self._run_update()
+            self._unsolved += 1
+            if step.t1 - self.keys.time(key - self._unsolved) >= self._solve_period:
+                self._run_update()
         else:
             self._local[key] = self._local[key - 1].compose(step.motion)
         self._retire_old()
@@ -335,7 +347,8 @@ class Estimator(ABC):
     def _run_update(self) -> None:
         """The backend's update; the newest key's cached estimate is stale after it."""
         self._update()
-        self._cache = None
+        self._unsolved = 0
+        self._forget_estimates()
 
     def _retire_old(self) -> None:
         """Keys older than the window keep only their final pose, in the kept table."""
@@ -353,14 +366,41 @@ class Estimator(ABC):
             prev, _ = self._estimate(self.last_key - 1, covariance=False)
         return prev.compose(step.motion)
 
-    def _key_estimate(self, key: int, covariance: bool) -> tuple[PlanarPose, Cov | None]:
-        """The newest key's estimate (and covariance, map axes), computed once per update."""
+    def _solved_estimate(self, covariance: bool) -> tuple[int, PlanarPose, Cov | None]:
+        """The newest solved key, its estimate (and covariance, map axes), once per update."""
+        key = self.last_key - self._unsolved
+        c = self._solved
+        if c is not None and c[0] == key and (c[2] is not None or not covariance):
+            return c
+        pose, a = self._estimate(key, covariance)
+        self._solved = (key, pose, None if a is None else pose_cov.from_array(a))
+        return self._solved
+
+    def _composed(self, key: int, covariance: bool) -> tuple[PlanarPose, Cov | None]:
+        """A key's estimate (and covariance, map axes): a key not solved yet is the newest
+        solved one moved on by the keys' odometry (first order, as the published pose is)."""
         c = self._cache
         if c is not None and c[0] == key and (c[2] is not None or not covariance):
             return c[1], c[2]
-        pose, cov = self._estimate(key, covariance)
-        self._cache = (key, pose, None if cov is None else pose_cov.from_array(cov))
-        return self._cache[1], self._cache[2]
+        if c is not None and c[0] == key - 1 and self._unsolved and (c[2] or not covariance):
+            start, pose, cov = c
+        else:
+            start, pose, cov = self._solved_estimate(covariance)
+        for k in range(start + 1, key + 1):
+            step = self.keys.step(k)
+            assert step is not None  # keys after a solved one have their odometry
+            moved = pose.compose(step.motion)
+            if cov is not None:
+                cov = pose_cov.moved_on(cov, step.motion, pose_cov.from_array(step.cov), moved.yaw)
+            pose = moved
+        if key == self.last_key:
+            self._cache = (key, pose, cov)
+        return pose, cov
+
+    def _forget_estimates(self) -> None:
+        """The solver's estimates changed: what was read of them is stale."""
+        self._cache = None
+        self._solved = None
 
     def _online(self) -> PoseEstimate:
         """The newest key's estimate moved on by the odometry since it (first-order covariance)."""
@@ -368,7 +408,7 @@ class Estimator(ABC):
         covariance = self.options.covariance and self._published % every == 0
         self._published += 1
         key = self.last_key
-        pose, cov = self._key_estimate(key, covariance)
+        pose, cov = self._composed(key, covariance)
         self._latest = (key, pose)
         t = self.keys.last_time
         f = self.frames

@@ -27,4 +27,8 @@ class EstimatorOptions:
     keyframe_period: float = 0.1  # s between graph keys at most (0: one key per odometry step)
     keyframe_distance: float = 0.25  # m of motion since the last key makes a key sooner
     keyframe_angle: float = 0.1  # rad of turn since the last key makes a key sooner
+    # s of keys made on odometry alone that the graph methods hold before solving them (the
+    # published pose is moved on from the newest solved key meanwhile); a fix, a start or the
+    # end of the stream solves at once. 0: every key is solved as it is made.
+    solve_period: float = 0.5
     online_calibration: bool = False  # estimate wheel scale, gyro bias, camera yaw (graph only)

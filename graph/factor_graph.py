@@ -13,6 +13,7 @@ import numpy as np
 
 from vitagloc.choices import ImuMode
 from vitagloc.geometry import rotate_cov, wrap
+from vitagloc.graph import pose_cov
 from vitagloc.graph.calibration_factors import (
     calibrated_fix_factor,
     calibrated_odom_factor,
@@ -57,6 +58,7 @@ class FactorGraphEstimator(Estimator):
     with calibration, both through the calibration keys (graph/calibration_track.py)."""
 
     supports_calibration = True
+    defers_solving = True
 
     def _setup(self) -> None:
         self.graph = gtsam.NonlinearFactorGraph()
@@ -99,6 +101,7 @@ class FactorGraphEstimator(Estimator):
         """Every key the solver still holds, as it estimates them now."""
 
     def _update(self) -> None:
+        guesses = dict(self._pending)
         graph, values, times = self._take_pending()
         if not (graph.size() or values.size()):
             return
@@ -106,6 +109,7 @@ class FactorGraphEstimator(Estimator):
             self._solve(graph, values, times)
         except RuntimeError:  # GTSAM's IndeterminantLinearSystemException and kin
             self.counts["solver_failures"] += 1
+            self._kept.update(guesses)  # the failed update's keys keep their dead reckoning
             self._restart()
 
     def _restart(self) -> None:
@@ -137,6 +141,8 @@ class FactorGraphEstimator(Estimator):
         self._start_calibration(key)
         graph, values, times = self._take_pending()
         self._solve(graph, values, times)
+        self._unsolved = 0
+        self._forget_estimates()
 
     def _anchor_factor(self, key: int, pose: PlanarPose, cov: np.ndarray) -> gtsam.PriorFactorPose2:
         """The prior a re-anchored solver starts from."""
@@ -154,7 +160,7 @@ class FactorGraphEstimator(Estimator):
         e = np.array([moved.x - pose.x, moved.y - pose.y, wrap(moved.yaw - pose.yaw)])
         inflated = INFLATION * np.outer(e, e) + np.diag(np.square(FLOOR))
         self._reanchor(key, pose, inflated + (cov if cov is not None else 0.0))
-        self._cache = None
+        self._forget_estimates()
         return moved
 
     def _refuse(self, key: int) -> str | None:
@@ -367,9 +373,14 @@ class FactorGraphEstimator(Estimator):
         return {**super().held(), "kept_before_restart": len(self._kept)}
 
     def _prediction(self, key: int) -> tuple[PlanarPose, np.ndarray] | None:
-        if key in self._pending or self._refuse(key) is not None:
+        if self._refuse(key) is not None:
             return None
         try:
+            if key in self._pending:  # not solved yet: moved on from the newest solved key
+                if key <= self.last_key - self._unsolved:
+                    return None  # the chain's first key, before its first update
+                moved, c = self._composed(key, covariance=True)
+                return (moved, pose_cov.as_array(c)) if c is not None else None
             pose, cov = self._estimate(key, covariance=True)
         except RuntimeError:
             return None

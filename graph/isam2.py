@@ -71,6 +71,8 @@ class Isam2Smoother(FactorGraphEstimator):
         run: a query in the middle reads `trajectory_between`, which changes nothing)."""
         if not self.started:
             return []
+        if self.graph.size() or self.values.size():
+            self._run_update()  # the keys still held for the solver
         for _ in range(3):
             self.isam.update(
                 gtsam.NonlinearFactorGraph(), gtsam.Values(), [], None, None, None, True

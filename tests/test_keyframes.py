@@ -259,3 +259,61 @@ def test_moving_a_pose_on_is_rotating_in_composing_and_rotating_out() -> None:
         scale = max(abs(v) for v in plain)
         assert max(abs(x - y) for x, y in zip(got, plain, strict=True)) <= 1e-13 * scale
         assert got[1] is got[3] and got[2] is got[6] and got[5] is got[7]  # exactly symmetric
+
+
+def arc_drive(seconds: float) -> list[Odom]:
+    """Odometry of a 10 ms period along a left arc (1 m/s, 0.3 rad/s)."""
+    n = round(seconds / 0.01)
+    return [
+        Odom(0.01 * k, 0.0 if k == 0 else 0.01, 0.0, 0.0 if k == 0 else 0.003) for k in range(n)
+    ]
+
+
+@pytest.mark.parametrize("method", ["fixed-lag", "isam2"])
+def test_keys_on_odometry_alone_are_solved_together_and_publish_the_same(method: str) -> None:
+    start = InitialPose(1.0, 2.0, 0.3)
+    held = make_estimator(method, ROBOT, start, EstimatorOptions())
+    each = make_estimator(method, ROBOT, start, EstimatorOptions(solve_period=0.0))
+    updates = {"held": 0, "each": 0}
+    for name, est in (("held", held), ("each", each)):
+        solve = est._solve
+
+        def counted(*args: object, name: str = name, solve: object = solve) -> None:
+            updates[name] += 1
+            solve(*args)  # type: ignore[operator]
+
+        est._solve = counted  # type: ignore[method-assign]
+    a = [p for m in arc_drive(4.0) for p in held.feed(m)]
+    b = [p for m in arc_drive(4.0) for p in each.feed(m)]
+    assert len(a) == len(b) == 399
+    # a key every 0.1 s: 40 updates when each is solved, about 8 when 0.5 s are held
+    assert updates["each"] >= 39 and updates["held"] <= 10
+    for p, q in zip(a, b, strict=True):
+        assert (p.t, p.x, p.y, p.yaw) == pytest.approx((q.t, q.x, q.y, q.yaw), abs=1e-9)
+        assert p.cov is not None and q.cov is not None
+        np.testing.assert_allclose(p.cov, q.cov, rtol=1e-6, atol=1e-12)
+    held.finish()
+    each.finish()
+    ta, tb = held.trajectory(), each.trajectory()
+    assert [p.t for p in ta] == [p.t for p in tb]
+    for p, q in zip(ta, tb, strict=True):
+        assert (p.x, p.y, p.yaw) == pytest.approx((q.x, q.y, q.yaw), abs=1e-6)
+
+
+def test_a_fix_on_a_key_not_solved_yet_still_meets_the_gate() -> None:
+    est = make_estimator("fixed-lag", ROBOT, InitialPose(0.0, 0.0, 0.0), EstimatorOptions())
+    drive = arc_drive(3.0)
+    for m in drive[:250]:
+        est.feed(m)
+    assert est._unsolved > 0  # keys held for the solver
+    truth = PlanarPose(0.0, 0.0, 0.0)
+    for m in drive[1:246]:
+        truth = truth.compose(PlanarPose(m.dx, m.dy, m.dyaw))
+    far = Fix(2.45, truth.x + 3.0, truth.y, truth.yaw, COV)
+    near = Fix(2.455, truth.x + 0.005, truth.y, truth.yaw, COV)
+    est.feed(far)
+    assert est.stats().get("fixes_rejected_gate") == 1
+    est.feed(near)
+    assert est.stats().get("fixes_used") == 1
+    for m in drive[250:]:
+        est.feed(m)

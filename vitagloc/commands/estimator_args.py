@@ -34,6 +34,7 @@ IMU_MODE = Choice(tuple(m.value for m in ImuMode))
 FIXES_FROM = Choice(tuple(m.value for m in FixesFrom))
 LAG = Number(0.0, 600.0, "s", lo_open=True)
 KEYFRAME_PERIOD = Number(0.0, 10.0, "s", hint="0 makes a key per odometry step")
+SOLVE_PERIOD = Number(0.0, 10.0, "s", hint="0 solves every key as it is made")
 GATE = Number(
     0.0, 1.0, hi_open=True, hint="a probability now, e.g. 0.999, not a χ² value; 0 turns it off"
 )
@@ -73,6 +74,16 @@ def add_estimator_arguments(
         f"{DEFAULTS.keyframe_distance:g} m or {DEFAULTS.keyframe_angle:g} rad of motion or at a "
         "fix's time; the odometry between keys is composed and the pose is still published "
         "at every odometry step; 0: one key per odometry step (default: %(default)s s)",
+    )
+    g.add_argument(
+        "--solve-period",
+        type=SOLVE_PERIOD,
+        default=DEFAULTS.solve_period,
+        metavar="SECONDS",
+        help="graph methods: keys made on odometry alone are solved together once they span "
+        "this much robot time (at most a quarter of the lag), a fix at once; meanwhile the "
+        "pose is the newest solved key's moved on by the odometry, as between keys "
+        "(default: %(default)s s; 0: every key is solved as it is made)",
     )
     g.add_argument(
         "--robust",
@@ -145,6 +156,7 @@ def options_from_args(args: argparse.Namespace, **overrides: object) -> Estimato
     opts = EstimatorOptions(
         lag=args.lag,
         keyframe_period=args.keyframe_period,
+        solve_period=args.solve_period,
         robust=RobustKernel(args.robust),
         gate_probability=args.gate,
         imu_mode=ImuMode(args.imu_mode),

@@ -244,7 +244,9 @@ def cost_line(c: dict[str, Any]) -> str:
         f"in process ({c['robots']} robots × {c['duration_s']:g} s, no Zenoh): "
         f"{u['whole']:.1f} µs CPU per message = decode {u['decode']:.1f} + estimator "
         f"{u['estimate']:.1f} + encode {u['encode']:.1f} + service {u['service']:.1f}; "
-        f"{c['robots_per_core_in_process']:g} robots per core before Zenoh"
+        f"{c['robots_per_core_in_process']:g} robots per core before Zenoh; the estimator "
+        f"solving every key as it is made: {u['estimate_solving_every_key']:.1f} µs "
+        f"(×{u['estimate'] / max(u['estimate_solving_every_key'], 1e-9):.2f})"
     )
 
 

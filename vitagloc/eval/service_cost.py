@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -89,14 +90,19 @@ class StandInSession:
         return _Entity()
 
 
-def make_robot_smoother(method: str) -> Callable[[str], RobotSmoother]:
-    """Robot smoothers as `vitagloc serve` makes them with its defaults."""
+def make_robot_smoother(
+    method: str, solve_period: float | None = None
+) -> Callable[[str], RobotSmoother]:
+    """Robot smoothers as `vitagloc serve` makes them with its defaults (or another
+    `solve_period`)."""
     from vitagloc.config.robot_configs import RobotConfigs
     from vitagloc.graph.estimator_options import EstimatorOptions
     from vitagloc.graph.methods import make_estimator
 
     configs = RobotConfigs(None)
     options = EstimatorOptions()
+    if solve_period is not None:
+        options = replace(options, solve_period=solve_period)
 
     def make(name: str) -> RobotSmoother:
         robot = configs.for_robot(name).robot
@@ -166,15 +172,18 @@ def service_cost(
     measurements = [decode_measurement(s, p) for s, p in pairs]
     decode = n * _cpu(lambda: [decode_measurement(s, p) for s, p in pairs])
     out: list[PoseEstimate] = []
-    make = make_robot_smoother(method)
 
-    def estimate() -> None:
+    def estimate(make: Callable[[str], RobotSmoother], keep: bool) -> None:
         for r in range(n):
             rs = make(robot_name(r))
             for m in measurements:
-                out.extend(rs.feed([m]))
+                poses = rs.feed([m])
+                if keep:
+                    out.extend(poses)
 
-    feed = _cpu(estimate)
+    feed = _cpu(lambda: estimate(make_robot_smoother(method), True))
+    # the same with every key solved as it is made (--solve-period 0), the way it was
+    every_key = _cpu(lambda: estimate(make_robot_smoother(method, 0.0), False))
     encode = _cpu(lambda: [encode_pose(p) for p in out])
     count = n * len(w.payloads)
 
@@ -193,6 +202,7 @@ def service_cost(
             "estimate": us(feed),
             "encode": us(encode),
             "service": us(total - decode - feed - encode),
+            "estimate_solving_every_key": us(every_key),
         },
         "cores_at_real_time": round(total / duration, 3),
         "robots_per_core_in_process": round(n * duration / total, 1),

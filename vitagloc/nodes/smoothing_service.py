@@ -56,6 +56,10 @@ class FleetSettings:
     standby: bool = False
     takeover_grace: float = 1.0  # a standby holds each robot this long after first seeing it
     status_period: float = 1.0
+    # s: a round that found work is followed by the next no sooner than this after it began, so
+    # that under load one wake-up takes what arrived meanwhile for every robot (a wake-up per
+    # message cost more than the message); a quiet service still answers each at once.
+    round_period: float = 0.001
 
 
 def _stderr(message: str) -> None:
@@ -235,10 +239,14 @@ class SmoothingService:
         while not self.stopped:
             self._work.wait(timeout=0.1)
             self._work.clear()
+            began = time.monotonic()
             worked = self.serve_pending()
             now = time.monotonic()
             if worked:
                 last_msg = now
+                rest = began + self.settings.round_period - now
+                if rest > 0.0:
+                    time.sleep(rest)
             elif idle_exit is not None and now - last_msg > idle_exit:
                 break
         for served in list(self.robots.values()):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import socket
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -94,6 +95,20 @@ def open_session(settings: ZenohSettings, rendezvous: bool = False) -> zenoh.Ses
             f"cannot open a Zenoh session ({exc}); is another node already listening "
             f"on {settings.listen or settings.endpoint}? Use --listen/--connect"
         ) from None
+
+
+# Zenoh's runtimes (receive, transmit, accept, app) handed over to one worker thread. A node
+# whose work is Python, one thread under the GIL, gains nothing from Zenoh's four; on a shared
+# core their hand-offs cost about a seventh of the service's CPU (docs/fleet.md).
+ONE_WORKER_RUNTIME = (
+    "(rx: (handover: app), tx: (handover: app), acc: (handover: app), app: (worker_threads: 1))"
+)
+
+
+def use_one_worker_runtime() -> None:
+    """Run this process's Zenoh on one worker thread, unless ZENOH_RUNTIME says otherwise; call
+    before the first session is opened (Zenoh reads it once)."""
+    os.environ.setdefault("ZENOH_RUNTIME", ONE_WORKER_RUNTIME)
 
 
 def free_port() -> int:

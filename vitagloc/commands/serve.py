@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from vitagloc.bus import open_session
+from vitagloc.bus import open_session, use_one_worker_runtime
 from vitagloc.choices import Method
 from vitagloc.commands import Subparsers
 from vitagloc.commands.arg_types import (
@@ -231,6 +231,7 @@ def run(args: argparse.Namespace) -> int:
         standby=args.standby,
         status_period=args.status_period,
     )
+    use_one_worker_runtime()
     session = open_session(settings_from_args(args), rendezvous=True)
     service = SmoothingService(session, make_robot, settings, map_doc)
     try:

@@ -1,8 +1,9 @@
 """The bare Zenoh peer of `vitagloc bench service`: the same subscriptions as the service, no
 work. It receives every robot's odometry, IMU and fixes on `vitagloc/*/{odom,imu,fix}` and puts
 each odometry payload back, unchanged, on `vitagloc/<robot>/pose` (reliable, congestion control
-BLOCK, one publisher per robot, as the service does), from Zenoh's callback: what any Python
-node on Zenoh pays to take the same messages in and send one out per odometry step.
+BLOCK, one publisher per robot, as the service does), from Zenoh's callback, on the service's
+one-worker Zenoh runtime: what any Python node on Zenoh pays to take the same messages in and
+send one out per odometry step.
 
 Run as a process: `python -m vitagloc.eval.zenoh_echo --listen ENDPOINT`; it says `ready`
 and runs until SIGTERM.
@@ -63,8 +64,9 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m vitagloc.eval.zenoh_echo")
     p.add_argument("--listen", required=True)
     a = p.parse_args(argv)
-    from vitagloc.bus import ZenohSettings, open_session
+    from vitagloc.bus import ZenohSettings, open_session, use_one_worker_runtime
 
+    use_one_worker_runtime()  # as `vitagloc serve` runs it: the same Zenoh, beside it
     session = open_session(ZenohSettings(listen=(a.listen,)), rendezvous=True)
     echo = Echo(session)
     done = threading.Event()

@@ -19,7 +19,7 @@ from vitagloc.graph.calibration_factors import (
     turn_out,
 )
 from vitagloc.graph.calibration_model import CAMERA_YAW, CalibrationEstimate
-from vitagloc.graph.calibration_track import CAL_PERIOD, CalibrationTrack
+from vitagloc.graph.calibration_track import CAL_PERIOD, CalibrationTrack, heading_terms
 from vitagloc.graph.estimator import Estimator, PlacedFix
 from vitagloc.graph.factors import (
     fix_prior_factor,
@@ -70,7 +70,10 @@ class FactorGraphEstimator(Estimator):
         self.cal: CalibrationTrack | None = None
         if self.frames.calibration is not None:
             c = self.robot.calibration
-            self.cal = CalibrationTrack(c.vector(), self.options.online_calibration or c.online)
+            held = heading_terms(self.robot) if self.options.use_imu else ()
+            self.cal = CalibrationTrack(
+                c.vector(), self.options.online_calibration or c.online, held
+            )
         self._cal_now = self.cal.mean.copy() if self.cal is not None else None
         self._cal_sigma: np.ndarray | None = None
         self._carried = False  # the calibration came from an estimator before this one

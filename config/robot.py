@@ -100,6 +100,8 @@ class PhysicalLimits:
 
     max_speed: float = 3.0  # m/s, of the odometry's translation
     max_yaw_rate: float = 6.0  # rad/s, of the odometry's turn
+    max_accel: float = 1.0  # m/s², the base's: a wheel's speed changing faster is a skid
+    max_yaw_accel: float = 3.0  # rad/s², the base's turn (graph/skid_watch.py)
     sigma_min: float = 1e-6  # of any sigma a measurement carries (m or rad)
     sigma_max: float = 100.0
     map_extent: float = 1e5  # m: |x| and |y| of a fix
@@ -333,7 +335,9 @@ def _intrinsics(camera: Node, source: str) -> CameraModel:
 
 
 def _limits(n: Node) -> PhysicalLimits:
-    n.check_unknown({"max_speed", "max_yaw_rate", "sigma", "map_extent"})
+    n.check_unknown(
+        {"max_speed", "max_yaw_rate", "max_accel", "max_yaw_accel", "sigma", "map_extent"}
+    )
     d = PhysicalLimits()
     lo, hi = n.pair("sigma", (d.sigma_min, d.sigma_max))
     if not 0 < lo < hi:
@@ -341,6 +345,8 @@ def _limits(n: Node) -> PhysicalLimits:
     return PhysicalLimits(
         max_speed=n.number("max_speed", d.max_speed, positive=True),
         max_yaw_rate=n.number("max_yaw_rate", d.max_yaw_rate, positive=True),
+        max_accel=n.number("max_accel", d.max_accel, positive=True),
+        max_yaw_accel=n.number("max_yaw_accel", d.max_yaw_accel, positive=True),
         sigma_min=lo,
         sigma_max=hi,
         map_extent=n.number("map_extent", d.map_extent, positive=True),

@@ -9,7 +9,8 @@ a heading drift per metre of travel: the two wheels' diameters differ (UMBmark's
 E_d), so a drive the encoders count as straight curves, or one that is straight is counted
 as a curve. The turn scale applies only to steps turning faster than the odometry noise's
 `turn_deadband`: on a straight the counted turn is that drift (or the wheels' noise), and a
-turn scale on it would be the heading drift again, which the few turns could not tell apart.
+turn scale on it would be the heading drift again, which the few turns could not tell apart;
+nor to a step that skidded (graph/skid_watch.py), whose counted turn did not happen.
 Dead wheels: the x and y wheels scale their own axis; the encoders' heading is the IMU's, so
 the gyro bias is in it too. The gyro bias takes bias·dt off every IMU heading change.
 """
@@ -56,8 +57,8 @@ class CalibrationModel:
             return d
         d[0, SCALE_A] = s.dx
         d[1, SCALE_A] = s.dy
-        if abs(s.dyaw) > self.turn_deadband * max(s.t1 - s.t0, 0.0):
-            d[2, SCALE_B] = s.dyaw
+        if not s.skid and abs(s.dyaw) > self.turn_deadband * max(s.t1 - s.t0, 0.0):
+            d[2, SCALE_B] = s.dyaw  # a skid's counted turn is not the turn scale's doing
         d[2, HEADING_DRIFT] = s.dx
         return d
 

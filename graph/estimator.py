@@ -43,6 +43,7 @@ from vitagloc.graph.key_window import KeyWindow
 from vitagloc.graph.keyframes import Keyframer, KeyframeRule, KeyStep, motion_between
 from vitagloc.graph.pose_cov import Cov
 from vitagloc.graph.relocalize import Consensus, odometry_covariance
+from vitagloc.graph.skid_watch import SkidLimits, SkidWatch
 from vitagloc.graph.timeline import OdomImuSync, Step
 from vitagloc.messages import Fix, ImuYaw, InitialPose, Measurement, Odom, PoseEstimate
 from vitagloc.planar_pose import ORIGIN, PlanarPose
@@ -123,6 +124,8 @@ class Estimator(ABC):
         self._cache: tuple[int, PlanarPose, Cov | None] | None = None  # …until an update
         self.counts: Counter[str] = Counter()
         self.admission = Admission(robot.limits)
+        limits = SkidLimits.of(robot)
+        self.skids = SkidWatch(limits, self._odom_sigma) if limits is not None else None
         if initial is not None and not (
             all(math.isfinite(v) for v in (initial.x, initial.y, initial.yaw))
             and all(s > 0 and math.isfinite(s) for s in initial.sigma)
@@ -248,6 +251,8 @@ class Estimator(ABC):
         """Counters of everything received, used, dropped or rejected, by reason."""
         c = dict(self.counts)
         c.update({k: v for k, v in self.sync.counts.items() if v})
+        if self.skids is not None:
+            c.update({k: v for k, v in self.skids.counts.items() if v})
         return c
 
     def key_times(self) -> list[tuple[int, float]]:
@@ -294,6 +299,8 @@ class Estimator(ABC):
         for step in steps:
             if not len(self.keys):
                 self._first_key(step.t0)
+            if self.skids is not None:
+                step = self.skids.check(step)
             self.frames.add(step)
             if self.frames.due():
                 self._make_key()

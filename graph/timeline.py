@@ -31,6 +31,7 @@ class Step:
     imu_dyaw: float | None
     imu_sigma: float | None
     imu_yaw1: float | None = None  # the IMU heading at t1 itself (absolute-heading mode)
+    skid: bool = False  # a wheel skidded in it (graph/skid_watch.py): sigma is widened
 
 
 class OdomImuSync:

@@ -6,16 +6,19 @@ slowly (a tyre wears, a camera is bumped); a fixed-lag window keeps the newest k
 the older ones into its marginal prior, so what the fixes taught stays. Not online, a robot
 file's calibration is applied as given: one key, pinned.
 
-With an IMU, what turns the heading (the gyro bias, and the encoders' turn scale and heading
-drift, which the IMU's heading leaves nearly unobservable and all but the same unknown as the
-bias on a straight) is held at the robot file's values for the run's first `GYRO_SETTLE`
-seconds and then let go: an IMU that fuses its gyro with a magnetometer (a BNO055 and its kin)
+With an IMU whose heading is pulled toward a magnetometer (the robot file's
+`drivers.imu.heading` is `fused`, a BNO055 and its kin, or `magnetic`), what turns the heading
+(the gyro bias, and the encoders' turn scale and heading drift, which the IMU's heading leaves
+nearly unobservable and all but the same unknown as the bias on a straight) is held at the
+robot file's values for the run's first `GYRO_SETTLE` seconds and then let go: such a chip
 starts from its first magnetometer reading and converges on its own heading over tens of
 seconds, so its heading changes carry that transient (0.06 rad in the first 25 s on the long
 corridor) as if the gyro had a bias. Estimated then, the bias took it in (0.19 °/s from the
 first marker) and carried it on through the next gap without fixes (0.33 rad and 5 m in 100 s,
 every fix refused); held, the transient goes into the poses, as without calibration, and the
-fixes take it out. The wheels' travel scale and the camera yaw are estimated from the start.
+fixes take it out. An integrated gyro (`heading: gyro`, the default) has a true bias from the
+start, which is estimated from the start (held, a 0.5 °/s bias made the first minute 5 times
+worse). The wheels' travel scale and the camera yaw are estimated from the start either way.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from collections.abc import Sequence
 import gtsam
 import numpy as np
 
-from vitagloc.choices import KinematicModel
+from vitagloc.choices import HeadingSource, KinematicModel
 from vitagloc.config.robot import RobotConfig
 from vitagloc.graph.calibration_factors import calibration_prior, calibration_walk
 from vitagloc.graph.calibration_model import CAL_DIM, GYRO_BIAS, HEADING_DRIFT, SCALE_B
@@ -164,7 +167,10 @@ class CalibrationTrack:
 
 
 def heading_terms(robot: RobotConfig) -> tuple[int, ...]:
-    """The calibration components that turn a robot's heading when it has an IMU."""
+    """The calibration components held while a robot's IMU settles: none for an integrated
+    gyro, else those that turn its heading."""
+    if robot.drivers.imu.heading is HeadingSource.GYRO:
+        return ()
     if robot.kinematics.model is KinematicModel.DEAD_WHEELS:
         return (GYRO_BIAS,)
     return HEADING_TERMS

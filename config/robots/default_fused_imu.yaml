@@ -1,0 +1,38 @@
+# The default robot with the IMU's heading taken from the chip's own fusion (a BNO055 in NDOF
+# mode), as the simulator's IMU makes it: its heading is pulled toward the magnetometer, so
+# online calibration holds the gyro bias while it settles (graph/calibration_track.py). The
+# rest is a copy of default.yaml: keep the two alike.
+name: r1
+kinematics:
+  model: diff_drive        # two driven wheels with encoders
+  wheel_radius: 0.05       # m, nominal
+  wheel_base: 0.40         # m, distance between the wheel contact points
+  ticks_per_rev: 4096      # encoder ticks per wheel revolution
+noise:                     # what the estimator assumes when a measurement carries no sigma.
+  # odom: fitted by `vitagloc calibrate noise --horizons 1,3,10` to the long-corridor scenarios'
+  # realistic wheels (seed 2, 2.5 m and 10 m spacing; evaluated on seed 1): the window NEES is
+  # 3 on straights and in turns. A real robot needs its own: run the same command on its logs.
+  odom:                    # sigma of one increment, see docs/config.md
+    floor: [0.0001, 0.0001, 0.0001]   # m, m, rad
+    per_sqrt_m: [0.0025, 0.0025, 0.013]  # m/√m, m/√m, rad/√m: growth with the distance
+    per_sqrt_rad: 0.106               # rad/√rad: yaw's growth with the turn
+    per_sqrt_rad_xy: 0.020            # m/√rad: position's growth with the turn
+    turn_deadband: 0.2                # rad/s: turning slower than this is not a turn (noise)
+  imu_yaw:                 # sigma of a yaw increment over dt: sqrt(white² + random_walk²·dt)
+    white: 0.0001          # rad
+    random_walk: 0.0015    # rad/√s
+    absolute: 0.05         # rad: error of the chip's absolute heading (--imu-mode absolute)
+  fix:
+    sigma: [0.05, 0.05, 0.05]   # x, y (m), yaw (rad) of a fix that carries no covariance
+camera:
+  rate: 10                 # Hz
+  intrinsics: {fx: 600.0, fy: 600.0, cx: 320.0, cy: 240.0, dist: [0, 0, 0, 0, 0], width: 640, height: 480}
+  # Pose of the camera body frame (x along the optical axis, y left, z up) in base_link;
+  # the OpenCV optical frame follows from it. `matrix: 4×4` gives the optical frame directly.
+  T_base_camera:
+    xyz: [0.15, 0.10, 0.30]
+    rpy: [0.0, 0.0, 0.785398]   # looking 45° to the left of forward
+drivers:
+  imu:
+    chip: bno055
+    heading: fused         # the chip's own fusion of gyro, accelerometer and magnetometer

@@ -17,8 +17,9 @@ corridor) as if the gyro had a bias. Estimated then, the bias took it in (0.19 �
 first marker) and carried it on through the next gap without fixes (0.33 rad and 5 m in 100 s,
 every fix refused); held, the transient goes into the poses, as without calibration, and the
 fixes take it out. An integrated gyro (`heading: gyro`, the default) has a true bias from the
-start, which is estimated from the start (held, a 0.5 °/s bias made the first minute 5 times
-worse). The wheels' travel scale and the camera yaw are estimated from the start either way.
+start, which is estimated from the start (held for a minute, a 0.5 °/s bias made the RMSE of
+240 s five times that with the true calibration). The wheels' travel scale and the camera
+yaw are estimated from the start either way.
 """
 
 from __future__ import annotations

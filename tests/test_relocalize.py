@@ -34,17 +34,18 @@ def stream(
     extra: list[Fix] | None = None,
     moved: int | None = None,
 ) -> list[Measurement]:
-    """Odometry at 100 Hz (with a 0.2 rad skid of one wheel at `skid_at`: the encoders turn, the
-    robot does not) and fixes at 10 Hz of the marker 0.3–1.5 m ahead, 1 cm from the truth
-    (marker `moved` is 0.5 m from where the map says), plus `extra` fixes, in time order."""
+    """Odometry at 100 Hz (with a 0.2 rad slip of one wheel over 2 s from `skid_at`: the
+    encoders turn, the robot does not) and fixes at 10 Hz of the marker 0.3–1.5 m ahead, 1 cm
+    from the truth (marker `moved` is 0.5 m from where the map says), plus `extra` fixes, in
+    time order."""
     rng = np.random.default_rng(7)
     out: list[tuple[float, Measurement]] = []
     n = int(duration * RATE)
     for k in range(n + 1):
         t = k / RATE
         dyaw = 0.0
-        if skid_at is not None and skid_at <= t < skid_at + 0.3:
-            dyaw = 0.2 / (0.3 * RATE)
+        if skid_at is not None and skid_at <= t < skid_at + 2.0:
+            dyaw = 0.2 / (2.0 * RATE)  # within the base's limits: the skid watch cannot see it
         out.append((t, Odom(t, 0.0 if k == 0 else SPEED / RATE, 0.0, dyaw)))
         if k % 10 == 5:
             p = truth(t, push_at)
@@ -85,8 +86,9 @@ def test_a_robot_pushed_aside_is_relocalized_by_two_markers(method: str) -> None
 
 @pytest.mark.parametrize("method", ["fixed-lag", "isam2"])
 def test_a_skid_that_turned_the_odometry_is_relocalized(method: str) -> None:
-    # One wheel skids at 10 s: the odometry turns 0.2 rad, the robot does not, and the error
-    # grows with every metre. Two markers later the estimator has its heading back.
+    # One wheel slips from 10 s, slowly enough for the base to have turned (the skid watch
+    # corrects only what it cannot have): the odometry turns 0.2 rad, the robot does not, and
+    # the error grows with every metre. Two markers later the estimator has its heading back.
     stats, out = run(method, stream(40.0, skid_at=10.0))
     assert stats["relocalizations"] >= 1
     assert error_at(out, 14.0) > 0.1

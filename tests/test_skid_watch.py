@@ -132,3 +132,18 @@ def test_robot_file_limits_of_acceleration() -> None:
     with pytest.raises(ConfigError):
         parse_robot({"limits": {"max_accel": -1.0}}, "test")
     assert math.isfinite(ROBOT.limits.max_accel)
+
+
+def test_absurd_steps_pass_through_and_leave_the_watch_alone() -> None:
+    left, right = straight_with_skid()
+    steps = wheel_steps(left, right)
+    sw = watch()
+    bad = [
+        Step(1.0, 1.0, 0.005, 0.0, 0.0, None, None, None),  # no duration
+        Step(1.0, 1.01, float("nan"), 0.0, 0.0, None, None, None),
+        Step(1.0, 1.01, 0.005, 0.0, float("inf"), None, None, None),
+    ]
+    for b in bad:
+        assert sw.check(b) is b
+    out = [sw.check(s) for s in steps]
+    assert sw.counts["skids"] == 1 and sum(s.skid for s in out) > 0

@@ -280,9 +280,9 @@ def test_keys_on_odometry_alone_are_solved_together_and_publish_the_same(method:
 
         def counted(*args: object, name: str = name, solve: object = solve) -> None:
             updates[name] += 1
-            solve(*args)  # type: ignore[operator]
+            solve(*args)  # type: ignore[operator]  # the bound _solve, typed as object
 
-        est._solve = counted  # type: ignore[method-assign]
+        est._solve = counted  # type: ignore[method-assign]  # counts the updates
     a = [p for m in arc_drive(4.0) for p in held.feed(m)]
     b = [p for m in arc_drive(4.0) for p in each.feed(m)]
     assert len(a) == len(b) == 399

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import math
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -13,6 +15,7 @@ from vitagloc.commands import Subparsers
 from vitagloc.commands.arg_types import (
     AnyPath,
     BoardCorners,
+    Choice,
     InputFile,
     Length,
     Number,
@@ -24,10 +27,12 @@ from vitagloc.commands.arg_types import (
 )
 from vitagloc.config.camera_file import plain_intrinsics, save_camera
 from vitagloc.config.driver_settings import ImuCalibration
+from vitagloc.config.robot import RobotConfig
 from vitagloc.config.robot_file_edit import update_robot_file
 from vitagloc.drivers.clock import Clock
 from vitagloc.drivers.imu_chip import ImuChip, ImuSample, read_for
 from vitagloc.errors import UserError
+from vitagloc.eval.imu_noise_calibration import IMU_HORIZONS, STEP
 from vitagloc.eval.noise_calibration import HORIZONS
 from vitagloc.frontends.calibration import (
     MIN_VIEWS,
@@ -44,6 +49,7 @@ from vitagloc.frontends.imu_calibration import (
     write_calibration,
 )
 from vitagloc.json_out import STDOUT, report_stream, write_json
+from vitagloc.messages import ImuYaw, Odom, Truth
 
 
 def register(sub: Subparsers) -> None:
@@ -144,14 +150,20 @@ def register(sub: Subparsers) -> None:
     imu.set_defaults(func=run_imu)
     noise = targets.add_parser(
         "noise",
-        help="odometry noise model (noise.odom) from logs with truth, NEES-matched",
+        help="odometry and IMU noise models (noise.odom, noise.imu_yaw) from logs, NEES-matched",
         description=(
             "Compose the odometry of each log over windows of a few horizons and compare it "
             "with the truth's motion over the same windows; fit noise.odom (per_sqrt_m, "
             "per_sqrt_rad, per_sqrt_rad_xy) by maximum likelihood, then scale the distance and "
             "the turn terms so that the mean window NEES is 3 both on straights and in turns. "
-            "Prints the NEES per horizon before and after, and writes the values into "
-            "--robot-config if given."
+            "Logs with imu_yaw lines also fit noise.imu_yaw (white, random_walk): from the "
+            "truth, the IMU's heading change over windows less the truth's, with the gyro bias "
+            "(per 30 s) and scale error taken out as `vitagloc survey` estimates them, "
+            "NEES-matched (1 = honest); or, with --imu-from standstill, from the Allan "
+            "deviation of the yaw while the wheels say the robot stands (no truth needed for "
+            "it). Prints the NEES per horizon before and after, and writes the values into "
+            "--robot-config if given. The online estimator fuses the IMU as white noise without "
+            "a bias: a robot file used for `serve` may want the larger random_walk it had."
         ),
     )
     noise.add_argument(
@@ -176,6 +188,30 @@ def register(sub: Subparsers) -> None:
         metavar="S,S,…",
         help="window lengths in seconds: the gaps between fixes the odometry must bridge "
         "(default: %(default)s)",
+    )
+    noise.add_argument(
+        "--imu-from",
+        type=Choice(("truth", "standstill", "off")),
+        default="truth",
+        metavar="{truth,standstill,off}",
+        help="fit noise.imu_yaw against the truth, from standstill stretches of at least "
+        "20 s (Allan deviation), or not at all (default: %(default)s; skipped, with a note, "
+        "when the logs have no imu_yaw lines)",
+    )
+    noise.add_argument(
+        "--imu-step",
+        type=Number(0.005, 10.0, "s"),
+        default=STEP,
+        metavar="S",
+        help="the IMU step the model's white noise is per: the survey's key spacing "
+        "(default: %(default)g s, a 10 Hz camera)",
+    )
+    noise.add_argument(
+        "--imu-horizons",
+        type=NumberList(Number(0.0, 3600.0, "s", lo_open=True)),
+        default=",".join(f"{h:g}" for h in IMU_HORIZONS),
+        metavar="S,S,…",
+        help="IMU window lengths in seconds (default: %(default)s)",
     )
     add_json_argument(noise, "the fit")
     noise.set_defaults(func=run_noise)
@@ -311,7 +347,7 @@ def measure_imu(
 
 
 def run_noise(args: argparse.Namespace) -> int:
-    """Fit noise.odom to the logs' odometry against their truth; report and write it."""
+    """Fit noise.odom (and noise.imu_yaw) to the logs against their truth; report and write."""
     from vitagloc.config.robot import load_robot
     from vitagloc.eval.noise_calibration import (
         fit_noise,
@@ -320,64 +356,162 @@ def run_noise(args: argparse.Namespace) -> int:
         windows_of,
     )
     from vitagloc.logfile import read_log
-    from vitagloc.messages import Odom, Truth
 
     horizons = list(args.horizons)
     check_outputs(args.logs, {"--robot-config": args.robot_config, "--json": args.json})
     path = Path(args.robot_config) if args.robot_config else None
     windows = None
     robot = None
+    logs: list[tuple[str, list[Odom], list[ImuYaw], list[Truth]]] = []
     for log in args.logs:
         header, items, _ = read_log(log)
         if robot is None:
             named = header.extra.get("robot_config")
             robot = load_robot(path or (named if isinstance(named, str) else "default"))
         records = list(items)
-        w = windows_of(
-            [m for m in records if isinstance(m, Odom)],
-            [m for m in records if isinstance(m, Truth)],
-            robot.odom_noise,
-            horizons,
-            source=log,
-        )
+        odom = [m for m in records if isinstance(m, Odom)]
+        truth = [m for m in records if isinstance(m, Truth)]
+        logs.append((log, odom, [m for m in records if isinstance(m, ImuYaw)], truth))
+        if args.imu_from == "standstill" and not any(m.yaw is not None for m in truth):
+            continue  # the IMU's fit needs no truth; the odometry's is skipped for this log
+        w = windows_of(odom, truth, robot.odom_noise, horizons, source=log)
         windows = w if windows is None else windows.joined(w)
-    assert windows is not None and robot is not None  # argparse: at least one log
-    before = robot.odom_noise
-    after = fit_noise(windows, before)
-    values = {
-        "floor": list(after.floor),
-        "per_sqrt_m": [round(v, 6) for v in after.per_sqrt_m],
-        "per_sqrt_rad": round(after.per_sqrt_rad, 6),
-        "per_sqrt_rad_xy": round(after.per_sqrt_rad_xy, 6),
-        "turn_deadband": after.turn_deadband,
-    }
-    if path is not None:
-        update_robot_file(path, "noise.odom", values)
-    if args.json:
-        write_json(
-            args.json,
-            {
-                "noise_odom": values,
-                "windows": len(windows),
-                "nees_before": nees_table(windows, before),
-                "nees_after": nees_table(windows, after),
-                "robot_config": None if path is None else str(path),
-            },
+    assert robot is not None  # argparse: at least one log
+    report: dict[str, Any] = {"robot_config": None if path is None else str(path)}
+    lines: list[str] = []
+    if windows is not None:
+        before = robot.odom_noise
+        after = fit_noise(windows, before)
+        values = {
+            "floor": list(after.floor),
+            "per_sqrt_m": [round(v, 6) for v in after.per_sqrt_m],
+            "per_sqrt_rad": round(after.per_sqrt_rad, 6),
+            "per_sqrt_rad_xy": round(after.per_sqrt_rad_xy, 6),
+            "turn_deadband": after.turn_deadband,
+        }
+        if path is not None:
+            update_robot_file(path, "noise.odom", values)
+        table = list(zip(nees_table(windows, before), nees_table(windows, after), strict=True))
+        report.update(
+            noise_odom=values,
+            windows=len(windows),
+            nees_before=[b for b, _ in table],
+            nees_after=[a for _, a in table],
         )
+        lines.append(f"{len(windows)} windows from {len(args.logs)} log(s)")
+        lines.append(
+            f"{'horizon':>8} {'motion':<9} {'windows':>7} {'NEES before':>11} {'NEES after':>10}"
+        )
+        for b, a in table:
+            lines.append(
+                f"{b['horizon_s']:>7g}s {b['motion']:<9} {b['windows']:>7} "
+                f"{b['nees']:>11.2f} {a['nees']:>10.2f}"
+            )
+        o = overall_nees(windows, after)
+        lines.append(
+            f"mean NEES after (3 = honest): straight {o['straight']:.2f}, turn {o['turn']:.2f}"
+        )
+        lines.append("noise:\n  odom:")
+        lines.extend(f"    {k}: {v}" for k, v in values.items())
+    else:
+        lines.append("noise.odom not fitted: the logs have no truth")
+    lines.extend(_imu_noise_fit(args, logs, robot, path, report))
+    if path is not None:
+        written = [k for k in ("noise_odom", "noise_imu_yaw") if k in report]
+        lines.append(f"wrote {path} ({', '.join(k.replace('noise_', 'noise.') for k in written)})")
+    if args.json:
+        write_json(args.json, report)
     if args.json == STDOUT:
         return 0
-    print(f"{len(windows)} windows from {len(args.logs)} log(s)")
-    print(f"{'horizon':>8} {'motion':<9} {'windows':>7} {'NEES before':>11} {'NEES after':>10}")
-    for b, a in zip(nees_table(windows, before), nees_table(windows, after), strict=True):
-        print(
-            f"{b['horizon_s']:>7g}s {b['motion']:<9} {b['windows']:>7} "
-            f"{b['nees']:>11.2f} {a['nees']:>10.2f}"
-        )
-    o = overall_nees(windows, after)
-    print(f"mean NEES after (3 = honest): straight {o['straight']:.2f}, turn {o['turn']:.2f}")
-    print("noise:\n  odom:")
-    for k, v in values.items():
-        print(f"    {k}: {v}")
-    if path is not None:
-        print(f"wrote {path} (noise.odom)")
+    print("\n".join(lines))
     return 0
+
+
+def _imu_noise_fit(
+    args: argparse.Namespace,
+    logs: list[tuple[str, list[Odom], list[ImuYaw], list[Truth]]],
+    robot: RobotConfig,
+    path: Path | None,
+    report: dict[str, Any],
+) -> list[str]:
+    """Fit noise.imu_yaw as --imu-from says, write it into `path`, add it to `report`; the
+    lines to print."""
+    from vitagloc.eval.imu_noise_calibration import (
+        allan_fit,
+        fit_imu_noise,
+        imu_nees_table,
+        imu_windows_of,
+        standstill_spans,
+    )
+
+    if args.imu_from == "off":
+        return []
+    with_imu = [entry for entry in logs if len(entry[2]) >= 3]
+    if not with_imu:
+        return ["noise.imu_yaw not fitted: the logs have no imu_yaw lines"]
+    before = robot.imu_noise
+    lines: list[str] = []
+    if args.imu_from == "truth":
+        windows = None
+        for log, _, imu, truth in with_imu:
+            w = imu_windows_of(imu, truth, args.imu_step, list(args.imu_horizons), source=log)
+            windows = w if windows is None else windows.joined(w)
+        assert windows is not None
+        after = fit_imu_noise(windows, before)
+        table = list(
+            zip(imu_nees_table(windows, before), imu_nees_table(windows, after), strict=True)
+        )
+        report.update(
+            imu_windows=len(windows),
+            imu_nees_before=[b for b, _ in table],
+            imu_nees_after=[a for _, a in table],
+        )
+        lines.append(
+            f"IMU: {len(windows)} windows of {args.imu_step:g} s steps, gyro bias and scale "
+            "taken out"
+        )
+        lines.append(
+            f"{'horizon':>8} {'windows':>7} {'RMS mrad':>8} {'NEES before':>11} {'NEES after':>10}"
+        )
+        for b, a in table:
+            lines.append(
+                f"{b['horizon_s']:>7g}s {b['windows']:>7} {b['rms_error_rad'] * 1e3:>8.3f} "
+                f"{b['nees']:>11.2f} {a['nees']:>10.2f}"
+            )
+        lines.append("mean NEES after: 1 = honest")
+    else:
+        spans = [(log, span) for log, odom, _, _ in with_imu for span in standstill_spans(odom)]
+        if not spans:
+            raise UserError("--imu-from standstill: no log stands still for 20 s or more")
+        fits = [
+            allan_fit(imu, [s for log, s in spans if log == name])
+            for name, _, imu, _ in with_imu
+            if any(log == name for log, _ in spans)
+        ]
+        seconds = sum(f.seconds for f in fits)
+        white = math.sqrt(sum(f.white_per_reading**2 * f.seconds for f in fits) / seconds)
+        walk = math.sqrt(sum(f.angle_random_walk**2 * f.seconds for f in fits) / seconds)
+        after = replace(before, white=math.sqrt(2.0) * white, random_walk=walk)
+        report.update(
+            standstill_s=seconds,
+            allan=[
+                {"tau_s": float(t), "adev_rad_s": float(a)}
+                for f in fits
+                for t, a in zip(f.tau, f.adev, strict=True)
+            ],
+        )
+        lines.append(
+            f"IMU: {seconds:.0f} s of standstill, Allan deviation: angle random walk "
+            f"{walk * 1e3:.3f} mrad/√s, white {white * 1e3:.3f} mrad a reading"
+        )
+    values = {
+        "white": round(max(after.white, 1e-6), 7),
+        "random_walk": round(after.random_walk, 7),
+        "absolute": before.absolute,
+    }
+    if path is not None:
+        update_robot_file(path, "noise.imu_yaw", values)
+    report["noise_imu_yaw"] = values
+    lines.append("  imu_yaw:")
+    lines.extend(f"    {k}: {v}" for k, v in values.items())
+    return lines

@@ -4,6 +4,7 @@ as a map file that localises another drive."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from pathlib import Path
 
@@ -150,3 +151,32 @@ def test_error_budget_scenarios_change_one_sensor(name: str) -> None:
     sc = load_scenario(path)
     assert sc.map == SC.map and sc.path == SC.path and sc.robot == SC.robot
     assert BUDGET[name](sc)
+
+
+@pytest.mark.slow  # whole runs: `make test` has them, `make test-fast` not
+def test_bench_survey_with_the_imu_noise_fitted_to_a_third_drive(tmp_path: Path) -> None:
+    out = tmp_path / "b.json"
+    args = ["bench", "survey", "--duration", "40", "--survey-seed", "11", "--localise-seed", "12"]
+    assert main([*args, "--fit-noise-seed", "13", "--json", str(out)]) == 0
+    r = json.loads(out.read_text())
+    assert r["fit_noise_seed"] == 13
+    assert r["survey_imu_noise"]["random_walk"] != ROBOT.imu_noise.random_walk
+    assert r["position_rmse_m"] < 0.2 and r["ate_surveyed_map_m"] < 0.2
+    assert main([*args, "--fit-noise-seed", "12"]) == 2  # not held out: refused, one line
+
+
+@pytest.mark.slow
+def test_bench_sparse_markers_on_a_surveyed_map(tmp_path: Path) -> None:
+    out = tmp_path / "s.json"
+    args = ["bench", "sparse-markers", "--surveyed", "--seeds", "1", "--duration", "40"]
+    assert main([*args, "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())["rows"]
+    assert [(r["spacing_m"], r["map"]) for r in rows] == [
+        (2.5, "true"),
+        (2.5, "surveyed"),
+        (10.0, "true"),
+        (10.0, "surveyed"),
+    ]
+    for r in rows:
+        assert r["survey_seed"] == 1001
+        assert 0 < r["ate_rmse_m"] < 0.5 and 0 < r["smoothed_ate_max_m"] < 1.0

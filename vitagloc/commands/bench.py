@@ -349,12 +349,34 @@ def bench_calibration_target(args: argparse.Namespace) -> dict[str, Any]:
     return {"runs": runs}
 
 
+def _sparse_arguments(p: argparse.ArgumentParser) -> None:
+    _calibration_arguments(p, "1,11", "calibration_drift")
+    p.add_argument(
+        "--surveyed",
+        action="store_true",
+        help="localise, with online calibration, on the true map and on a map surveyed (two "
+        "anchors) from the drive of seed+1000 past the same markers, by the scenario's "
+        "calibrated twin; online and smoothed ATE",
+    )
+
+
 def bench_sparse_target(args: argparse.Namespace) -> dict[str, Any]:
     """`vitagloc bench sparse-markers`: ATE every 10 m against every 2.5 m."""
-    from vitagloc.eval.online_calibration import print_sparse_report, sparse_markers
+    from vitagloc.eval.online_calibration import (
+        print_sparse_report,
+        print_sparse_surveyed_report,
+        sparse_markers,
+        sparse_markers_surveyed,
+    )
 
-    rows = sparse_markers(args.scenario, args.seeds, args.duration, args.method, _progress)
-    print_sparse_report(rows)
+    if args.surveyed:
+        rows = sparse_markers_surveyed(
+            args.scenario, args.seeds, args.duration, args.method, _progress
+        )
+        print_sparse_surveyed_report(rows)
+    else:
+        rows = sparse_markers(args.scenario, args.seeds, args.duration, args.method, _progress)
+        print_sparse_report(rows)
     return {"rows": rows}
 
 
@@ -382,14 +404,39 @@ def _survey_arguments(p: argparse.ArgumentParser) -> None:
         default=12,
         help="seed of the drive localised on the map (default: 12)",
     )
+    p.add_argument(
+        "--robot-config",
+        type=InputFile("robot file"),
+        default=None,
+        metavar="ROBOT.yaml",
+        help="robot file whose noise model the survey weighs the sensors by (default: the "
+        "scenario's; drive B is localised with the scenario's in any case)",
+    )
+    p.add_argument(
+        "--fit-noise-seed",
+        type=SEED,
+        default=None,
+        metavar="SEED",
+        help="survey with noise.imu_yaw fitted (as `vitagloc calibrate noise` fits it) to the "
+        "drive of this seed, held out from both drives (default: the robot file's)",
+    )
 
 
 def bench_survey_target(args: argparse.Namespace) -> dict[str, Any]:
     """`vitagloc bench survey` from parsed arguments."""
     from vitagloc.eval.bench_survey import bench_survey
 
+    seeds = {args.survey_seed, args.localise_seed}
+    if args.fit_noise_seed in seeds:
+        raise UserError("--fit-noise-seed: give a seed neither surveyed nor localised")
     return bench_survey(
-        args.scenario, args.survey_seed, args.localise_seed, args.duration, n_anchors=args.anchors
+        args.scenario,
+        args.survey_seed,
+        args.localise_seed,
+        args.duration,
+        n_anchors=args.anchors,
+        survey_robot=args.robot_config,
+        fit_noise_seed=args.fit_noise_seed,
     )
 
 
@@ -455,7 +502,7 @@ TARGETS: dict[str, Target] = {
     ),
     "sparse-markers": Target(
         "ATE with markers every 10 m against every 2.5 m, with and without online calibration",
-        lambda p: _calibration_arguments(p, "1,11", "calibration_drift"),
+        _sparse_arguments,
         bench_sparse_target,
     ),
     "survey": Target(

@@ -437,6 +437,7 @@ def _imu_noise_fit(
     """Fit noise.imu_yaw as --imu-from says, write it into `path`, add it to `report`; the
     lines to print."""
     from vitagloc.eval.imu_noise_calibration import (
+        AllanFit,
         allan_fit,
         fit_imu_noise,
         imu_nees_table,
@@ -491,7 +492,7 @@ def _imu_noise_fit(
         seconds = sum(f.seconds for f in fits)
         white = math.sqrt(sum(f.white_per_reading**2 * f.seconds for f in fits) / seconds)
         walk = math.sqrt(sum(f.angle_random_walk**2 * f.seconds for f in fits) / seconds)
-        after = replace(before, white=math.sqrt(2.0) * white, random_walk=walk)
+        after = AllanFit(np.zeros(0), np.zeros(0), white, walk, seconds).noise(before)
         report.update(
             standstill_s=seconds,
             allan=[
@@ -505,7 +506,7 @@ def _imu_noise_fit(
             f"{walk * 1e3:.3f} mrad/√s, white {white * 1e3:.3f} mrad a reading"
         )
     values = {
-        "white": round(max(after.white, 1e-6), 7),
+        "white": round(after.white, 7),
         "random_walk": round(after.random_walk, 7),
         "absolute": before.absolute,
     }

@@ -32,6 +32,7 @@ ITERATIONS = 500
 STILL_MIN = 20.0  # s: a standstill shorter than this is not used for the Allan variance
 STILL_SPEED = 1e-3  # m/s and rad/s: odometry below both is standing still
 ALLAN_TAU_MAX = 10.0  # s: longer τ sees the bias wander, not the noise
+FLOOR = 1e-6  # rad and rad/√s: the least a fitted value is (a perfect IMU is not one to trust)
 
 
 @dataclass(frozen=True)
@@ -164,7 +165,7 @@ def fit_imu_noise(w: ImuWindows, start: ImuNoise) -> ImuNoise:
         a, b = max(a * ra, 1e-16), max(b * rb, 1e-16)
         if abs(ra - 1.0) < 1e-6 and abs(rb - 1.0) < 1e-6:
             break
-    return replace(start, white=math.sqrt(a), random_walk=math.sqrt(b))
+    return replace(start, white=max(math.sqrt(a), FLOOR), random_walk=max(math.sqrt(b), FLOOR))
 
 
 def imu_nees_table(w: ImuWindows, noise: ImuNoise) -> list[dict[str, float | int]]:
@@ -219,9 +220,8 @@ class AllanFit:
 
     def noise(self, start: ImuNoise) -> ImuNoise:
         """The model's step noise: two readings' white noise, the angle random walk."""
-        return replace(
-            start, white=math.sqrt(2.0) * self.white_per_reading, random_walk=self.angle_random_walk
-        )
+        white = max(math.sqrt(2.0) * self.white_per_reading, FLOOR)
+        return replace(start, white=white, random_walk=max(self.angle_random_walk, FLOOR))
 
 
 def allan_fit(imu: Sequence[ImuYaw], spans: Sequence[tuple[float, float]]) -> AllanFit:

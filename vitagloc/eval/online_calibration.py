@@ -1,7 +1,8 @@
 """Online calibration measured on the simulator: how fast and how well the graph finds the
 wheel scale, gyro bias and camera yaw the scenario hid from the robot file, and what it does
 to the ATE (`vitagloc bench calibration`); and localisation with sparse markers
-(`vitagloc bench sparse-markers`), markers every 10 m against every 2.5 m."""
+(`vitagloc bench sparse-markers`), markers every 10 m against every 2.5 m, on the true maps
+or on maps surveyed from another drive (`--surveyed`)."""
 
 from __future__ import annotations
 
@@ -10,17 +11,20 @@ from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import Any
 
-from vitagloc.choices import KinematicModel
+from vitagloc.choices import FixesFrom, KinematicModel
 from vitagloc.config.marker_map import load_marker_map
 from vitagloc.config.robot import RobotCalibration, RobotConfig, load_robot
+from vitagloc.eval.bench_survey import survey_simulated
 from vitagloc.eval.metrics import ate
 from vitagloc.eval.replay import run_estimator
+from vitagloc.frontends.fix_source import FixSource
 from vitagloc.graph.estimator_options import EstimatorOptions
 from vitagloc.graph.methods import make_estimator
 from vitagloc.messages import Measurement, Truth
 from vitagloc.sim.scenario import Scenario
 from vitagloc.sim.scenario_file import load_scenario
 from vitagloc.sim.simulator import simulate
+from vitagloc.sim.world.moved_markers import world_markers
 
 CHECK_EVERY = 30.0
 """s of robot time between the calibration estimates a run reports."""
@@ -213,4 +217,93 @@ def print_sparse_report(rows: Sequence[dict[str, Any]]) -> None:
         print(
             f"{r['seed']:>5} {r['spacing_m']:>7g}m {r['online_calibration']!s:>10} "
             f"{r['ate_rmse_m']:>9.4f} {r['ate_max_m']:>8.4f} {r['smoothed_ate_rmse_m']:>9.4f}"
+        )
+
+
+SURVEY_SEED_OFFSET = 1000
+"""The surveyed map of seed N's drive comes from the drive of seed N + this (held out)."""
+
+
+def sparse_markers_surveyed(
+    scenario: str = "calibration_drift",
+    seeds: Sequence[int] = (1, 11),
+    duration: float | None = None,
+    method: str = "fixed-lag",
+    progress: Callable[[str], None] | None = None,
+    n_anchors: int = 2,
+) -> list[dict[str, Any]]:
+    """Per seed and spacing, the drive localised with online calibration on the true map and
+    on a map surveyed from another drive past the same markers (seed + SURVEY_SEED_OFFSET,
+    `n_anchors` anchors), both through the drive's marker observations: online and smoothed
+    ATE. The survey drive is the scenario's calibrated twin: a map is surveyed once, by a
+    robot calibrated for it; the localised robot is the miscalibrated one, learning online."""
+    sc = load_scenario(scenario)
+    robot = load_robot(sc.robot)
+    rows: list[dict[str, Any]] = []
+    for seed in seeds:
+        for spacing, name in SPARSE_MAPS.items():
+            mapped = load_marker_map(name)
+            here = replace(sc, map=name)
+            truth_map = world_markers(mapped, sc.moved_markers, sc.source)
+            if progress is not None:
+                progress(f"seed {seed}, {spacing:g} m: surveying seed {seed + SURVEY_SEED_OFFSET}")
+            sv = survey_simulated(
+                calibrated_twin(here),
+                mapped,
+                truth_map,
+                robot,
+                robot,
+                duration,
+                seed + SURVEY_SEED_OFFSET,
+                n_anchors,
+            )
+            run = simulate(here, mapped, robot, seed=seed, duration=duration)
+            items = [m for _, m in run.events]
+            truth = [m for m in items if isinstance(m, Truth)]
+            for map_name, markers in (("true", truth_map), ("surveyed", sv.map)):
+                if progress is not None:
+                    progress(f"seed {seed}, {spacing:g} m, on the {map_name} map")
+                r = run_estimator(
+                    method,
+                    items,
+                    robot,
+                    run.initial,
+                    EstimatorOptions(online_calibration=True),
+                    fix_source=FixSource(FixesFrom.MARKERS, markers),
+                )
+                sm = ate(r.smoothed, truth)
+                rows.append(
+                    {
+                        "seed": seed,
+                        "spacing_m": spacing,
+                        "map": map_name,
+                        "survey_seed": seed + SURVEY_SEED_OFFSET,
+                        "survey_position_rmse_m": sv.errors["position_rmse_m"],
+                        "survey_position_max_m": sv.errors["position_max_m"],
+                        "survey_predicted_rmse_m": sv.predicted,
+                        "ate_rmse_m": float(r.metrics["ate_rmse_m"]),
+                        "ate_max_m": float(r.metrics["ate_max_m"]),
+                        "smoothed_ate_rmse_m": sm.rmse,
+                        "smoothed_ate_max_m": sm.max,
+                    }
+                )
+    return rows
+
+
+def print_sparse_surveyed_report(rows: Sequence[dict[str, Any]]) -> None:
+    """The surveyed sparse-marker rows as a table (online calibration on in every row)."""
+    print(
+        f"{'seed':>5} {'spacing':>8} {'map':>9} {'survey rmse/max':>16} {'ATE rmse':>9} "
+        f"{'ATE max':>8} {'smoothed rmse':>13} {'smoothed max':>12}"
+    )
+    for r in rows:
+        survey = (
+            f"{r['survey_position_rmse_m']:.3f}/{r['survey_position_max_m']:.3f}"
+            if r["map"] == "surveyed"
+            else "-"
+        )
+        print(
+            f"{r['seed']:>5} {r['spacing_m']:>7g}m {r['map']:>9} {survey:>16} "
+            f"{r['ate_rmse_m']:>9.4f} {r['ate_max_m']:>8.4f} {r['smoothed_ate_rmse_m']:>13.4f} "
+            f"{r['smoothed_ate_max_m']:>12.4f}"
         )

@@ -29,8 +29,9 @@ from vitagloc.graph.survey_gyro import (
     BIAS_WINDOW,
     bias_prior_factor,
     bias_walk_factor,
-    gyro_factor,
     imu_increments,
+    offset_walk_factor,
+    reading_factor,
     scale_prior_factor,
 )
 from vitagloc.graph.timeline import OdomImuSync, Step
@@ -199,6 +200,10 @@ def _s(drive: int) -> int:
     return int(gtsam.symbol("s", drive))
 
 
+def _c(drive: int, key: int) -> int:
+    return int(gtsam.symbol("c", drive * 10_000_000 + key))
+
+
 def _l(index: int) -> int:
     return int(gtsam.symbol("l", index))
 
@@ -213,6 +218,7 @@ class _Builder:
     def __init__(self, anchors: dict[MarkerKey, MarkerSpec], robot: RobotConfig) -> None:
         self.robot = robot
         self.biases: set[int] = set()
+        self.readings: dict[int, float] = {}  # offset variable → the IMU reading at its key
         self.anchors = anchors
         self.graph = gtsam.NonlinearFactorGraph()
         params = gtsam.ISAM2Params()
@@ -276,7 +282,8 @@ class _Builder:
     def _gyro(
         self, g: gtsam.NonlinearFactorGraph, v: gtsam.Values, d: int, k: int, drive: Drive
     ) -> float | None:
-        """The IMU's factor on step k-1 → k with its window's bias (made when first needed)."""
+        """The IMU's factors on step k-1 → k: its heading reading at key k, its offset's walk
+        from key k-1 with the bias of the step's window (each made when first needed)."""
         turn = drive.imu[k - 1] if k - 1 < len(drive.imu) else None
         if turn is None or drive.t0 is None:
             return None
@@ -293,14 +300,27 @@ class _Builder:
                 if w == 0
                 else bias_walk_factor(_b(d, w - 1), key, BIAS_WINDOW)
             )
-        dt = step.t1 - step.t0
-        sigma = self.robot.imu_noise.sigma(dt)
         scale = _s(d)
         if scale not in self.biases:
             self.biases.add(scale)
             v.insert(scale, np.zeros(1))
             g.add(scale_prior_factor(scale))
-        g.add(gyro_factor(_x(d, k - 1), _x(d, k), _b(d, window), scale, turn, dt, sigma))
+        noise = self.robot.imu_noise
+        reading_sigma = noise.white / math.sqrt(2.0)  # an increment's white is two readings'
+        c0, c1 = _c(d, k - 1), _c(d, k)
+        if c0 not in self.readings:  # the IMU starts (or comes back) here: a free offset
+            theta = self.estimate.atPose2(_x(d, k - 1)).theta()
+            self.readings[c0] = 0.0
+            v.insert(c0, np.array([-theta]))
+            g.add(reading_factor(_x(d, k - 1), c0, scale, 0.0, reading_sigma))
+            offset = -theta
+        else:
+            offset = float(self.estimate.atVector(c0)[0])
+        self.readings[c1] = self.readings[c0] + turn
+        v.insert(c1, np.array([offset]))
+        dt = step.t1 - step.t0
+        g.add(reading_factor(_x(d, k), c1, scale, self.readings[c1], reading_sigma))
+        g.add(offset_walk_factor(c0, c1, _b(d, window), dt, noise.random_walk * math.sqrt(dt)))
         return turn
 
     def _first_guess(self, drive: Drive, start: InitialPose | None) -> PlanarPose:

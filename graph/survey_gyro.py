@@ -3,11 +3,14 @@
 Over a drive of minutes a gyro bias of a few hundredths of a degree per second turns a straight
 aisle by tenths of a degree, which bends a surveyed map by centimetres; fused into the odometry
 as white noise (the estimator's way, right over its few seconds of lag) it cannot be taken out.
-Here each key step's IMU heading change is a factor on the two keys' headings, the bias of
-its time window and the gyro's scale error: θ_{k+1} − θ_k = (1 + s)·Δψ_imu − b·dt (a 0.2 %
-scale error turns every U-turn by 0.36°). The bias walks from window to window. Both are
-GTSAM CustomFactors with analytic Jacobians (a Pose2's tangent is (x, y, θ) in its own frame,
-so a heading difference has the Jacobian [0, 0, ±1]).
+Here the IMU's heading reading Y at each key (unwrapped, counted from its first) is a factor
+on the key's heading θ, an offset variable c of that key and the gyro's scale error s:
+θ + c = (1 + s)·Y, within the reading's own white noise (quantisation, the chip's output
+noise: it does not add up along the drive). The offset walks from key to key with the gyro's
+angle random walk and its bias b: c(k+1) − c(k) = b·dt (a 0.2 % scale error turns every U-turn
+by 0.36°). The bias walks from window to window. All are GTSAM CustomFactors with analytic
+Jacobians (a Pose2's tangent is (x, y, θ) in its own frame, so its heading has the Jacobian
+[0, 0, 1]).
 """
 
 from __future__ import annotations
@@ -47,28 +50,49 @@ def imu_increments(
     return out
 
 
-def gyro_factor(
-    k0: int, k1: int, bias: int, scale: int, dyaw: float, dt: float, sigma: float
+READING_FLOOR = 1e-5  # rad: the least sigma of a heading reading (keeps the solve well posed)
+
+
+def reading_factor(
+    key: int, offset: int, scale: int, reading: float, sigma: float
 ) -> gtsam.CustomFactor:
-    """θ(k1) − θ(k0) = (1 + s)·dyaw − b·dt, with `sigma` on the heading change: `s` the
-    gyro's scale error (one per drive), `b` its bias in the step's window."""
+    """θ(key) + c = (1 + s)·Y: the IMU's heading reading `reading` (Y) at the key, `offset` its
+    offset variable (c) there, `scale` the gyro's scale error (s), `sigma` the reading's noise."""
 
     def error(
         this: gtsam.CustomFactor, v: gtsam.Values, jac: list[np.ndarray] | None
     ) -> np.ndarray:
-        a, b = v.atPose2(k0), v.atPose2(k1)
-        bval = float(v.atVector(bias)[0])
+        theta = v.atPose2(key).theta()
+        c = float(v.atVector(offset)[0])
         sval = float(v.atVector(scale)[0])
-        e = wrap(b.theta() - a.theta() - ((1.0 + sval) * dyaw - bval * dt))
+        e = wrap(theta + c - (1.0 + sval) * reading)
         if jac is not None:
-            jac[0] = np.array([[0.0, 0.0, -1.0]])
-            jac[1] = np.array([[0.0, 0.0, 1.0]])
-            jac[2] = np.array([[dt]])
-            jac[3] = np.array([[-dyaw]])
+            jac[0] = np.array([[0.0, 0.0, 1.0]])
+            jac[1] = np.array([[1.0]])
+            jac[2] = np.array([[-reading]])
         return np.array([e])
 
-    noise = gtsam.noiseModel.Isotropic.Sigma(1, sigma)
-    return gtsam.CustomFactor(noise, [k0, k1, bias, scale], error)
+    noise = gtsam.noiseModel.Isotropic.Sigma(1, max(sigma, READING_FLOOR))
+    return gtsam.CustomFactor(noise, [key, offset, scale], error)
+
+
+def offset_walk_factor(c0: int, c1: int, bias: int, dt: float, sigma: float) -> gtsam.CustomFactor:
+    """c1 − c0 = b·dt: the IMU heading's offset from one key to the next moves by the bias of
+    the step's window, within the gyro's angle random walk over the step (`sigma`)."""
+
+    def error(
+        this: gtsam.CustomFactor, v: gtsam.Values, jac: list[np.ndarray] | None
+    ) -> np.ndarray:
+        a, b = float(v.atVector(c0)[0]), float(v.atVector(c1)[0])
+        bval = float(v.atVector(bias)[0])
+        if jac is not None:
+            jac[0] = np.array([[-1.0]])
+            jac[1] = np.array([[1.0]])
+            jac[2] = np.array([[-dt]])
+        return np.array([b - a - bval * dt])
+
+    noise = gtsam.noiseModel.Isotropic.Sigma(1, max(sigma, 1e-9))
+    return gtsam.CustomFactor(noise, [c0, c1, bias], error)
 
 
 def scale_prior_factor(scale: int) -> gtsam.PriorFactorVector:

@@ -358,6 +358,12 @@ def _sparse_arguments(p: argparse.ArgumentParser) -> None:
         "anchors) from the drive of seed+1000 past the same markers, by the scenario's "
         "calibrated twin; online and smoothed ATE",
     )
+    p.add_argument(
+        "--fit-noise",
+        action="store_true",
+        help="with --surveyed: the survey weighs the IMU by noise.imu_yaw fitted (as "
+        "`vitagloc calibrate noise` fits it) to a third drive, of seed+2000",
+    )
 
 
 def bench_sparse_target(args: argparse.Namespace) -> dict[str, Any]:
@@ -369,9 +375,16 @@ def bench_sparse_target(args: argparse.Namespace) -> dict[str, Any]:
         sparse_markers_surveyed,
     )
 
+    if args.fit_noise and not args.surveyed:
+        raise UserError("--fit-noise: only with --surveyed")
     if args.surveyed:
         rows = sparse_markers_surveyed(
-            args.scenario, args.seeds, args.duration, args.method, _progress
+            args.scenario,
+            args.seeds,
+            args.duration,
+            args.method,
+            _progress,
+            fit_noise=args.fit_noise,
         )
         print_sparse_surveyed_report(rows)
     else:

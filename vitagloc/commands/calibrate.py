@@ -203,8 +203,8 @@ def register(sub: Subparsers) -> None:
         type=Number(0.005, 10.0, "s"),
         default=STEP,
         metavar="S",
-        help="the IMU step the model's white noise is per: the survey's key spacing "
-        "(default: %(default)g s, a 10 Hz camera)",
+        help="the grid the IMU's windows are cut on, its shortest window "
+        "(default: %(default)g s, a 10 Hz camera's frame spacing)",
     )
     noise.add_argument(
         "--imu-horizons",
@@ -468,7 +468,7 @@ def _imu_noise_fit(
             imu_nees_after=[a for _, a in table],
         )
         lines.append(
-            f"IMU: {len(windows)} windows of {args.imu_step:g} s steps, gyro bias and scale "
+            f"IMU: {len(windows)} windows on a {args.imu_step:g} s grid, gyro bias and scale "
             "taken out"
         )
         lines.append(

@@ -2,14 +2,16 @@
 logs, so that a survey weighs the IMU by what the chip really does (`vitagloc calibrate noise`).
 
 Two ways. With truth: the IMU's heading change over windows of a few horizons against the
-truth's, on a grid of steps as long as the survey's keys; the gyro's bias (one per window of
-BIAS_WINDOW s) and scale error (one per log) are fitted by least squares and taken out first,
-since the survey estimates both (graph/survey_gyro.py). The model's variance of a window of n
-steps over h seconds is what the survey's factors add up to, n·white² + random_walk²·h, and
-the two are scaled until the window NEES is 1, each horizon weighted alike. From a standstill
-stretch (no truth needed: the wheels say the robot stands): the overlapping Allan variance of
-the yaw rate, fitted as 3W²/τ² (white noise W on each reading) + N²/τ (angle random walk N);
-a step of the model then has white = √2·W (two readings' noise) and random_walk = N.
+truth's, on a grid of short steps; the gyro's bias (one per window of BIAS_WINDOW s) and
+scale error (one per log) are fitted by least squares and taken out first, since the survey
+estimates both (graph/survey_gyro.py). The model's variance of a window of h seconds is that
+of one increment, white² + random_walk²·h: `white` is the noise of the two readings at its
+ends (quantisation, the chip's output noise), which does not add up along the drive (the
+survey reads it so), and the two are scaled until the window NEES is 1, each horizon weighted
+alike. From a standstill stretch (no truth needed: the wheels say the robot stands): the
+overlapping Allan variance of the yaw rate, fitted as 3W²/τ² (white noise W on each reading)
++ N²/τ (angle random walk N); the model then has white = √2·W (an increment's two readings)
+and random_walk = N.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from vitagloc.config.robot import ImuNoise
 from vitagloc.errors import UserError
 from vitagloc.messages import ImuYaw, Odom, Truth
 
-STEP = 0.1  # s: one step of the fit, the survey's key spacing at a 10 Hz camera
+STEP = 0.1  # s: the grid the windows are cut on (the shortest window), a 10 Hz camera's
 IMU_HORIZONS = (0.1, 0.3, 1.0, 3.0, 10.0)  # s
 BIAS_WINDOW = 30.0  # s: one bias per window, as the survey's (graph/survey_gyro.py)
 MAX_GAP = 0.5  # s without an IMU reading: the steps across it are left out
@@ -40,7 +42,7 @@ class ImuWindows:
     """The IMU's heading error over windows (bias and scale taken out), and what each is."""
 
     error: np.ndarray  # (W,) rad
-    steps: np.ndarray  # (W,) how many steps the window has
+    steps: np.ndarray  # (W,) how many grid steps the window spans
     horizon: np.ndarray  # (W,) s
 
     def __len__(self) -> int:
@@ -137,7 +139,7 @@ def imu_windows_of(
 
 
 def _variance(w: ImuWindows, white2: float, walk2: float) -> np.ndarray:
-    out: np.ndarray = w.steps * white2 + w.horizon * walk2
+    out: np.ndarray = white2 + w.horizon * walk2
     return out
 
 
@@ -160,7 +162,7 @@ def fit_imu_noise(w: ImuWindows, start: ImuNoise) -> ImuNoise:
     for _ in range(ITERATIONS):
         v = _variance(w, a, b)
         e2 = w.error**2 / v**2
-        ra = float(np.sum(weight * e2 * w.steps) / np.sum(weight * w.steps / v))
+        ra = float(np.sum(weight * e2) / np.sum(weight / v))
         rb = float(np.sum(weight * e2 * w.horizon) / np.sum(weight * w.horizon / v))
         a, b = max(a * ra, 1e-16), max(b * rb, 1e-16)
         if abs(ra - 1.0) < 1e-6 and abs(rb - 1.0) < 1e-6:

@@ -14,7 +14,7 @@ from typing import Any
 from vitagloc.choices import FixesFrom, KinematicModel
 from vitagloc.config.marker_map import load_marker_map
 from vitagloc.config.robot import RobotCalibration, RobotConfig, load_robot
-from vitagloc.eval.bench_survey import survey_simulated
+from vitagloc.eval.bench_survey import fitted_imu_noise, survey_simulated
 from vitagloc.eval.metrics import ate
 from vitagloc.eval.replay import run_estimator
 from vitagloc.frontends.fix_source import FixSource
@@ -222,6 +222,8 @@ def print_sparse_report(rows: Sequence[dict[str, Any]]) -> None:
 
 SURVEY_SEED_OFFSET = 1000
 """The surveyed map of seed N's drive comes from the drive of seed N + this (held out)."""
+FIT_SEED_OFFSET = 2000
+"""With `fit_noise`, the survey's noise.imu_yaw is fitted to the drive of seed N + this."""
 
 
 def sparse_markers_surveyed(
@@ -231,12 +233,15 @@ def sparse_markers_surveyed(
     method: str = "fixed-lag",
     progress: Callable[[str], None] | None = None,
     n_anchors: int = 2,
+    fit_noise: bool = False,
 ) -> list[dict[str, Any]]:
     """Per seed and spacing, the drive localised with online calibration on the true map and
     on a map surveyed from another drive past the same markers (seed + SURVEY_SEED_OFFSET,
     `n_anchors` anchors), both through the drive's marker observations: online and smoothed
     ATE. The survey drive is the scenario's calibrated twin: a map is surveyed once, by a
-    robot calibrated for it; the localised robot is the miscalibrated one, learning online."""
+    robot calibrated for it; the localised robot is the miscalibrated one, learning online.
+    `fit_noise`: the survey weighs the IMU by noise.imu_yaw fitted to a third drive (seed +
+    FIT_SEED_OFFSET, the calibrated twin's) against its truth, as `calibrate noise` fits it."""
     sc = load_scenario(scenario)
     robot = load_robot(sc.robot)
     rows: list[dict[str, Any]] = []
@@ -245,6 +250,12 @@ def sparse_markers_surveyed(
             mapped = load_marker_map(name)
             here = replace(sc, map=name)
             truth_map = world_markers(mapped, sc.moved_markers, sc.source)
+            surveyor = robot
+            if fit_noise:
+                fitted = fitted_imu_noise(
+                    calibrated_twin(here), robot, duration, seed + FIT_SEED_OFFSET
+                )
+                surveyor = replace(robot, imu_noise=fitted)
             if progress is not None:
                 progress(f"seed {seed}, {spacing:g} m: surveying seed {seed + SURVEY_SEED_OFFSET}")
             sv = survey_simulated(
@@ -252,7 +263,7 @@ def sparse_markers_surveyed(
                 mapped,
                 truth_map,
                 robot,
-                robot,
+                surveyor,
                 duration,
                 seed + SURVEY_SEED_OFFSET,
                 n_anchors,
@@ -281,6 +292,10 @@ def sparse_markers_surveyed(
                         "survey_position_rmse_m": sv.errors["position_rmse_m"],
                         "survey_position_max_m": sv.errors["position_max_m"],
                         "survey_predicted_rmse_m": sv.predicted,
+                        "survey_imu_noise": {
+                            "white": surveyor.imu_noise.white,
+                            "random_walk": surveyor.imu_noise.random_walk,
+                        },
                         "ate_rmse_m": float(r.metrics["ate_rmse_m"]),
                         "ate_max_m": float(r.metrics["ate_max_m"]),
                         "smoothed_ate_rmse_m": sm.rmse,

@@ -163,13 +163,14 @@ def test_bench_survey_with_the_imu_noise_fitted_to_a_third_drive(tmp_path: Path)
     assert r["survey_imu_noise"]["random_walk"] != ROBOT.imu_noise.random_walk
     assert r["position_rmse_m"] < 0.2 and r["ate_surveyed_map_m"] < 0.2
     assert main([*args, "--fit-noise-seed", "12"]) == 2  # not held out: refused, one line
+    assert main(["bench", "sparse-markers", "--fit-noise"]) == 2  # only with --surveyed
 
 
 @pytest.mark.slow
 def test_bench_sparse_markers_on_a_surveyed_map(tmp_path: Path) -> None:
     out = tmp_path / "s.json"
     args = ["bench", "sparse-markers", "--surveyed", "--seeds", "1", "--duration", "40"]
-    assert main([*args, "--json", str(out)]) == 0
+    assert main([*args, "--fit-noise", "--json", str(out)]) == 0
     rows = json.loads(out.read_text())["rows"]
     assert [(r["spacing_m"], r["map"]) for r in rows] == [
         (2.5, "true"),
@@ -179,4 +180,5 @@ def test_bench_sparse_markers_on_a_surveyed_map(tmp_path: Path) -> None:
     ]
     for r in rows:
         assert r["survey_seed"] == 1001
+        assert r["survey_imu_noise"]["random_walk"] != ROBOT.imu_noise.random_walk
         assert 0 < r["ate_rmse_m"] < 0.5 and 0 < r["smoothed_ate_max_m"] < 1.0

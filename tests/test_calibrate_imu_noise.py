@@ -7,6 +7,7 @@ from __future__ import annotations
 import shutil
 from dataclasses import replace
 from pathlib import Path
+from typing import TypeVar
 
 import pytest
 
@@ -26,6 +27,8 @@ from vitagloc.sim.scenario import Clock
 from vitagloc.sim.scenario_file import load_scenario
 from vitagloc.sim.simulator import simulate
 
+M = TypeVar("M", ImuYaw, Odom, Truth)
+
 
 def drive(scenario: str, duration: float, seed: int, **imu: float) -> list[Measurement]:
     """A simulated drive whose chip is a bare gyro (no magnetometer, clocks in step) with the
@@ -40,7 +43,7 @@ def drive(scenario: str, duration: float, seed: int, **imu: float) -> list[Measu
     return [m for _, m in run.events]
 
 
-def of(kind: type, ms: list[Measurement]) -> list:  # type: ignore[type-arg]
+def of(kind: type[M], ms: list[Measurement]) -> list[M]:
     return [m for m in ms if isinstance(m, kind)]
 
 

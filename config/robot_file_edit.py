@@ -23,10 +23,20 @@ from vitagloc.config.robot import RobotConfig, parse_robot
 from vitagloc.config.yamlio import ConfigError, load_yaml
 
 
+def _float(representer: Any, value: float) -> Any:
+    """A float as YAML 1.1 reads it back as one: `1e-06` is a string there, `1.0e-06` not."""
+    text = repr(value)
+    mantissa, _, exponent = text.partition("e")
+    if exponent and "." not in mantissa:
+        text = f"{mantissa}.0e{exponent}"
+    return representer.represent_scalar("tag:yaml.org,2002:float", text)
+
+
 def _round_trip() -> YAML:
     yaml = YAML(typ="rt")
     yaml.preserve_quotes = True
     yaml.width = 4096  # never re-wrap the hand-written lines
+    yaml.representer.add_representer(float, _float)
     return yaml
 
 

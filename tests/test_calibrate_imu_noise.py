@@ -14,6 +14,7 @@ import pytest
 from vitagloc.cli import main
 from vitagloc.config.marker_map import load_marker_map
 from vitagloc.config.paths import CONFIG_DIR
+from vitagloc.config.robot_file_edit import update_robot_file
 from vitagloc.config.robot import load_robot
 from vitagloc.eval.imu_noise_calibration import (
     allan_fit,
@@ -98,3 +99,12 @@ def test_calibrate_noise_writes_imu_yaw_into_the_robot_file(tmp_path: Path) -> N
     with pytest.raises(SystemExit) as refused:
         main(["calibrate", "noise", str(log), "--imu-from", "magic"])
     assert refused.value.code == 2
+
+
+def test_tiny_fitted_values_are_written_as_numbers(tmp_path: Path) -> None:
+    robot = tmp_path / "robot.yaml"
+    shutil.copy(CONFIG_DIR / "robots" / "default.yaml", robot)
+    values = {"white": 1e-06, "random_walk": 4.51e-05, "absolute": 0.05}
+    update_robot_file(robot, "noise.imu_yaw", values)  # YAML 1.1 reads `1e-06` as a string
+    noise = load_robot(robot).imu_noise
+    assert (noise.white, noise.random_walk) == (1e-06, 4.51e-05)

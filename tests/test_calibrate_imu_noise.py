@@ -14,8 +14,8 @@ import pytest
 from vitagloc.cli import main
 from vitagloc.config.marker_map import load_marker_map
 from vitagloc.config.paths import CONFIG_DIR
-from vitagloc.config.robot_file_edit import update_robot_file
 from vitagloc.config.robot import load_robot
+from vitagloc.config.robot_file_edit import update_robot_file
 from vitagloc.eval.imu_noise_calibration import (
     allan_fit,
     fit_imu_noise,

@@ -16,7 +16,7 @@ from vitagloc.config.marker_map import load_marker_map
 from vitagloc.config.robot import RobotCalibration, RobotConfig, load_robot
 from vitagloc.eval.bench_survey import fitted_imu_noise, survey_simulated
 from vitagloc.eval.metrics import ate
-from vitagloc.eval.replay import run_estimator
+from vitagloc.eval.replay import ReplayResult, run_estimator
 from vitagloc.frontends.fix_source import FixSource
 from vitagloc.graph.estimator_options import EstimatorOptions
 from vitagloc.graph.methods import make_estimator
@@ -193,18 +193,26 @@ def sparse_markers(
                     progress(f"seed {seed}, {spacing:g} m, online calibration {online}")
                 opts = EstimatorOptions(online_calibration=online)
                 r = run_estimator(method, items, robot, run.initial, opts)
-                sm = ate(r.smoothed, truth)
                 rows.append(
                     {
                         "seed": seed,
                         "spacing_m": spacing,
                         "online_calibration": online,
-                        "ate_rmse_m": float(r.metrics["ate_rmse_m"]),
-                        "ate_max_m": float(r.metrics["ate_max_m"]),
-                        "smoothed_ate_rmse_m": sm.rmse,
+                        **_ate_fields(r, truth),
                     }
                 )
     return rows
+
+
+def _ate_fields(r: ReplayResult, truth: Sequence[Truth]) -> dict[str, float]:
+    """A run's online ATE (from its metrics) and smoothed ATE against the truth, for a row."""
+    sm = ate(r.smoothed, truth)
+    return {
+        "ate_rmse_m": float(r.metrics["ate_rmse_m"]),
+        "ate_max_m": float(r.metrics["ate_max_m"]),
+        "smoothed_ate_rmse_m": sm.rmse,
+        "smoothed_ate_max_m": sm.max,
+    }
 
 
 def print_sparse_report(rows: Sequence[dict[str, Any]]) -> None:
@@ -282,7 +290,6 @@ def sparse_markers_surveyed(
                     EstimatorOptions(online_calibration=True),
                     fix_source=FixSource(FixesFrom.MARKERS, markers),
                 )
-                sm = ate(r.smoothed, truth)
                 rows.append(
                     {
                         "seed": seed,
@@ -296,10 +303,7 @@ def sparse_markers_surveyed(
                             "white": surveyor.imu_noise.white,
                             "random_walk": surveyor.imu_noise.random_walk,
                         },
-                        "ate_rmse_m": float(r.metrics["ate_rmse_m"]),
-                        "ate_max_m": float(r.metrics["ate_max_m"]),
-                        "smoothed_ate_rmse_m": sm.rmse,
-                        "smoothed_ate_max_m": sm.max,
+                        **_ate_fields(r, truth),
                     }
                 )
     return rows

@@ -107,17 +107,19 @@ class SkidWatch:
         if self._quiet > 0:
             self._quiet -= 1
             return step
-        items = list(self._recent)
-        before, after = items[:n], items[n:]
         s = self._skid
         if s is None:
-            s = self._jump(before, after, step.t1)
+            s = self._jump(n, step.t1)
             if s is None:
                 return step
+            items = list(self._recent)
+            after = items[n:]
             # the window that showed the jump: its earlier steps went out as they came
             for r in after[:-1]:
                 s.recent.append(r[1 + s.wheel] - self._expected(s, after) * r[0])
             return self._corrected(step, s, sum(s.recent) + self._take(s, after, items[-1]), n)
+        items = list(self._recent)
+        after = items[n:]
         if step.t1 - s.t_start > self.limits.max_duration:
             self._end(n)  # a skid this long is not one: leave the rest as counted
             return step
@@ -128,31 +130,35 @@ class SkidWatch:
             return self._corrected(step, s, -sum(back), n, last=True)
         return self._corrected(step, s, self._take(s, after, items[-1]), n)
 
-    def _jump(
-        self,
-        before: list[tuple[float, float, float]],
-        after: list[tuple[float, float, float]],
-        t: float,
-    ) -> _Skid | None:
-        """A skid if a wheel's mean speed over `after` left its mean over `before` faster than
-        the base can (learning the jitter of the change from the steps where it did not)."""
-        t_b = sum(r[0] for r in before)
-        t_a = sum(r[0] for r in after)
-        allowed = self.limits.margin * self.limits.wheel_accel * 0.5 * (t_a + t_b)
-        changes = [_speed(after, w, t_a) - _speed(before, w, t_b) for w in (0, 1)]
-        over = [
-            abs(c) - allowed - self.limits.k_noise * j
-            for c, j in zip(changes, self._jitter, strict=True)
-        ]
-        wheel = 0 if over[0] >= over[1] else 1
-        if over[wheel] > 0.0:
+    def _jump(self, n: int, t: float) -> _Skid | None:
+        """A skid if a wheel's mean speed over the newest `n` steps left its mean over the `n`
+        before faster than the base can (learning the jitter of the change from the steps
+        where it did not). Runs at every odometry step: one pass, no copies."""
+        t_b = l_b = r_b = t_a = l_a = r_a = 0.0
+        for i, (dt, left, right) in enumerate(self._recent):
+            if i < n:
+                t_b += dt
+                l_b += left
+                r_b += right
+            else:
+                t_a += dt
+                l_a += left
+                r_a += right
+        lim = self.limits
+        allowed = lim.margin * lim.wheel_accel * 0.5 * (t_a + t_b)
+        pre = (l_b / t_b, r_b / t_b)
+        changes = (l_a / t_a - pre[0], r_a / t_a - pre[1])
+        jitter = self._jitter
+        over0 = abs(changes[0]) - allowed - lim.k_noise * jitter[0]
+        over1 = abs(changes[1]) - allowed - lim.k_noise * jitter[1]
+        wheel = 0 if over0 >= over1 else 1
+        if max(over0, over1) > 0.0:
             self.counts["skids"] += 1
-            pre = (_speed(before, 0, t_b), _speed(before, 1, t_b))
             self._skid = _Skid(wheel, abs(changes[wheel]), t - t_a, pre[wheel], pre[1 - wheel])
             return self._skid
         for w in (0, 1):
-            j = self._jitter[w]
-            self._jitter[w] = math.sqrt(j * j + JITTER_RATE * (changes[w] ** 2 - j * j))
+            j = jitter[w]
+            jitter[w] = math.sqrt(j * j + JITTER_RATE * (changes[w] ** 2 - j * j))
         return None
 
     def _end(self, n: int) -> None:

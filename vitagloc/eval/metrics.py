@@ -75,33 +75,11 @@ def nees(estimate: Sequence[PoseEstimate], truth: Sequence[Truth]) -> tuple[floa
 def rpe(estimate: Sequence[PoseEstimate], truth: Sequence[Truth], delta: float = 1.0) -> float:
     """Relative pose error: RMSE of the translation error of the motion over `delta` seconds,
     in the frame of its start (evo's RPE with a time delta). Needs truth with yaw; nan if none."""
-    tr = [m for m in truth if m.yaw is not None]
-    if len(estimate) < 2 or len(tr) < 2:
+    rel = _relative(estimate, truth)
+    if rel is None:
         return math.nan
-    et, ex, ey, eyaw = _in_time_order(estimate)
-    eyaw = np.unwrap(eyaw)
-    tt = np.array([m.t for m in tr])
-    keep = (tt >= et[0]) & (tt <= et[-1])
-    tt = tt[keep]
-    if len(tt) < 2:
-        return math.nan
-    gx = np.array([m.x for m in tr])[keep]
-    gy = np.array([m.y for m in tr])[keep]
-    gyaw = np.unwrap(np.array([m.yaw for m in tr])[keep])
-    px, py, pyaw = np.interp(tt, et, ex), np.interp(tt, et, ey), np.interp(tt, et, eyaw)
-    j = np.searchsorted(tt, tt + delta - 1e-9)
-    ok = j < len(tt)
-    i, j = np.flatnonzero(ok), j[ok]
-    if len(i) == 0:
-        return math.nan
-
-    def local(x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-        dx, dy = x[j] - x[i], y[j] - y[i]
-        c, s = np.cos(yaw[i]), np.sin(yaw[i])
-        return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=1)
-
-    err = local(px, py, pyaw) - local(gx, gy, gyaw)
-    return float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
+    tt = rel[0]
+    return _motion_rmse(rel, np.searchsorted(tt, tt + delta - 1e-9))
 
 
 def _relative(
@@ -143,11 +121,18 @@ def rpe_distance(
     rel = _relative(estimate, truth)
     if rel is None:
         return math.nan
-    _, gx, gy, gyaw, px, py, pyaw = rel
+    gx, gy = rel[1], rel[2]
     s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(gx), np.diff(gy)))])
-    j = np.searchsorted(s, s + delta_m - 1e-9)
-    ok = j < len(s)
-    i, j = np.flatnonzero(ok), j[ok]
+    return _motion_rmse(rel, np.searchsorted(s, s + delta_m - 1e-9))
+
+
+def _motion_rmse(rel: tuple[np.ndarray, ...], ends: np.ndarray) -> float:
+    """RMSE of the translation error of the motion from each sample i to `ends[i]` (past the
+    last sample: no motion), in the frame of its start, over `_relative`'s samples; nan if
+    no motion ends inside them."""
+    _, gx, gy, gyaw, px, py, pyaw = rel
+    ok = ends < len(gx)
+    i, j = np.flatnonzero(ok), ends[ok]
     if len(i) == 0:
         return math.nan
 

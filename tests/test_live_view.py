@@ -204,6 +204,35 @@ def test_garbage_and_silent_clients_do_not_stop_the_server(server: ViewServer) -
     junk.close()
 
 
+def test_a_browser_that_leaves_mid_request_is_counted_not_printed(
+    server: ViewServer, capfd: pytest.CaptureFixture[str]
+) -> None:
+    import socket
+    import struct
+
+    leaver = socket.create_connection(("127.0.0.1", server.port), timeout=30)
+    leaver.sendall(b"GET /state.json HTTP/1.1\r\nHost: 127.0.0.1")  # and never the rest
+    leaver.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+    leaver.close()  # a reset, not a goodbye
+    wait_until(lambda: server.httpd.connections_lost >= 1, timeout=60)
+    assert get(server, "/state.json").status == 200
+    err = capfd.readouterr().err
+    assert "Exception occurred" not in err and "Traceback" not in err
+
+
+def test_a_request_that_fails_otherwise_is_one_line(
+    server: ViewServer, capsys: pytest.CaptureFixture[str]
+) -> None:
+    try:
+        raise ValueError("a bug in one request")
+    except ValueError:
+        server.httpd.handle_error(None, ("127.0.0.1", 1234))
+    err = capsys.readouterr().err
+    line = "vitagloc view: a request from 127.0.0.1 failed: ValueError('a bug in one request')"
+    assert err == line + "\n"
+    assert server.httpd.request_errors == 1
+
+
 @pytest.mark.parametrize("flag", ["--view", "--foxglove"])
 def test_serve_with_a_taken_port_says_so_and_exits(flag: str) -> None:
     import socket

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import queue
+import sys
 import threading
 import time
 from http import HTTPStatus
@@ -43,6 +44,28 @@ def _dumps(d: dict[str, Any]) -> bytes:
     return json.dumps(d, separators=(",", ":"), allow_nan=False).encode("utf-8")
 
 
+class _HTTPServer(ThreadingHTTPServer):
+    """http.server's threads, but a browser that leaves mid-request is counted, not printed
+    with a traceback (socketserver's default), and any other failure of one request is one
+    line on stderr: the view goes on either way."""
+
+    daemon_threads = True
+    connections_lost = 0
+    request_errors = 0
+
+    def handle_error(self, request: Any, client_address: Any) -> None:
+        exc = sys.exc_info()[1]
+        if isinstance(exc, (ConnectionError, TimeoutError)):
+            self.connections_lost += 1
+            return
+        self.request_errors += 1
+        print(
+            f"vitagloc view: a request from {client_address[0]} failed: {exc!r}",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
 class ViewServer:
     """Serves the page and streams `state`'s frames to every connected browser."""
 
@@ -55,8 +78,7 @@ class ViewServer:
         self.frames_sent = 0
         self.resyncs = 0
         self.pages = {path: (_static(name), ctype) for path, (name, ctype) in STATIC.items()}
-        self.httpd = ThreadingHTTPServer((host, port), self._handler())
-        self.httpd.daemon_threads = True
+        self.httpd = _HTTPServer((host, port), self._handler())
         self.port = int(self.httpd.server_address[1])
         self._threads = [
             threading.Thread(target=self.httpd.serve_forever, name="view-http", daemon=True),

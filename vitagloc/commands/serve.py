@@ -123,6 +123,15 @@ def register(sub: Subparsers) -> None:
         help="publish each robot's status every S wall seconds (default: %(default)s)",
     )
     p.add_argument(
+        "--round-period",
+        type=Number(0.0, 50.0, "ms"),
+        default=3.0,
+        metavar="MS",
+        help="under load, look for new messages at most every MS milliseconds and take what "
+        "came for every robot at once: fewer wake-ups, more robots a core, poses up to MS "
+        "later (a quiet service answers each message at once; default: %(default)s)",
+    )
+    p.add_argument(
         "--idle-exit",
         type=SECONDS,
         default=None,
@@ -230,6 +239,7 @@ def run(args: argparse.Namespace) -> int:
         forget_after=args.forget_after,
         standby=args.standby,
         status_period=args.status_period,
+        round_period=args.round_period / 1000.0,
     )
     use_one_worker_runtime()
     session = open_session(settings_from_args(args), rendezvous=True)

@@ -33,6 +33,8 @@ from vitagloc.nodes.robot_smoother import RobotSmoother, ServiceLimits
 from vitagloc.nodes.smoothing_service import FleetSettings, SmoothingService
 from vitagloc.wire import decode_measurement, encode_pose
 
+ROUND_PERIOD = FleetSettings().round_period  # s of robot time between the service's rounds
+
 
 class _Payload:
     def __init__(self, data: bytes) -> None:
@@ -129,7 +131,7 @@ def _cpu(f: Callable[[], object]) -> float:
 
 
 def serve_in_process(
-    w: Workload, n: int, method: str, tick: float = 0.001, keep: bool = False
+    w: Workload, n: int, method: str, tick: float = ROUND_PERIOD, keep: bool = False
 ) -> tuple[StandInSession, float]:
     """The service over `n` robots sending `w`, every message in due order, one round of the
     service thread per `tick` of it; the stand-in session (what was put, with `keep`) and the
@@ -162,7 +164,7 @@ def serve_in_process(
 
 
 def service_cost(
-    n: int, duration: float, method: str, tick: float = 0.001, imu: bool = True
+    n: int, duration: float, method: str, tick: float = ROUND_PERIOD, imu: bool = True
 ) -> dict[str, Any]:
     """Microseconds of CPU per input message for `n` robots × `duration` s: the whole service
     path and its parts."""

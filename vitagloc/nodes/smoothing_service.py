@@ -58,8 +58,9 @@ class FleetSettings:
     status_period: float = 1.0
     # s: a round that found work is followed by the next no sooner than this after it began, so
     # that under load one wake-up takes what arrived meanwhile for every robot (a wake-up per
-    # message cost more than the message); a quiet service still answers each at once.
-    round_period: float = 0.001
+    # message cost more than the message, and Zenoh sends the round's poses together); a quiet
+    # service still answers each message at once (`serve --round-period`).
+    round_period: float = 0.003
 
 
 def _stderr(message: str) -> None:
@@ -416,9 +417,18 @@ class SmoothingService:
         ]
 
     def _publish_statuses(self, now: float) -> None:
-        for served in list(self.robots.values()):
-            if now - served.last_status_wall >= self.settings.status_period:
-                self._publish_status(served, now)
+        """The statuses that are due, oldest first, at most twice a fair share of the fleet per
+        look: robots that came together would otherwise be due together for ever, and one
+        round making them all (tens of ms at 40 robots) stalls every robot's pose stream."""
+        period = self.settings.status_period
+        due = [s for s in list(self.robots.values()) if now - s.last_status_wall >= period]
+        if not due:
+            return
+        look = min(HOUSEKEEPING_PERIOD, period)
+        share = max(1, math.ceil(2.0 * len(self.robots) * look / period))
+        due.sort(key=lambda s: s.last_status_wall)
+        for served in due[:share]:
+            self._publish_status(served, now)
 
     def _publish_status(self, served: _Served, now: float) -> None:
         if served.status_pub is None:

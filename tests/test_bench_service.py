@@ -16,7 +16,7 @@ from vitagloc.demo import vitagloc_process
 from vitagloc.eval.bench_service import ECHO, SERVE, ServiceBench, search_largest
 from vitagloc.eval.bench_service_settings import Criteria, ServiceBenchSettings
 from vitagloc.eval.pose_probe import robot_index
-from vitagloc.eval.service_cost import make_robot_smoother, serve_in_process
+from vitagloc.eval.service_cost import make_robot_smoother, serve_in_process, service_cost
 from vitagloc.eval.service_load import STREAMS, robot_name, workload
 from vitagloc.eval.service_metrics import (
     completing_sent,
@@ -134,6 +134,15 @@ def test_the_service_path_publishes_what_the_robot_pipeline_makes() -> None:
         expected = [encode_pose(p) for m in ms for p in rs.feed([m])]
         assert len(expected) > 300
         assert session.published[f"vitagloc/{robot_name(r)}/pose"] == expected
+
+
+def test_a_robot_keeps_few_objects_for_the_collector_to_scan() -> None:
+    # A full pass of the garbage collector scans every tracked object on the service thread,
+    # a stall of every robot's pose stream: what one robot keeps alive bounds it (about 1000
+    # objects when this was written, in a window of 3 s). The bench's samples are not counted.
+    c = service_cost(4, 6.0, "fixed-lag", imu=False)
+    per_robot = c["collector"]["tracked_objects_per_robot"]
+    assert 200 < per_robot < 2000
 
 
 def test_bad_settings_are_one_line(capsys: pytest.CaptureFixture[str]) -> None:

@@ -187,6 +187,13 @@ def _service_arguments(p: argparse.ArgumentParser) -> None:
             metavar=meta,
             help=f"{what} (default: %(default)s)",
         )
+    p.add_argument(
+        "--round-period",
+        type=Number(0.0, 50.0, "ms"),
+        default=None,
+        metavar="MS",
+        help="the service's `serve --round-period` (default: serve's own)",
+    )
     p.add_argument("--no-echo", action="store_true", help="skip the bare Zenoh echo runs")
     p.add_argument(
         "--no-imu",
@@ -210,6 +217,7 @@ def bench_service_target(args: argparse.Namespace) -> dict[str, Any]:
         robots_per_load=args.robots_per_load,
         echo=not args.no_echo,
         imu=not args.no_imu,
+        round_period_ms=args.round_period,
     )
     return bench_service(settings)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import faulthandler
+import gc
 import signal
 import time
 from pathlib import Path
@@ -258,6 +259,11 @@ def run(args: argparse.Namespace) -> int:
     who = f"robot '{args.robot}'" if args.robot else f"robots '{args.robots}'"
     role = ", standby" if args.standby else ""
     print(f"vitagloc serve: ready: {who}, method {method}{role}", flush=True)
+    # What exists now (modules, GTSAM's bindings, the session) lives as long as the service:
+    # out of the collector's full passes, which scanned it every few seconds on the service
+    # thread, a stall of every robot's pose stream (docs/fleet.md, "Stalls").
+    gc.collect()
+    gc.freeze()
     t0 = time.monotonic()
     try:
         service.run(idle_exit=args.idle_exit)

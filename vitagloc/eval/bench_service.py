@@ -27,7 +27,7 @@ import numpy as np
 from vitagloc.bus import free_port
 from vitagloc.eval.bench_processes import Child, core_times, cpu_sets, python_module
 from vitagloc.eval.bench_service_settings import ServiceBenchSettings
-from vitagloc.eval.service_cost import service_cost
+from vitagloc.eval.service_cost import ROUND_PERIOD, service_cost
 from vitagloc.eval.service_load import PERIOD, ROBOT_PREFIX, Workload, phase, workload
 from vitagloc.eval.service_metrics import evaluate
 
@@ -116,6 +116,11 @@ class ServiceBench:
                 "vitagloc",
                 *("serve", "--robots", f"{ROBOT_PREFIX}*", "--listen", endpoint),
                 *("--method", s.method),
+                *(
+                    ()
+                    if s.round_period_ms is None
+                    else ("--round-period", f"{s.round_period_ms:g}")
+                ),
             )
             ready = "vitagloc serve: ready"
         else:
@@ -239,14 +244,17 @@ def _core_share(
 
 def cost_line(c: dict[str, Any]) -> str:
     """The in-process figures in one line."""
-    u = c["us_per_message"]
+    u, g = c["us_per_message"], c["collector"]
     return (
         f"in process ({c['robots']} robots × {c['duration_s']:g} s, no Zenoh): "
         f"{u['whole']:.1f} µs CPU per message = decode {u['decode']:.1f} + estimator "
         f"{u['estimate']:.1f} + encode {u['encode']:.1f} + service {u['service']:.1f}; "
         f"{c['robots_per_core_in_process']:g} robots per core before Zenoh; the estimator "
         f"solving every key as it is made: {u['estimate_solving_every_key']:.1f} µs "
-        f"(×{u['estimate'] / max(u['estimate_solving_every_key'], 1e-9):.2f})"
+        f"(×{u['estimate'] / max(u['estimate_solving_every_key'], 1e-9):.2f}); a full pass "
+        f"of the garbage collector {g['full_pass_ms']:.1f} ms CPU "
+        f"({g['tracked_objects_per_robot']:.0f} objects, {g['full_pass_ms_per_robot']:.2f} ms "
+        "per robot)"
     )
 
 
@@ -313,6 +321,7 @@ def bench_service(
     s = settings
     with tempfile.TemporaryDirectory(prefix="vitagloc-bench-service-") as tmp:
         bench = ServiceBench(s, Path(tmp), progress)
+        tick = ROUND_PERIOD if s.round_period_ms is None else s.round_period_ms / 1e3
         where = (
             f"node on core {sorted(bench.node_cores)}, load on cores {sorted(bench.load_cores)}"
             if bench.node_cores and bench.load_cores
@@ -321,11 +330,14 @@ def bench_service(
         progress(
             f"bench service: method {s.method}; a robot = 100 Hz odometry + "
             f"{'100 Hz IMU + ' if s.imu else ''}10 Hz fixes (odometry period "
-            f"{1e3 * PERIOD:g} ms); {where}; warm-up {s.warmup:g} s, "
+            f"{1e3 * PERIOD:g} ms); service rounds {1e3 * tick:g} ms; {where}; "
+            f"warm-up {s.warmup:g} s, "
             f"window {s.window:g} s (N = 1: {s.latency_window:g} s)"
         )
         progress(f"criteria: {s.criteria.describe()}")
-        cost = service_cost(s.in_process_robots, s.in_process_duration, s.method, imu=s.imu)
+        cost = service_cost(
+            s.in_process_robots, s.in_process_duration, s.method, tick=tick, imu=s.imu
+        )
         progress(cost_line(cost))
         progress(HEADER)
         one = bench.measured(1, SERVE, s.latency_window)

@@ -45,6 +45,7 @@ class ServiceBenchSettings:
     method: str = "fixed-lag"
     echo: bool = True  # measure the bare Zenoh echo at every N too
     imu: bool = True  # the robots send 100 Hz IMU heading beside odometry and fixes
+    round_period_ms: float | None = None  # `serve --round-period`; None: serve's default
     attempts: int = 2  # runs of one N at most while they do not count
     quiet_wait: float = 20.0  # s at most before a run, waiting for the node's core to be idle
     in_process_robots: int = 10  # the in-process part (eval/service_cost.py)

@@ -13,6 +13,7 @@ service's own (inboxes, rounds, statuses).
 
 from __future__ import annotations
 
+import gc
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -131,11 +132,17 @@ def _cpu(f: Callable[[], object]) -> float:
 
 
 def serve_in_process(
-    w: Workload, n: int, method: str, tick: float = ROUND_PERIOD, keep: bool = False
+    w: Workload,
+    n: int,
+    method: str,
+    tick: float = ROUND_PERIOD,
+    keep: bool = False,
+    then: Callable[[], object] | None = None,
 ) -> tuple[StandInSession, float]:
     """The service over `n` robots sending `w`, every message in due order, one round of the
     service thread per `tick` of it; the stand-in session (what was put, with `keep`) and the
-    CPU seconds it took."""
+    CPU seconds it took. `then` runs at the end while the service and its robots are alive,
+    the bench's samples gone."""
     robots, events, due = _order(w, n)
     keys = [[f"vitagloc/{robot_name(r)}/{s}" for s in STREAMS] for r in range(n)]
     samples = [
@@ -160,7 +167,26 @@ def serve_in_process(
             on[streams[events[i]]](sample)
         service.serve_pending()
 
-    return session, _cpu(whole)
+    cpu = _cpu(whole)
+    samples.clear()
+    if then is not None:
+        then()
+    return session, cpu
+
+
+def collector_pass(n: int, made_before: int) -> dict[str, float]:
+    """What one full pass of Python's garbage collector costs with `n` robots alive: the
+    objects it tracks per robot (beyond the `made_before` tracked when the run began) and the
+    pass's CPU time, a stall of the service thread (docs/fleet.md, "Stalls")."""
+    tracked = len(gc.get_objects()) - made_before
+    t0 = time.thread_time()
+    gc.collect()
+    ms = 1e3 * (time.thread_time() - t0)
+    return {
+        "tracked_objects_per_robot": round(tracked / n),
+        "full_pass_ms": round(ms, 2),
+        "full_pass_ms_per_robot": round(ms / n, 3),
+    }
 
 
 def service_cost(
@@ -169,7 +195,17 @@ def service_cost(
     """Microseconds of CPU per input message for `n` robots × `duration` s: the whole service
     path and its parts."""
     w = workload(duration, imu=imu)
-    _, total = serve_in_process(w, n, method, tick)
+    collector: dict[str, float] = {}
+    make_robot_smoother(method)("warm-up")  # its imports, which `vitagloc serve` has when ready
+    gc.collect()
+    gc.freeze()  # as `vitagloc serve` does once it is ready: what exists now is not scanned
+    try:
+        before = len(gc.get_objects())
+        _, total = serve_in_process(
+            w, n, method, tick, then=lambda: collector.update(collector_pass(n, before))
+        )
+    finally:
+        gc.unfreeze()
     pairs = [(STREAMS[s], p) for s, p in zip(w.stream.tolist(), w.payloads, strict=True)]
     measurements = [decode_measurement(s, p) for s, p in pairs]
     decode = n * _cpu(lambda: [decode_measurement(s, p) for s, p in pairs])
@@ -206,6 +242,7 @@ def service_cost(
             "service": us(total - decode - feed - encode),
             "estimate_solving_every_key": us(every_key),
         },
+        "collector": collector,
         "cores_at_real_time": round(total / duration, 3),
         "robots_per_core_in_process": round(n * duration / total, 1),
     }

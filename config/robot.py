@@ -71,7 +71,7 @@ class OdomNoise:
         counts)."""
         d = math.hypot(dx, dy)
         f, k = self.floor, self.per_sqrt_m
-        theta = self.turned(dyaw, dt)
+        theta = max(abs(dyaw) - self.turn_deadband * max(dt, 0.0), 0.0)  # self.turned(dyaw, dt)
         turn = self.per_sqrt_rad_xy**2 * theta
         return (
             math.sqrt(f[0] ** 2 + k[0] ** 2 * d + turn),

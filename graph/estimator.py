@@ -411,20 +411,24 @@ class Estimator(ABC):
 
     def _online(self) -> PoseEstimate:
         """The newest key's estimate moved on by the odometry since it (first-order covariance)."""
-        every = max(self.options.covariance_every, 1)
-        covariance = self.options.covariance and self._published % every == 0
+        o = self.options
+        covariance = o.covariance and self._published % max(o.covariance_every, 1) == 0
         self._published += 1
-        key = self.last_key
-        pose, cov = self._composed(key, covariance)
+        key = self.keys.last
+        c = self._cache  # the newest key's estimate, read once per update (`_composed`)
+        if c is not None and c[0] == key and (c[2] is not None or not covariance):
+            pose, cov = c[1], c[2]
+        else:
+            pose, cov = self._composed(key, covariance)
         self._latest = (key, pose)
-        t = self.keys.last_time
-        f = self.frames
-        if f.steps:
-            moved = pose.compose(f.motion)
-            if cov is not None:
-                cov = pose_cov.moved_on(cov, f.motion, f.cov, moved.yaw)
-            pose, t = moved, f.t_end
-        return PoseEstimate(t, pose.x, pose.y, pose.yaw, cov)
+        pending = self.frames.pending()
+        if pending is None:
+            return PoseEstimate(self.keys.last_time, pose.x, pose.y, pose.yaw, cov)
+        motion, motion_cov, t = pending
+        moved = pose.compose(motion)
+        if cov is not None:
+            cov = pose_cov.moved_on(cov, motion, motion_cov, moved.yaw)
+        return PoseEstimate(t, moved.x, moved.y, moved.yaw, cov)
 
     def _on_fix(self, fix: Fix) -> list[PoseEstimate]:
         known = self.options.known_markers

@@ -98,7 +98,7 @@ class _Composite:
         self.g = no_derivative() if model is not None else None
 
     def add(self, step: Step, q: Cov, imu_sigma: float, fuse: bool) -> None:
-        m = step_motion(step)
+        m = PlanarPose(step.dx, step.dy, step.dyaw)  # step_motion(step)
         gain = None
         if step.imu_dyaw is not None:
             var = imu_sigma * imu_sigma
@@ -171,6 +171,15 @@ class Keyframer:
         """Its covariance (tangent space at its end)."""
         return self._c.cov
 
+    def pending(self) -> tuple[PlanarPose, Cov, float] | None:
+        """The motion since the newest key, its covariance and the newest odometry's time, or
+        None when nothing is pending (`motion`, `cov` and `t_end` in one call: every step
+        reads them)."""
+        if not self.steps:
+            return None
+        c = self._c
+        return c.motion, c.cov, self.steps[-1].t1
+
     @property
     def t_end(self) -> float:
         """Time of the newest odometry (the newest key's when nothing is pending)."""
@@ -182,7 +191,8 @@ class Keyframer:
         self._add(self._c, step)
 
     def _add(self, c: _Composite, step: Step) -> None:
-        c.add(step, pose_cov.diagonal(*self.sigma(step)), self.imu_sigma(step), self.fuse)
+        imu_sigma = self.imu_sigma(step) if step.imu_dyaw is not None else 0.0  # else unused
+        c.add(step, pose_cov.diagonal(*self.sigma(step)), imu_sigma, self.fuse)
 
     def due(self) -> bool:
         """Whether the pending steps should become a key now."""

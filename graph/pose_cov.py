@@ -38,9 +38,13 @@ def from_array(a: np.ndarray) -> Cov:
 def sandwich(c: Cov, p: PlanarPose) -> Cov:
     """Ad(p) Σ Ad(p)ᵀ, with Ad(p) = [[cos, -sin, y], [sin, cos, -x], [0, 0, 1]] (GTSAM's
     `Pose2.AdjointMap`); a pose with x = y = 0 rotates the covariance's x-y axes."""
-    co, si = math.cos(p.yaw), math.sin(p.yaw)
-    a00, a01, a02 = co, -si, p.y
-    a10, a11, a12 = si, co, -p.x
+    return _adjoint(c, math.cos(p.yaw), math.sin(p.yaw), p.x, p.y)
+
+
+def _adjoint(c: Cov, co: float, si: float, x: float, y: float) -> Cov:
+    """`sandwich` for a pose given by the cosine and sine of its heading and its position."""
+    a00, a01, a02 = co, -si, y
+    a10, a11, a12 = si, co, -x
     s00, s01, s02, s10, s11, s12, s20, s21, s22 = c
     t00 = a00 * s00 + a01 * s10 + a02 * s20
     t01 = a00 * s01 + a01 * s11 + a02 * s21
@@ -56,7 +60,11 @@ def sandwich(c: Cov, p: PlanarPose) -> Cov:
 
 def compose(ca: Cov, b: PlanarPose, cb: Cov) -> Cov:
     """Covariance of a∘b from independent a and b (tangent space at the end of a∘b)."""
-    m = sandwich(ca, b.inverse())
+    # b⁻¹ as PlanarPose.inverse makes it, without making it (this runs at every step)
+    bx, by, byaw = b
+    co, si = math.cos(byaw), math.sin(byaw)
+    iyaw = wrap(-byaw)
+    m = _adjoint(ca, math.cos(iyaw), math.sin(iyaw), -co * bx - si * by, si * bx - co * by)
     return (
         m[0] + cb[0],
         m[1] + cb[1],
@@ -72,7 +80,7 @@ def compose(ca: Cov, b: PlanarPose, cb: Cov) -> Cov:
 
 def rotate(c: Cov, yaw: float) -> Cov:
     """The covariance with its x-y axes turned by `yaw` (body axes → map axes)."""
-    return sandwich(c, PlanarPose(0.0, 0.0, yaw))
+    return _adjoint(c, math.cos(yaw), math.sin(yaw), 0.0, 0.0)
 
 
 def fuse_yaw(motion: PlanarPose, c: Cov, yaw: float, var: float) -> tuple[PlanarPose, Cov]:
@@ -104,14 +112,16 @@ def moved_on(c: Cov, motion: PlanarPose, cm: Cov, yaw: float) -> Cov:
     back out (`rotate(compose(rotate(c, -yaw0), motion, cm), yaw)`), with the rotations that
     cancel left out: the pose's uncertainty only shears, its heading's lever arm over the
     motion added to the position, and the motion's own is turned into map axes."""
-    inv = motion.inverse()
+    mx, my, myaw = motion
+    mc, ms = math.cos(myaw), math.sin(myaw)
+    ix, iy = -mc * mx - ms * my, ms * mx - mc * my  # the motion's inverse, x and y
     co, si = math.cos(yaw), math.sin(yaw)
-    u0 = co * inv.y + si * inv.x  # R(yaw) (inv.y, -inv.x): the lever arm in map axes
-    u1 = si * inv.y - co * inv.x
+    u0 = co * iy + si * ix  # R(yaw) (inv.y, -inv.x): the lever arm in map axes
+    u1 = si * iy - co * ix
     a, b, s02, _, d, e, _, _, f = c
     c02 = s02 + u0 * f
     c12 = e + u1 * f
-    m = rotate(cm, yaw)
+    m = _adjoint(cm, co, si, 0.0, 0.0)  # rotate(cm, yaw)
     o02 = c02 + m[2]
     o12 = c12 + m[5]
     o01 = b + u0 * e + u1 * c02 + m[1]

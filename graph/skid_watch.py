@@ -24,6 +24,7 @@ import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from itertools import islice
 
 from vitagloc.choices import KinematicModel
 from vitagloc.config.robot import RobotConfig
@@ -135,15 +136,15 @@ class SkidWatch:
         before faster than the base can (learning the jitter of the change from the steps
         where it did not). Runs at every odometry step: one pass, no copies."""
         t_b = l_b = r_b = t_a = l_a = r_a = 0.0
-        for i, (dt, left, right) in enumerate(self._recent):
-            if i < n:
-                t_b += dt
-                l_b += left
-                r_b += right
-            else:
-                t_a += dt
-                l_a += left
-                r_a += right
+        recent = self._recent
+        for dt, left, right in islice(recent, n):
+            t_b += dt
+            l_b += left
+            r_b += right
+        for dt, left, right in islice(recent, n, None):
+            t_a += dt
+            l_a += left
+            r_a += right
         lim = self.limits
         allowed = lim.margin * lim.wheel_accel * 0.5 * (t_a + t_b)
         pre = (l_b / t_b, r_b / t_b)
@@ -156,9 +157,9 @@ class SkidWatch:
             self.counts["skids"] += 1
             self._skid = _Skid(wheel, abs(changes[wheel]), t - t_a, pre[wheel], pre[1 - wheel])
             return self._skid
-        for w in (0, 1):
-            j = jitter[w]
-            jitter[w] = math.sqrt(j * j + JITTER_RATE * (changes[w] ** 2 - j * j))
+        j0, j1 = jitter
+        jitter[0] = math.sqrt(j0 * j0 + JITTER_RATE * (changes[0] ** 2 - j0 * j0))
+        jitter[1] = math.sqrt(j1 * j1 + JITTER_RATE * (changes[1] ** 2 - j1 * j1))
         return None
 
     def _end(self, n: int) -> None:

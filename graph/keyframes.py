@@ -192,7 +192,9 @@ class Keyframer:
 
     def _add(self, c: _Composite, step: Step) -> None:
         imu_sigma = self.imu_sigma(step) if step.imu_dyaw is not None else 0.0  # else unused
-        c.add(step, pose_cov.diagonal(*self.sigma(step)), imu_sigma, self.fuse)
+        sx, sy, syaw = self.sigma(step)
+        q = (sx * sx, 0.0, 0.0, 0.0, sy * sy, 0.0, 0.0, 0.0, syaw * syaw)  # pose_cov.diagonal
+        c.add(step, q, imu_sigma, self.fuse)
 
     def due(self) -> bool:
         """Whether the pending steps should become a key now."""

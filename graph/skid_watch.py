@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from itertools import islice
 
 from vitagloc.choices import KinematicModel
@@ -95,15 +95,16 @@ class SkidWatch:
 
     def check(self, step: Step) -> Step:
         """The step as the estimator should take it: as it came, or corrected and widened."""
-        dt = step.t1 - step.t0
-        if not (dt > 0.0 and math.isfinite(step.dx) and math.isfinite(step.dyaw)):
+        dt, dx, dyaw = step.t1 - step.t0, step.dx, step.dyaw
+        if not (dt > 0.0 and math.isfinite(dx) and math.isfinite(dyaw)):
             return step
-        hb = self.limits.half_base
-        self._recent.append((dt, step.dx - step.dyaw * hb, step.dx + step.dyaw * hb))
-        n = max(1, round(self.limits.window / dt))
-        while len(self._recent) > 2 * n:
-            self._recent.popleft()
-        if len(self._recent) < 2 * n:
+        lim, recent = self.limits, self._recent
+        hb = lim.half_base
+        recent.append((dt, dx - dyaw * hb, dx + dyaw * hb))
+        n = max(1, round(lim.window / dt))
+        while len(recent) > 2 * n:
+            recent.popleft()
+        if len(recent) < 2 * n:
             return step
         if self._quiet > 0:
             self._quiet -= 1
@@ -195,8 +196,7 @@ class SkidWatch:
         hb = self.limits.half_base
         sign = 1.0 if s.wheel == 0 else -1.0  # dyaw = (right − left) / base
         sx, sy, syaw = self.sigma(step)
-        return replace(
-            step,
+        return step._replace(
             dx=step.dx - 0.5 * wheel,
             dyaw=step.dyaw + sign * wheel / (2.0 * hb),
             sigma=(math.hypot(sx, 0.5 * extra), sy, math.hypot(syaw, extra / (2.0 * hb))),

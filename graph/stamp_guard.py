@@ -83,22 +83,23 @@ class StampGuard:
 
     def check(self, m: Measurement) -> Decision:
         """The verdict on `m`, which arrived after every message checked before it."""
-        if self.now is None:
+        now = self.now
+        if now is None:
             return self._accept(m)
-        if not self._strays(m):
-            decision = self._accept(m)
+        # whether it strays, and else `_accept`, inline: this runs for every message
+        lim, t, kind = self.limits, m.t, m.kind
+        last = self.newest.get(kind)
+        if t > now + lim.ahead or (
+            last is not None and t < last - (lim.fix_behind if kind == "fix" else lim.behind)
+        ):
+            return self._hold(m)
+        if t > now:
+            self.now = t
+        if last is None or t > last:
+            self.newest[kind] = t
+        if self._held is not None:
             self._expire()
-            return decision
-        return self._hold(m)
-
-    def _strays(self, m: Measurement) -> bool:
-        lim = self.limits
-        assert self.now is not None
-        if m.t > self.now + lim.ahead:
-            return True
-        last = self.newest.get(m.kind)
-        behind = lim.fix_behind if m.kind == "fix" else lim.behind
-        return last is not None and m.t < last - behind
+        return ACCEPTED
 
     def _accept(self, m: Measurement) -> Decision:
         t, now = m.t, self.now

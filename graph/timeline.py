@@ -12,15 +12,16 @@ from __future__ import annotations
 import bisect
 import math
 from collections import deque
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from vitagloc.geometry import wrap
 from vitagloc.messages import ImuYaw, Odom
 
 
-@dataclass(frozen=True)
-class Step:
-    """One odometry increment from `t0` to `t1`, with the IMU's heading change over it if known."""
+class Step(NamedTuple):
+    """One odometry increment from `t0` to `t1`, with the IMU's heading change over it if known
+    (a NamedTuple, not a frozen dataclass: one is made at every odometry step, and a tuple is
+    several times cheaper to make)."""
 
     t0: float
     t1: float
@@ -63,8 +64,12 @@ class OdomImuSync:
         if m.t <= self._last_odom_t:
             self.counts["odom_out_of_order"] += 1
             return []
-        self._pending.append(Step(self._last_odom_t, m.t, m.dx, m.dy, m.dyaw, m.sigma, None, None))
+        step = Step(self._last_odom_t, m.t, m.dx, m.dy, m.dyaw, m.sigma, None, None)
         self._last_odom_t = m.t
+        if not self.imu_seen and not self._pending:  # no IMU to wait for: `_release` at once
+            self.counts["steps_without_imu"] += 1
+            return [step]
+        self._pending.append(step)
         return self._release()
 
     def add_imu(self, m: ImuYaw) -> list[Step]:

@@ -100,7 +100,7 @@ def test_a_skid_step_is_kept_out_of_the_turn_scale() -> None:
     model = CalibrationModel(dead_wheels=False, turn_deadband=0.2)
     turning = Step(0.0, 0.01, 0.005, 0.0, 0.004, None, None, None)  # 0.4 rad/s
     assert model.encoder_derivative(turning)[2, SCALE_B] != 0.0
-    assert model.encoder_derivative(replace(turning, skid=True))[2, SCALE_B] == 0.0
+    assert model.encoder_derivative(turning._replace(skid=True))[2, SCALE_B] == 0.0
 
 
 def test_dead_wheels_are_not_watched() -> None:

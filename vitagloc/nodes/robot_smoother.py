@@ -155,7 +155,7 @@ class RobotSmoother:
         if not self.active:
             self._keep(ms)
             return []
-        span = self._backlog(ms)
+        span = self._backlog(ms) if len(ms) > 1 else None
         if span is not None:
             lim = self.limits
             period = max(lim.compose_period, span / max(lim.compose_steps, 1))

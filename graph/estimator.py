@@ -45,7 +45,15 @@ from vitagloc.graph.pose_cov import Cov
 from vitagloc.graph.relocalize import Consensus, odometry_covariance
 from vitagloc.graph.skid_watch import SkidLimits, SkidWatch
 from vitagloc.graph.timeline import OdomImuSync, Step
-from vitagloc.messages import Fix, ImuYaw, InitialPose, Measurement, Odom, PoseEstimate
+from vitagloc.messages import (
+    Fix,
+    ImuYaw,
+    InitialPose,
+    Measurement,
+    Odom,
+    PoseEstimate,
+    pose_estimate_of,
+)
 from vitagloc.planar_pose import ORIGIN, PlanarPose
 
 # Seconds of keys held in full beyond the lag: a fix is placed along the odometry of its
@@ -307,7 +315,7 @@ class Estimator(ABC):
     def _on_steps(self, steps: list[Step]) -> list[PoseEstimate]:
         out: list[PoseEstimate] = []
         for step in steps:
-            if not len(self.keys):
+            if self._t_start is None:  # no key yet
                 self._first_key(step.t0)
             if self.skids is not None:
                 step = self.skids.check(step)
@@ -423,12 +431,12 @@ class Estimator(ABC):
         self._latest = (key, pose)
         pending = self.frames.pending()
         if pending is None:
-            return PoseEstimate(self.keys.last_time, pose.x, pose.y, pose.yaw, cov)
+            return pose_estimate_of(self.keys.last_time, pose.x, pose.y, pose.yaw, cov)
         motion, motion_cov, t = pending
-        moved = pose.compose(motion)
+        x, y, yaw = pose.compose(motion)
         if cov is not None:
-            cov = pose_cov.moved_on(cov, motion, motion_cov, moved.yaw)
-        return PoseEstimate(t, moved.x, moved.y, moved.yaw, cov)
+            cov = pose_cov.moved_on(cov, motion, motion_cov, yaw)
+        return pose_estimate_of(t, x, y, yaw, cov)
 
     def _on_fix(self, fix: Fix) -> list[PoseEstimate]:
         known = self.options.known_markers

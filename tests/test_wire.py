@@ -244,3 +244,21 @@ def test_odometry_and_imu_decode_as_the_general_path_does() -> None:
     for m in (Odom(1.0, 0.01, 0.0, 0.001, (0.001, 0.002, 0.003)), ImuYaw(2.0, -3.0, 0.01)):
         payload = encode_measurement(m)
         assert decode_measurement(STREAM_OF_KIND[m.kind], payload) == m
+
+
+def test_cheap_constructors_make_what_the_dataclasses_make() -> None:
+    from dataclasses import FrozenInstanceError, fields
+
+    from vitagloc.messages import odom_of, pose_estimate_of
+
+    # every field set, in order: a field added to either class must be added to its maker
+    assert [f.name for f in fields(Odom)] == ["t", "dx", "dy", "dyaw", "sigma"]
+    assert [f.name for f in fields(PoseEstimate)] == ["t", "x", "y", "yaw", "cov"]
+    sigma = (1e-3, 1e-3, 1e-3)
+    assert odom_of(1.0, 0.1, 0.0, 0.01, sigma) == Odom(1.0, 0.1, 0.0, 0.01, sigma)
+    cov = (1.0,) * 9
+    p = pose_estimate_of(2.0, 1.0, -1.0, 0.5, cov)
+    assert p == PoseEstimate(2.0, 1.0, -1.0, 0.5, cov)
+    assert hash(p) == hash(PoseEstimate(2.0, 1.0, -1.0, 0.5, cov))
+    with pytest.raises(FrozenInstanceError):
+        p.x = 3.0  # type: ignore[misc]

@@ -135,6 +135,32 @@ class PoseEstimate:
     cov: tuple[float, ...] | None = None
 
 
+_object_new = object.__new__
+
+
+def odom_of(
+    t: float, dx: float, dy: float, dyaw: float, sigma: tuple[float, float, float] | None
+) -> Odom:
+    """`Odom(t, dx, dy, dyaw, sigma)`, made the cheap way: a frozen dataclass's __init__ sets
+    each field through object.__setattr__, several times slower, and one is made per message
+    (tests/test_pose.py keeps it equal to the constructor)."""
+    m = _object_new(Odom)
+    d = m.__dict__
+    d["t"], d["dx"], d["dy"], d["dyaw"], d["sigma"] = t, dx, dy, dyaw, sigma
+    return m
+
+
+def pose_estimate_of(
+    t: float, x: float, y: float, yaw: float, cov: tuple[float, ...] | None
+) -> PoseEstimate:
+    """`PoseEstimate(t, x, y, yaw, cov)` made the cheap way (see `odom_of`): one is published
+    per odometry step."""
+    p = _object_new(PoseEstimate)
+    d = p.__dict__
+    d["t"], d["x"], d["y"], d["yaw"], d["cov"] = t, x, y, yaw, cov
+    return p
+
+
 def _opt(d: dict[str, Any], key: str) -> float | None:
     """An optional finite number field (absent or null: None)."""
     v = d.get(key)

@@ -11,7 +11,10 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from vitagloc.geometry import wrap
+from vitagloc.geometry import TWO_PI, wrap
+
+_PI, _TWO_PI = math.pi, TWO_PI
+_new = tuple.__new__  # a NamedTuple made from its fields' tuple without its __new__'s call
 
 
 class PlanarPose(NamedTuple):
@@ -24,9 +27,14 @@ class PlanarPose(NamedTuple):
 
     def compose(self, other: PlanarPose | tuple[float, float, float]) -> PlanarPose:
         """self ⊕ other: `other`, expressed in this pose's frame, moved into its parent frame."""
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        x, y, yaw = self
+        c, s = math.cos(yaw), math.sin(yaw)
         ox, oy, oyaw = other
-        return PlanarPose(self.x + c * ox - s * oy, self.y + s * ox + c * oy, wrap(self.yaw + oyaw))
+        # wrap(yaw + oyaw) written out: this runs several times at every odometry step
+        return _new(
+            PlanarPose,
+            (x + c * ox - s * oy, y + s * ox + c * oy, (yaw + oyaw + _PI) % _TWO_PI - _PI),
+        )
 
     def inverse(self) -> PlanarPose:
         """The pose whose composition with this one is the identity."""

@@ -20,6 +20,7 @@ from vitagloc.messages import (
     PoseEstimate,
     check_covariance,
     from_fields,
+    odom_of,
     to_fields,
 )
 from vitagloc.safe_json import parse_object
@@ -94,11 +95,11 @@ def _decode_canonical(stream: str, payload: bytes) -> Measurement | None:
         if not (t - t == 0.0 and dx - dx == 0.0 and dy - dy == 0.0 and dyaw - dyaw == 0.0):
             return None  # a number too large for a float
         if g[4] is None:
-            return Odom(t, dx, dy, dyaw, None)
+            return odom_of(t, dx, dy, dyaw, None)
         s = (float(g[4]), float(g[5]), float(g[6]))
         if not min(s) > 0.0 or not max(s) < math.inf:
             return None
-        return Odom(t, dx, dy, dyaw, s)
+        return odom_of(t, dx, dy, dyaw, s)
     if stream == "imu":
         match = _IMU.match(payload)
         if match is None:

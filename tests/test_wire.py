@@ -261,4 +261,4 @@ def test_cheap_constructors_make_what_the_dataclasses_make() -> None:
     assert p == PoseEstimate(2.0, 1.0, -1.0, 0.5, cov)
     assert hash(p) == hash(PoseEstimate(2.0, 1.0, -1.0, 0.5, cov))
     with pytest.raises(FrozenInstanceError):
-        p.x = 3.0  # type: ignore[misc]
+        p.x = 3.0  # type: ignore[misc]  # frozen: the assignment must raise

@@ -16,7 +16,6 @@ from vitagloc.messages import (
     ImuYaw,
     Measurement,
     MessageError,
-    Odom,
     PoseEstimate,
     check_covariance,
     from_fields,

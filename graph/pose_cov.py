@@ -32,7 +32,7 @@ def as_array(c: Cov) -> np.ndarray:
 
 def from_array(a: np.ndarray) -> Cov:
     """A 3×3 array as a covariance."""
-    v = [float(x) for x in np.asarray(a, dtype=float).ravel()]
+    v = np.asarray(a, dtype=float).ravel().tolist()
     return (v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8])
 
 

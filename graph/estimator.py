@@ -40,7 +40,7 @@ from vitagloc.graph.estimator_options import EstimatorOptions
 from vitagloc.graph.gate import MahalanobisGate, Verdict
 from vitagloc.graph.kept_poses import KeptPoses
 from vitagloc.graph.key_window import KeyWindow
-from vitagloc.graph.keyframes import Keyframer, KeyframeRule, KeyStep, motion_between
+from vitagloc.graph.keyframes import Keyframer, KeyframeRule, KeyStep, motion_between, span
 from vitagloc.graph.pose_cov import Cov
 from vitagloc.graph.relocalize import Consensus, odometry_covariance
 from vitagloc.graph.skid_watch import SkidLimits, SkidWatch
@@ -598,7 +598,7 @@ class Estimator(ABC):
                 pose = pose.compose(motion_between(step.steps, fix.t, tj))
         elif fix.t > tj:  # key before the fix: move back along the steps after it
             after = self.keys.step(j + 1) if j < self.last_key else None
-            steps = after.steps if after is not None else tuple(self.frames.steps)
+            steps = after.steps if after is not None else map(span, self.frames.steps)
             pose = pose.compose(motion_between(steps, tj, fix.t).inverse())
         cov = fix.cov_matrix()
         if cov is None:

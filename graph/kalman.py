@@ -74,7 +74,7 @@ class KalmanFilter(Estimator):
         # A heading error is systematic over many steps, so its lever arm grows with distance,
         # not with √distance: LEVER_STEPS inflates the per-step term to match (tuned on sims),
         # summed over the odometry steps the interval composes.
-        d2 = sum(s.dx * s.dx + s.dy * s.dy for s in step.steps)
+        d2 = sum(dx * dx + dy * dy for _, _, dx, dy, _ in step.steps)
         lever = self._heading_var * d2 * LEVER_STEPS
         Q = R @ step.cov[:2, :2] @ R.T + lever * np.outer(perp, perp)
         self._xy[key] = self._xy[key - 1] + D

@@ -15,7 +15,7 @@ every odometry step.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,22 +26,27 @@ from vitagloc.graph.pose_cov import Cov
 from vitagloc.graph.timeline import Step
 from vitagloc.planar_pose import ORIGIN, PlanarPose
 
+StepSpan = tuple[float, float, float, float, float]
+"""One odometry step as a key keeps it: (t0, t1, dx, dy, dyaw). A plain tuple of floats, which
+the garbage collector stops tracking (a Step, a NamedTuple, it tracks for as long as it lives):
+a robot's keys hold hundreds of steps."""
 
-def step_motion(s: Step) -> PlanarPose:
-    """The encoder increment of one odometry step."""
-    return PlanarPose(s.dx, s.dy, s.dyaw)
+
+def span(s: Step) -> StepSpan:
+    """The times and encoder increment of one odometry step."""
+    return (s.t0, s.t1, s.dx, s.dy, s.dyaw)
 
 
-def motion_between(steps: tuple[Step, ...] | list[Step], t0: float, t1: float) -> PlanarPose:
+def motion_between(steps: Iterable[StepSpan], t0: float, t1: float) -> PlanarPose:
     """The encoder motion from time t0 to t1 (t0 ≤ t1) along `steps`, a step cut at either end
     taken as that fraction of it (constant velocity within a step)."""
     m = ORIGIN
-    for s in steps:
-        lo, hi = max(s.t0, t0), min(s.t1, t1)
+    for s0, s1, dx, dy, dyaw in steps:
+        lo, hi = max(s0, t0), min(s1, t1)
         if hi <= lo:
             continue
-        f = (hi - lo) / (s.t1 - s.t0)
-        m = m.compose(step_motion(s) if f >= 1.0 else step_motion(s).scaled(f))
+        f = (hi - lo) / (s1 - s0)
+        m = m.compose((dx, dy, dyaw) if f >= 1.0 else (f * dx, f * dy, f * dyaw))
     return m
 
 
@@ -57,7 +62,7 @@ class KeyStep:
     cov: np.ndarray
     imu_dyaw: float | None
     imu_yaw1: float | None  # the IMU heading at t1 (absolute-heading mode, the Kalman filter)
-    steps: tuple[Step, ...]
+    steps: tuple[StepSpan, ...]
     # d(motion)/d(calibration) in the tangent space at its end (online calibration), else None
     cal_g: np.ndarray | None = None
 
@@ -98,7 +103,7 @@ class _Composite:
         self.g = no_derivative() if model is not None else None
 
     def add(self, step: Step, q: Cov, imu_sigma: float, fuse: bool) -> None:
-        m = PlanarPose(step.dx, step.dy, step.dyaw)  # step_motion(step)
+        m = PlanarPose(step.dx, step.dy, step.dyaw)
         gain = None
         if step.imu_dyaw is not None:
             var = imu_sigma * imu_sigma
@@ -125,7 +130,7 @@ class _Composite:
             pose_cov.as_array(self.cov),
             imu,
             last.imu_yaw1 if imu is not None else None,
-            tuple(steps),
+            tuple([(s.t0, s.t1, s.dx, s.dy, s.dyaw) for s in steps]),  # `span`, inline
             self.g,
         )
 
@@ -193,7 +198,7 @@ class Keyframer:
     def _add(self, c: _Composite, step: Step) -> None:
         imu_sigma = self.imu_sigma(step) if step.imu_dyaw is not None else 0.0  # else unused
         sx, sy, syaw = self.sigma(step)
-        q = (sx * sx, 0.0, 0.0, 0.0, sy * sy, 0.0, 0.0, 0.0, syaw * syaw)  # pose_cov.diagonal
+        q = (sx * sx, 0.0, 0.0, 0.0, sy * sy, 0.0, 0.0, 0.0, syaw * syaw)  # a diagonal Cov
         c.add(step, q, imu_sigma, self.fuse)
 
     def due(self) -> bool:

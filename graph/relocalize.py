@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
 from typing import Generic, Protocol, TypeVar
 
 import numpy as np
@@ -25,7 +24,7 @@ import numpy as np
 from vitagloc.config.robot import OdomNoise
 from vitagloc.geometry import wrap
 from vitagloc.messages import Fix
-from vitagloc.planar_pose import ORIGIN, PlanarPose
+from vitagloc.planar_pose import PlanarPose
 
 WINDOW_S = 60.0  # s of robot time a refused fix stays evidence (two gaps at 20 m spacing)
 MIN_MARKERS = 2
@@ -57,16 +56,10 @@ class Placed(Protocol):
 P = TypeVar("P", bound=Placed)
 
 
-@dataclass(frozen=True)
-class _Mark:
-    """The odometry chain at one key: dead-reckoned pose (in the trail's own frame), the
-    distance driven and the angle turned since the trail began."""
-
-    key: int
-    t: float
-    pose: PlanarPose
-    path: float
-    turned: float
+# The odometry chain at one key: (key, t, x, y, yaw, path, turned): its dead-reckoned pose (in
+# the trail's own frame), the distance driven and the angle turned since the trail began. A
+# plain tuple of numbers, which the garbage collector stops tracking: a trail holds a minute.
+_Mark = tuple[int, float, float, float, float, float, float]
 
 
 class OdometryTrail:
@@ -79,21 +72,25 @@ class OdometryTrail:
     def on_key(self, key: int, t: float, increment: PlanarPose, noise: OdomNoise) -> None:
         """Key `key` at time `t`, reached from the previous key by `increment` (its turn
         counted as the noise model counts it)."""
-        if not self._marks:
-            self._marks.append(_Mark(key, t, ORIGIN, 0.0, 0.0))
+        marks = self._marks
+        if not marks:
+            marks.append((key, t, 0.0, 0.0, 0.0, 0.0, 0.0))
             return
-        last = self._marks[-1]
-        self._marks.append(
-            _Mark(
+        _, last_t, x, y, yaw, path, turned = marks[-1]
+        px, py, pyaw = PlanarPose(x, y, yaw).compose(increment)
+        marks.append(
+            (
                 key,
                 t,
-                last.pose.compose(increment),
-                last.path + math.hypot(increment.x, increment.y),
-                last.turned + noise.turned(increment.yaw, t - last.t),
+                px,
+                py,
+                pyaw,
+                path + math.hypot(increment.x, increment.y),
+                turned + noise.turned(increment.yaw, t - last_t),
             )
         )
-        while self._marks and self._marks[0].t < t - self.window:
-            self._marks.popleft()
+        while marks and marks[0][1] < t - self.window:
+            marks.popleft()
 
     def __len__(self) -> int:
         return len(self._marks)
@@ -101,7 +98,7 @@ class OdometryTrail:
     def _mark(self, key: int) -> _Mark | None:
         if not self._marks:
             return None
-        k = key - self._marks[0].key
+        k = key - self._marks[0][0]
         return self._marks[k] if 0 <= k < len(self._marks) else None
 
     def between(self, a: int, b: int) -> tuple[PlanarPose, float, float] | None:
@@ -110,7 +107,8 @@ class OdometryTrail:
         ma, mb = self._mark(a), self._mark(b)
         if ma is None or mb is None:
             return None
-        return ma.pose.inverse().compose(mb.pose), mb.path - ma.path, mb.turned - ma.turned
+        pa, pb = PlanarPose(ma[2], ma[3], ma[4]), PlanarPose(mb[2], mb[3], mb[4])
+        return pa.inverse().compose(pb), mb[5] - ma[5], mb[6] - ma[6]
 
 
 def odometry_covariance(

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -64,19 +65,35 @@ class OdomNoise:
         """The turn of an increment that counts as one (rad)."""
         return max(abs(dyaw) - self.turn_deadband * max(dt, 0.0), 0.0)
 
+    @cached_property
+    def _squares(self) -> tuple[float, float, float, float, float, float, float, float]:
+        """floor², per_sqrt_m² (x, y, yaw), per_sqrt_rad_xy², per_sqrt_rad²: `sigma` runs at
+        every odometry step."""
+        f, k = self.floor, self.per_sqrt_m
+        return (
+            f[0] ** 2,
+            f[1] ** 2,
+            f[2] ** 2,
+            k[0] ** 2,
+            k[1] ** 2,
+            k[2] ** 2,
+            self.per_sqrt_rad_xy**2,
+            self.per_sqrt_rad**2,
+        )
+
     def sigma(
         self, dx: float, dy: float, dyaw: float, dt: float = 0.0
     ) -> tuple[float, float, float]:
         """Per-axis sigma (x, y, yaw) for an increment lasting `dt` s (0: the whole turn
         counts)."""
         d = math.hypot(dx, dy)
-        f, k = self.floor, self.per_sqrt_m
-        theta = max(abs(dyaw) - self.turn_deadband * max(dt, 0.0), 0.0)  # self.turned(dyaw, dt)
-        turn = self.per_sqrt_rad_xy**2 * theta
+        f0, f1, f2, k0, k1, k2, xy, rad = self._squares
+        theta = max(abs(dyaw) - self.turn_deadband * max(dt, 0.0), 0.0)  # `turned`, inline
+        turn = xy * theta
         return (
-            math.sqrt(f[0] ** 2 + k[0] ** 2 * d + turn),
-            math.sqrt(f[1] ** 2 + k[1] ** 2 * d + turn),
-            math.sqrt(f[2] ** 2 + k[2] ** 2 * d + self.per_sqrt_rad**2 * theta),
+            math.sqrt(f0 + k0 * d + turn),
+            math.sqrt(f1 + k1 * d + turn),
+            math.sqrt(f2 + k2 * d + rad * theta),
         )
 
 

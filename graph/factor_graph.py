@@ -362,7 +362,7 @@ class FactorGraphEstimator(Estimator):
         if not covariance:
             return pose, None
         cov = self._solved_cov(key)
-        if not np.all(np.isfinite(cov)):
+        if not np.isfinite(cov).all():
             # QR solves a system with a direction nothing constrains (a step of a kilometre's
             # sigma) and leaves that direction's covariance NaN: rebuild as after a failure.
             if key != self.last_key:

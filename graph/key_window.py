@@ -16,21 +16,17 @@ class KeyWindow:
 
     def __init__(self) -> None:
         self.first = 0
+        self.last = -1  # number of the newest key (-1 before the first)
         self._times: list[float] = []
         self._steps: list[KeyStep | None] = []
 
     def __len__(self) -> int:
         """Keys made in the whole run (the next key's number)."""
-        return self.first + len(self._times)
+        return self.last + 1
 
     def held(self) -> int:
         """Keys held (from `first` to the newest)."""
         return len(self._times)
-
-    @property
-    def last(self) -> int:
-        """Number of the newest key (-1 before the first)."""
-        return len(self) - 1
 
     @property
     def last_time(self) -> float:
@@ -54,6 +50,7 @@ class KeyWindow:
         """Add the next key; return its number."""
         self._times.append(t)
         self._steps.append(step)
+        self.last += 1
         return self.last
 
     def nearest(self, t: float) -> int:

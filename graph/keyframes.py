@@ -24,7 +24,7 @@ from vitagloc.graph import pose_cov
 from vitagloc.graph.calibration_model import CalibrationModel, compose_derivative, no_derivative
 from vitagloc.graph.pose_cov import Cov
 from vitagloc.graph.timeline import Step
-from vitagloc.planar_pose import ORIGIN, PlanarPose
+from vitagloc.planar_pose import ORIGIN, PlanarPose, planar_pose_of
 
 StepSpan = tuple[float, float, float, float, float]
 """One odometry step as a key keeps it: (t0, t1, dx, dy, dyaw). A plain tuple of floats, which
@@ -103,7 +103,7 @@ class _Composite:
         self.g = no_derivative() if model is not None else None
 
     def add(self, step: Step, q: Cov, imu_sigma: float, fuse: bool) -> None:
-        m = PlanarPose(step.dx, step.dy, step.dyaw)
+        m = planar_pose_of(step.dx, step.dy, step.dyaw)
         gain = None
         if step.imu_dyaw is not None:
             var = imu_sigma * imu_sigma

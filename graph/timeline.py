@@ -17,6 +17,8 @@ from typing import NamedTuple
 from vitagloc.geometry import wrap
 from vitagloc.messages import ImuYaw, Odom
 
+Sigma = tuple[float, float, float]
+
 
 class Step(NamedTuple):
     """One odometry increment from `t0` to `t1`, with the IMU's heading change over it if known
@@ -28,11 +30,28 @@ class Step(NamedTuple):
     dx: float
     dy: float
     dyaw: float
-    sigma: tuple[float, float, float] | None
+    sigma: Sigma | None
     imu_dyaw: float | None
     imu_sigma: float | None
     imu_yaw1: float | None = None  # the IMU heading at t1 itself (absolute-heading mode)
     skid: bool = False  # a wheel skidded in it (graph/skid_watch.py): sigma is widened
+
+
+_new = tuple.__new__
+
+
+def step_of(
+    t0: float,
+    t1: float,
+    dx: float,
+    dy: float,
+    dyaw: float,
+    sigma: tuple[float, float, float] | None,
+) -> Step:
+    """`Step(t0, t1, dx, dy, dyaw, sigma, None, None)`, without the NamedTuple's `__new__` (a
+    call of Python code): one is made at every odometry step (tests/test_keyframes.py keeps it
+    equal to the constructor)."""
+    return _new(Step, (t0, t1, dx, dy, dyaw, sigma, None, None, None, False))
 
 
 class OdomImuSync:
@@ -64,7 +83,7 @@ class OdomImuSync:
         if m.t <= self._last_odom_t:
             self.counts["odom_out_of_order"] += 1
             return []
-        step = Step(self._last_odom_t, m.t, m.dx, m.dy, m.dyaw, m.sigma, None, None)
+        step = step_of(self._last_odom_t, m.t, m.dx, m.dy, m.dyaw, m.sigma)
         self._last_odom_t = m.t
         if not self.imu_seen and not self._pending:  # no IMU to wait for: `_release` at once
             self.counts["steps_without_imu"] += 1

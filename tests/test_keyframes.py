@@ -16,9 +16,9 @@ from vitagloc.graph.factors import imu_yaw_factor, odom_factor, pose_prior_facto
 from vitagloc.graph.kept_poses import KeptPoses
 from vitagloc.graph.keyframes import Keyframer, KeyframeRule
 from vitagloc.graph.methods import make_estimator
-from vitagloc.graph.timeline import Step
+from vitagloc.graph.timeline import Step, step_of
 from vitagloc.messages import Fix, ImuYaw, InitialPose, Odom
-from vitagloc.planar_pose import PlanarPose
+from vitagloc.planar_pose import PlanarPose, planar_pose_of
 
 ROBOT = load_robot("default")
 COV = (1e-4, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-4)
@@ -317,3 +317,13 @@ def test_a_fix_on_a_key_not_solved_yet_still_meets_the_gate() -> None:
     assert est.stats().get("fixes_used") == 1
     for m in drive[250:]:
         est.feed(m)
+
+
+def test_cheap_constructors_make_what_the_constructors_make() -> None:
+    sigma = (1e-3, 2e-3, 3e-3)
+    made = step_of(1.0, 1.01, 0.01, 0.0, 0.002, sigma)
+    assert made == Step(1.0, 1.01, 0.01, 0.0, 0.002, sigma, None, None)
+    assert type(made) is Step and made.skid is False and made.imu_yaw1 is None
+    assert len(made) == len(Step._fields)  # a field added to Step must be added to step_of
+    pose = planar_pose_of(1.0, -2.0, 0.5)
+    assert pose == PlanarPose(1.0, -2.0, 0.5) and type(pose) is PlanarPose

@@ -50,5 +50,11 @@ class PlanarPose(NamedTuple):
         return PlanarPose(f * self.x, f * self.y, f * self.yaw)
 
 
+def planar_pose_of(x: float, y: float, yaw: float) -> PlanarPose:
+    """`PlanarPose(x, y, yaw)` without the NamedTuple's `__new__`, a call of Python code (for
+    the paths that make one at every odometry step)."""
+    return _new(PlanarPose, (x, y, yaw))
+
+
 ORIGIN = PlanarPose(0.0, 0.0, 0.0)
 """The identity pose."""

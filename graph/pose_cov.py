@@ -65,7 +65,7 @@ def compose(ca: Cov, b: PlanarPose, cb: Cov) -> Cov:
     bx, by, byaw = b
     co, si = math.cos(byaw), math.sin(byaw)
     x, y = -co * bx - si * by, si * bx - co * by  # b⁻¹ as PlanarPose.inverse makes it
-    iyaw = (-byaw + _PI) % TWO_PI - _PI  # wrap(-byaw)
+    iyaw = (-byaw + _PI) % TWO_PI - _PI  # -byaw wrapped, as `wrap` does it
     a00, a01, a02 = math.cos(iyaw), -math.sin(iyaw), y
     a10, a11, a12 = -a01, a00, -x
     s00, s01, s02, s10, s11, s12, s20, s21, s22 = ca
@@ -132,7 +132,7 @@ def moved_on(c: Cov, motion: PlanarPose, cm: Cov, yaw: float) -> Cov:
     a, b, s02, _, d, e, _, _, f = c
     c02 = s02 + u0 * f
     c12 = e + u1 * f
-    m = _adjoint(cm, co, si, 0.0, 0.0)  # rotate(cm, yaw)
+    m = _adjoint(cm, co, si, 0.0, 0.0)  # cm turned into map axes, as `rotate` does it
     o02 = c02 + m[2]
     o12 = c12 + m[5]
     o01 = b + u0 * e + u1 * c02 + m[1]

@@ -143,7 +143,7 @@ def odom_of(
 ) -> Odom:
     """`Odom(t, dx, dy, dyaw, sigma)`, made the cheap way: a frozen dataclass's __init__ sets
     each field through object.__setattr__, several times slower, and one is made per message
-    (tests/test_pose.py keeps it equal to the constructor)."""
+    (tests/test_wire.py keeps it equal to the constructor)."""
     m = _object_new(Odom)
     d = m.__dict__
     d["t"], d["dx"], d["dy"], d["dyaw"], d["sigma"] = t, dx, dy, dyaw, sigma

@@ -5,6 +5,7 @@ factors are solved."""
 from __future__ import annotations
 
 import contextlib
+import math
 from abc import abstractmethod
 from dataclasses import replace
 
@@ -362,7 +363,7 @@ class FactorGraphEstimator(Estimator):
         if not covariance:
             return pose, None
         cov = self._solved_cov(key)
-        if not np.isfinite(cov).all():
+        if not all(map(math.isfinite, cov.ravel().tolist())):
             # QR solves a system with a direction nothing constrains (a step of a kilometre's
             # sigma) and leaves that direction's covariance NaN: rebuild as after a failure.
             if key != self.last_key:

@@ -3,6 +3,8 @@ it never gives way by itself (re-localization is the consensus's, tests/test_rel
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -39,3 +41,19 @@ def test_probability_zero_turns_it_off() -> None:
     assert not gate.enabled and gate.judge(1e12) is Verdict.PASS
     with pytest.raises(ValueError):
         chi2_quantile(3, 1.0)
+
+
+def test_distance2_is_what_numpy_solves() -> None:
+    rng = np.random.default_rng(5)
+    for k in range(500):
+        a = rng.normal(size=(3, 3)) * 10.0 ** rng.integers(-4, 3)
+        cov = a @ a.T + 1e-9 * np.eye(3)
+        e = rng.normal(size=3)
+        want = float(e @ np.linalg.solve(cov, e))
+        assert math.isclose(MahalanobisGate.distance2(e, cov), want, rel_tol=1e-6), k
+    # not positive definite: numpy decides, its answer or its error
+    indefinite = np.diag([1.0, -2.0, 3.0])
+    e = np.array([1.0, 1.0, 1.0])
+    assert MahalanobisGate.distance2(e, indefinite) == float(e @ np.linalg.solve(indefinite, e))
+    with pytest.raises(np.linalg.LinAlgError):
+        MahalanobisGate.distance2(e, np.zeros((3, 3)))

@@ -148,19 +148,21 @@ class SkidWatch:
             r_a += right
         lim = self.limits
         allowed = lim.margin * lim.wheel_accel * 0.5 * (t_a + t_b)
-        pre = (l_b / t_b, r_b / t_b)
-        changes = (l_a / t_a - pre[0], r_a / t_a - pre[1])
+        pre0, pre1 = l_b / t_b, r_b / t_b
+        change0, change1 = l_a / t_a - pre0, r_a / t_a - pre1
         jitter = self._jitter
-        over0 = abs(changes[0]) - allowed - lim.k_noise * jitter[0]
-        over1 = abs(changes[1]) - allowed - lim.k_noise * jitter[1]
-        wheel = 0 if over0 >= over1 else 1
+        j0, j1 = jitter
+        over0 = abs(change0) - allowed - lim.k_noise * j0
+        over1 = abs(change1) - allowed - lim.k_noise * j1
         if max(over0, over1) > 0.0:
             self.counts["skids"] += 1
-            self._skid = _Skid(wheel, abs(changes[wheel]), t - t_a, pre[wheel], pre[1 - wheel])
+            if over0 >= over1:
+                self._skid = _Skid(0, abs(change0), t - t_a, pre0, pre1)
+            else:
+                self._skid = _Skid(1, abs(change1), t - t_a, pre1, pre0)
             return self._skid
-        j0, j1 = jitter
-        jitter[0] = math.sqrt(j0 * j0 + JITTER_RATE * (changes[0] ** 2 - j0 * j0))
-        jitter[1] = math.sqrt(j1 * j1 + JITTER_RATE * (changes[1] ** 2 - j1 * j1))
+        jitter[0] = math.sqrt(j0 * j0 + JITTER_RATE * (change0 * change0 - j0 * j0))
+        jitter[1] = math.sqrt(j1 * j1 + JITTER_RATE * (change1 * change1 - j1 * j1))
         return None
 
     def _end(self, n: int) -> None:

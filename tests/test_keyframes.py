@@ -3,6 +3,7 @@ times, one key per step with `keyframe_period` 0, and the kept-pose table."""
 
 from __future__ import annotations
 
+import gc
 import math
 
 import gtsam
@@ -327,3 +328,22 @@ def test_cheap_constructors_make_what_the_constructors_make() -> None:
     assert len(made) == len(Step._fields)  # a field added to Step must be added to step_of
     pose = planar_pose_of(1.0, -2.0, 0.5)
     assert pose == PlanarPose(1.0, -2.0, 0.5) and type(pose) is PlanarPose
+
+
+def test_what_the_keys_and_the_trail_hold_is_left_untracked_by_the_collector() -> None:
+    """A key's steps and the relocalize trail's marks are plain tuples of numbers, which the
+    garbage collector stops tracking at its first pass: what a robot holds costs a full
+    collection little however many keys it holds (issue 12: its passes stalled the service)."""
+    est = make_estimator("fixed-lag", ROBOT, InitialPose(0, 0, 0), EstimatorOptions())
+    circle(est, 12.0)
+    # A tuple is untracked by the first pass that finds none of its items tracked; a full
+    # collection may visit a key's tuple of steps before the steps themselves: two passes.
+    gc.collect()
+    gc.collect()
+    held = [est.keys.step(k) for k in range(est.keys.first + 1, len(est.keys))]
+    assert len(held) > 20
+    for step in held:
+        assert step is not None and step.steps
+        assert not gc.is_tracked(step.steps)
+    marks = list(est.consensus.trail._marks)
+    assert len(marks) > 100 and not any(gc.is_tracked(m) for m in marks)

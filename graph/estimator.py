@@ -40,12 +40,20 @@ from vitagloc.graph.estimator_options import EstimatorOptions
 from vitagloc.graph.gate import MahalanobisGate, Verdict
 from vitagloc.graph.kept_poses import KeptPoses
 from vitagloc.graph.key_window import KeyWindow
-from vitagloc.graph.keyframes import Keyframer, KeyframeRule, KeyStep, motion_between
+from vitagloc.graph.keyframes import Keyframer, KeyframeRule, KeyStep, motion_between, span
 from vitagloc.graph.pose_cov import Cov
 from vitagloc.graph.relocalize import Consensus, odometry_covariance
 from vitagloc.graph.skid_watch import SkidLimits, SkidWatch
 from vitagloc.graph.timeline import OdomImuSync, Step
-from vitagloc.messages import Fix, ImuYaw, InitialPose, Measurement, Odom, PoseEstimate
+from vitagloc.messages import (
+    Fix,
+    ImuYaw,
+    InitialPose,
+    Measurement,
+    Odom,
+    PoseEstimate,
+    pose_estimate_of,
+)
 from vitagloc.planar_pose import ORIGIN, PlanarPose
 
 # Seconds of keys held in full beyond the lag: a fix is placed along the odometry of its
@@ -307,7 +315,7 @@ class Estimator(ABC):
     def _on_steps(self, steps: list[Step]) -> list[PoseEstimate]:
         out: list[PoseEstimate] = []
         for step in steps:
-            if not len(self.keys):
+            if self._t_start is None:  # no key yet
                 self._first_key(step.t0)
             if self.skids is not None:
                 step = self.skids.check(step)
@@ -411,20 +419,24 @@ class Estimator(ABC):
 
     def _online(self) -> PoseEstimate:
         """The newest key's estimate moved on by the odometry since it (first-order covariance)."""
-        every = max(self.options.covariance_every, 1)
-        covariance = self.options.covariance and self._published % every == 0
+        o = self.options
+        covariance = o.covariance and self._published % max(o.covariance_every, 1) == 0
         self._published += 1
-        key = self.last_key
-        pose, cov = self._composed(key, covariance)
+        key = self.keys.last
+        c = self._cache  # the newest key's estimate, read once per update (`_composed`)
+        if c is not None and c[0] == key and (c[2] is not None or not covariance):
+            pose, cov = c[1], c[2]
+        else:
+            pose, cov = self._composed(key, covariance)
         self._latest = (key, pose)
-        t = self.keys.last_time
-        f = self.frames
-        if f.steps:
-            moved = pose.compose(f.motion)
-            if cov is not None:
-                cov = pose_cov.moved_on(cov, f.motion, f.cov, moved.yaw)
-            pose, t = moved, f.t_end
-        return PoseEstimate(t, pose.x, pose.y, pose.yaw, cov)
+        pending = self.frames.pending()
+        if pending is None:
+            return pose_estimate_of(self.keys.last_time, pose.x, pose.y, pose.yaw, cov)
+        motion, motion_cov, t = pending
+        x, y, yaw = pose.compose(motion)
+        if cov is not None:
+            cov = pose_cov.moved_on(cov, motion, motion_cov, yaw)
+        return pose_estimate_of(t, x, y, yaw, cov)
 
     def _on_fix(self, fix: Fix) -> list[PoseEstimate]:
         known = self.options.known_markers
@@ -586,7 +598,7 @@ class Estimator(ABC):
                 pose = pose.compose(motion_between(step.steps, fix.t, tj))
         elif fix.t > tj:  # key before the fix: move back along the steps after it
             after = self.keys.step(j + 1) if j < self.last_key else None
-            steps = after.steps if after is not None else tuple(self.frames.steps)
+            steps = after.steps if after is not None else map(span, self.frames.steps)
             pose = pose.compose(motion_between(steps, tj, fix.t).inverse())
         cov = fix.cov_matrix()
         if cov is None:

@@ -23,7 +23,8 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
+from itertools import islice
 
 from vitagloc.choices import KinematicModel
 from vitagloc.config.robot import RobotConfig
@@ -94,15 +95,16 @@ class SkidWatch:
 
     def check(self, step: Step) -> Step:
         """The step as the estimator should take it: as it came, or corrected and widened."""
-        dt = step.t1 - step.t0
-        if not (dt > 0.0 and math.isfinite(step.dx) and math.isfinite(step.dyaw)):
+        dt, dx, dyaw = step.t1 - step.t0, step.dx, step.dyaw
+        if not (dt > 0.0 and math.isfinite(dx) and math.isfinite(dyaw)):
             return step
-        hb = self.limits.half_base
-        self._recent.append((dt, step.dx - step.dyaw * hb, step.dx + step.dyaw * hb))
-        n = max(1, round(self.limits.window / dt))
-        while len(self._recent) > 2 * n:
-            self._recent.popleft()
-        if len(self._recent) < 2 * n:
+        lim, recent = self.limits, self._recent
+        hb = lim.half_base
+        recent.append((dt, dx - dyaw * hb, dx + dyaw * hb))
+        n = max(1, round(lim.window / dt))
+        while len(recent) > 2 * n:
+            recent.popleft()
+        if len(recent) < 2 * n:
             return step
         if self._quiet > 0:
             self._quiet -= 1
@@ -135,30 +137,32 @@ class SkidWatch:
         before faster than the base can (learning the jitter of the change from the steps
         where it did not). Runs at every odometry step: one pass, no copies."""
         t_b = l_b = r_b = t_a = l_a = r_a = 0.0
-        for i, (dt, left, right) in enumerate(self._recent):
-            if i < n:
-                t_b += dt
-                l_b += left
-                r_b += right
-            else:
-                t_a += dt
-                l_a += left
-                r_a += right
+        recent = self._recent
+        for dt, left, right in islice(recent, n):
+            t_b += dt
+            l_b += left
+            r_b += right
+        for dt, left, right in islice(recent, n, None):
+            t_a += dt
+            l_a += left
+            r_a += right
         lim = self.limits
         allowed = lim.margin * lim.wheel_accel * 0.5 * (t_a + t_b)
-        pre = (l_b / t_b, r_b / t_b)
-        changes = (l_a / t_a - pre[0], r_a / t_a - pre[1])
+        pre0, pre1 = l_b / t_b, r_b / t_b
+        change0, change1 = l_a / t_a - pre0, r_a / t_a - pre1
         jitter = self._jitter
-        over0 = abs(changes[0]) - allowed - lim.k_noise * jitter[0]
-        over1 = abs(changes[1]) - allowed - lim.k_noise * jitter[1]
-        wheel = 0 if over0 >= over1 else 1
+        j0, j1 = jitter
+        over0 = abs(change0) - allowed - lim.k_noise * j0
+        over1 = abs(change1) - allowed - lim.k_noise * j1
         if max(over0, over1) > 0.0:
             self.counts["skids"] += 1
-            self._skid = _Skid(wheel, abs(changes[wheel]), t - t_a, pre[wheel], pre[1 - wheel])
+            if over0 >= over1:
+                self._skid = _Skid(0, abs(change0), t - t_a, pre0, pre1)
+            else:
+                self._skid = _Skid(1, abs(change1), t - t_a, pre1, pre0)
             return self._skid
-        for w in (0, 1):
-            j = jitter[w]
-            jitter[w] = math.sqrt(j * j + JITTER_RATE * (changes[w] ** 2 - j * j))
+        jitter[0] = math.sqrt(j0 * j0 + JITTER_RATE * (change0 * change0 - j0 * j0))
+        jitter[1] = math.sqrt(j1 * j1 + JITTER_RATE * (change1 * change1 - j1 * j1))
         return None
 
     def _end(self, n: int) -> None:
@@ -194,8 +198,7 @@ class SkidWatch:
         hb = self.limits.half_base
         sign = 1.0 if s.wheel == 0 else -1.0  # dyaw = (right − left) / base
         sx, sy, syaw = self.sigma(step)
-        return replace(
-            step,
+        return step._replace(
             dx=step.dx - 0.5 * wheel,
             dyaw=step.dyaw + sign * wheel / (2.0 * hb),
             sigma=(math.hypot(sx, 0.5 * extra), sy, math.hypot(syaw, extra / (2.0 * hb))),

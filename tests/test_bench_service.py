@@ -138,11 +138,11 @@ def test_the_service_path_publishes_what_the_robot_pipeline_makes() -> None:
 
 def test_a_robot_keeps_few_objects_for_the_collector_to_scan() -> None:
     # A full pass of the garbage collector scans every tracked object on the service thread,
-    # a stall of every robot's pose stream: what one robot keeps alive bounds it (about 1000
-    # objects when this was written, in a window of 3 s). The bench's samples are not counted.
-    c = service_cost(4, 6.0, "fixed-lag", imu=False)
-    per_robot = c["collector"]["tracked_objects_per_robot"]
-    assert 200 < per_robot < 2000
+    # a stall of every robot's pose stream: what one robot keeps alive bounds it (about 330
+    # objects when this was written; 1400 before its keys and trail became plain tuples).
+    # With 10 robots, the service's own first-use objects (~1800) add ~180 a robot.
+    c = service_cost(10, 4.0, "fixed-lag", imu=False)
+    assert 0 < c["collector"]["tracked_objects_per_robot"] < 700
 
 
 def test_bad_settings_are_one_line(capsys: pytest.CaptureFixture[str]) -> None:

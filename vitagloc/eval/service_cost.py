@@ -196,7 +196,9 @@ def service_cost(
     path and its parts."""
     w = workload(duration, imu=imu)
     collector: dict[str, float] = {}
-    make_robot_smoother(method)("warm-up")  # its imports, which `vitagloc serve` has when ready
+    pairs = [(STREAMS[s], p) for s, p in zip(w.stream.tolist(), w.payloads, strict=True)]
+    measurements = [decode_measurement(s, p) for s, p in pairs]
+    serve_in_process(workload(2.0, imu=imu), 1, method, tick)  # imports and caches, made once
     gc.collect()
     gc.freeze()  # as `vitagloc serve` does once it is ready: what exists now is not scanned
     try:
@@ -206,8 +208,6 @@ def service_cost(
         )
     finally:
         gc.unfreeze()
-    pairs = [(STREAMS[s], p) for s, p in zip(w.stream.tolist(), w.payloads, strict=True)]
-    measurements = [decode_measurement(s, p) for s, p in pairs]
     decode = n * _cpu(lambda: [decode_measurement(s, p) for s, p in pairs])
     out: list[PoseEstimate] = []
 

@@ -52,6 +52,9 @@ class OdomNoise:
     heading, turning costs position. θ is the turn beyond `turn_deadband` rad/s over the
     increment's duration: the wheels' noise and their quantisation make every increment turn a
     little, which at 100 Hz adds up to a radian a minute on a straight, and is not a turn.
+    `heading_jump` is not part of the random walk: the size (sigma) of one sudden heading
+    error the encoders cannot show (a small skid, a turn's scale error), which the gate's
+    re-localisation may take in from one marker (graph/relocalize.py); 0 turns that off.
     """
 
     floor: tuple[float, float, float] = (1e-4, 1e-4, 1e-4)
@@ -59,6 +62,7 @@ class OdomNoise:
     per_sqrt_rad: float = 0.106
     per_sqrt_rad_xy: float = 0.020
     turn_deadband: float = 0.2  # rad/s
+    heading_jump: float = 0.05  # rad: sigma of a heading jump the odometry does not show
 
     def turned(self, dyaw: float, dt: float) -> float:
         """The turn of an increment that counts as one (rad)."""
@@ -258,7 +262,9 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
     noise = root.child("noise")
     noise.check_unknown({"odom", "imu_yaw", "fix"})
     o = noise.child("odom")
-    o.check_unknown({"floor", "per_sqrt_m", "per_sqrt_rad", "per_sqrt_rad_xy", "turn_deadband"})
+    o.check_unknown(
+        {"floor", "per_sqrt_m", "per_sqrt_rad", "per_sqrt_rad_xy", "turn_deadband", "heading_jump"}
+    )
     do = OdomNoise()
     odom = OdomNoise(
         o.triple("floor", do.floor, positive=True),
@@ -266,6 +272,7 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
         o.number("per_sqrt_rad", do.per_sqrt_rad, minimum=0.0),
         o.number("per_sqrt_rad_xy", do.per_sqrt_rad_xy, minimum=0.0),
         o.number("turn_deadband", do.turn_deadband, minimum=0.0),
+        o.number("heading_jump", do.heading_jump, minimum=0.0),
     )
     i = noise.child("imu_yaw")
     i.check_unknown({"white", "random_walk", "absolute"})

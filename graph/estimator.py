@@ -521,18 +521,23 @@ class Estimator(ABC):
         d2, best = min(scored, key=lambda s: s[0])
         if best is not placed:
             self.counts["fixes_alt_chosen"] += 1
-        return self._judged(best, self.gate.judge(d2))
+        return self._judged(best, self.gate.judge(d2), pred)
 
-    def _judged(self, fix: PlacedFix, verdict: Verdict) -> PlacedFix | None:
-        """The fix to add after the gate's verdict on it: itself if it passed; if it was
-        refused, None, or the fix to re-localize on when it completes a consensus."""
+    def _judged(
+        self, fix: PlacedFix, verdict: Verdict, pred: tuple[PlanarPose, np.ndarray] | None = None
+    ) -> PlacedFix | None:
+        """The fix to add after the gate's verdict on it (against `pred`, the key's pose and
+        covariance): itself if it passed; if it was refused, None, or the fix to re-localize
+        on when it completes a consensus."""
         if verdict is Verdict.PASS:
-            self.consensus.passed()
+            self.consensus.passed(fix.key)
             return fix
-        group = self.consensus.refused(fix, self.keys.last_time)
+        group = self.consensus.refused(fix, self.keys.last_time, pred)
         if group is None:
             return None
         self.counts["relocalizations"] += 1
+        if self.consensus.by_jump:
+            self.counts["relocalizations_heading_jump"] += 1
         self.counts["fixes_in_consensus"] += len(group)
         return self._relocalize(group)
 

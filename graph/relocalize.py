@@ -9,6 +9,16 @@ never makes one, however often it is seen: a marker that has moved, or a burst o
 naming one id, agrees with itself and with nothing else; a lone misread agrees with nothing. A
 fix that passes the gate clears the kept ones: the prediction was right after all.
 
+A second door, for one marker: a heading jump the odometry did not show (a skid too small for
+graph/skid_watch.py, a turn whose scale is off). It turns the heading by some δ and, from the
+point where it happened, swings the position sideways by δ times the distance driven since. A
+refused fix is *explained by a jump* if it passes the gate once the prediction's covariance
+holds one (σ = `noise.odom.heading_jump`, anywhere on the path since the last fix that
+passed: `jump_covariance`). `jump_fixes` such fixes that agree with one another re-localize,
+from any markers. What a jump cannot explain stays out: a misread names a marker metres away,
+a moved marker shifts the fixes without the matching turn (or along the path), an absurd
+fix is absurd.
+
 The odometry between fixes is kept here too (`on_key`, a bounded trail of the last `window`
 seconds), so that the test costs the same however many keys lie between two fixes.
 """
@@ -30,6 +40,7 @@ from vitagloc.planar_pose import ORIGIN, PlanarPose
 WINDOW_S = 60.0  # s of robot time a refused fix stays evidence (two gaps at 20 m spacing)
 MIN_MARKERS = 2
 PER_MARKER = 2
+JUMP_FIXES = 3  # refused fixes a heading jump must explain, agreeing with one another
 MAX_KEPT = 500  # refused fixes held at most (10 Hz × 60 s is 600: the oldest go first)
 # Re-localizing, a backend inflates its prediction's covariance by INFLATION times the outer
 # product of the innovation (2 sigma along it) plus FLOOR² (m, m, rad), then takes the fix.
@@ -127,6 +138,19 @@ def odometry_covariance(
     return np.diag([xy, xy, yaw])
 
 
+def jump_covariance(lever: tuple[float, float], sigma: float) -> np.ndarray:
+    """The covariance (map axes: x, y, yaw) a heading jump of `sigma` rad adds to a pose that
+    has moved by `lever` (m, map axes) since the path's start, the jump anywhere on the path
+    with the same chance: δ in yaw, and δ·λ times the lever turned by 90° in position, λ
+    uniform on [0, 1] (E[λ²] = 1/3, E[λ] = 1/2)."""
+    v = np.array([-lever[1], lever[0]])
+    q = np.empty((3, 3))
+    q[:2, :2] = np.outer(v, v) / 3.0
+    q[:2, 2] = q[2, :2] = v / 2.0
+    q[2, 2] = 1.0
+    return sigma * sigma * q
+
+
 def agree(
     a: Placed,
     b: Placed,
@@ -156,14 +180,18 @@ class Consensus(Generic[P]):
         window: float = WINDOW_S,
         min_markers: int = MIN_MARKERS,
         per_marker: int = PER_MARKER,
+        jump_fixes: int = JUMP_FIXES,
     ) -> None:
         self.noise = noise
         self.threshold = threshold
         self.window = window
         self.min_markers = min_markers
         self.per_marker = per_marker
+        self.jump_fixes = jump_fixes
         self.trail = OdometryTrail(window)
-        self._kept: deque[tuple[float, P]] = deque(maxlen=MAX_KEPT)
+        self._kept: deque[tuple[float, P, bool]] = deque(maxlen=MAX_KEPT)
+        self._passed_key: int | None = None
+        self.by_jump = False  # whether the last consensus was a heading jump's
 
     def on_key(self, key: int, t: float, increment: PlanarPose) -> None:
         """The odometry reached a new key (see OdometryTrail.on_key)."""
@@ -173,27 +201,57 @@ class Consensus(Generic[P]):
         """What the consensus holds: refused fixes and odometry marks (bounded by time)."""
         return {"refused_fixes_kept": len(self._kept), "trail_keys": len(self.trail)}
 
-    def passed(self) -> None:
-        """A fix passed the gate: the refused ones are no evidence against the prediction."""
+    def passed(self, key: int | None = None) -> None:
+        """A fix passed the gate (at `key`): the refused ones are no evidence against the
+        prediction, and a heading jump would have happened after it."""
         self._kept.clear()
+        if key is not None:
+            self._passed_key = key if self._passed_key is None else max(key, self._passed_key)
+
+    def explained_by_jump(self, fix: P, prediction: tuple[PlanarPose, np.ndarray]) -> bool:
+        """Whether the gate passes `fix` once the prediction holds a heading jump since the
+        last fix that passed (`jump_covariance`)."""
+        sigma, since = self.noise.heading_jump, self._passed_key
+        if sigma <= 0.0 or since is None or fix.key < since:
+            return False
+        along = self.trail.between(since, fix.key)
+        if along is None:
+            return False
+        pred, cov = prediction
+        start = pred.compose(along[0].inverse())
+        lever = (pred.x - start.x, pred.y - start.y)
+        e = np.array([fix.x - pred.x, fix.y - pred.y, wrap(fix.yaw - pred.yaw)])
+        total = cov + fix.cov + jump_covariance(lever, sigma)
+        return float(e @ np.linalg.solve(total, e)) <= self.threshold
 
     def _agree(self, a: P, b: P) -> bool:
         first, second = (a, b) if a.key <= b.key else (b, a)
         motion = self.trail.between(first.key, second.key)
         return motion is not None and agree(first, second, motion, self.noise, self.threshold)
 
-    def refused(self, fix: P, t: float) -> list[P] | None:
-        """Take a fix the gate refused at robot time `t`; return the consensus it completes (in
-        key order, `fix` among them), or None (it is kept as evidence)."""
+    def refused(
+        self, fix: P, t: float, prediction: tuple[PlanarPose, np.ndarray] | None = None
+    ) -> list[P] | None:
+        """Take a fix the gate refused at robot time `t` against `prediction` (the key's pose
+        and covariance, map axes; None: no heading-jump door); return the consensus it
+        completes (in key order, `fix` among them), or None (it is kept as evidence)."""
         while self._kept and self._kept[0][0] < t - self.window:
             self._kept.popleft()
-        group = [f for _, f in self._kept if self._agree(f, fix)] + [fix]
+        jumped = prediction is not None and self.explained_by_jump(fix, prediction)
+        agreeing = [(f, j) for _, f, j in self._kept if self._agree(f, fix)]
+        group = [f for f, _ in agreeing] + [fix]
         per: dict[tuple[str | None, int | None], int] = {}
         for f in group:
             name = (f.fix.family, f.fix.marker)
             per[name] = per.get(name, 0) + 1
-        if sum(n >= self.per_marker for n in per.values()) >= self.min_markers:
-            self._kept.clear()
-            return sorted(group, key=lambda f: (f.key, f.fix.t))
-        self._kept.append((t, fix))
-        return None
+        self.by_jump = False
+        if sum(n >= self.per_marker for n in per.values()) < self.min_markers:
+            group = [f for f, j in agreeing if j] + [fix]
+            if not jumped or len(group) < self.jump_fixes:
+                self._kept.append((t, fix, jumped))
+                return None
+            self.by_jump = True
+        self._kept.clear()
+        group.sort(key=lambda f: (f.key, f.fix.t))
+        self.passed(group[-1].key)  # the estimator takes the newest: a jump comes after it
+        return group

@@ -9,15 +9,9 @@ never makes one, however often it is seen: a marker that has moved, or a burst o
 naming one id, agrees with itself and with nothing else; a lone misread agrees with nothing. A
 fix that passes the gate clears the kept ones: the prediction was right after all.
 
-A second door, for one marker: a heading jump the odometry did not show (a skid too small for
-graph/skid_watch.py, a turn whose scale is off). It turns the heading by some δ and, from the
-point where it happened, swings the position sideways by δ times the distance driven since. A
-refused fix is *explained by a jump* if it passes the gate once the prediction's covariance
-holds one (σ = `noise.odom.heading_jump`, anywhere on the path since the last fix that
-passed: `jump_covariance`). `jump_fixes` such fixes that agree with one another re-localize,
-from any markers. What a jump cannot explain stays out: a misread names a marker metres away,
-a moved marker shifts the fixes without the matching turn (or along the path), an absurd
-fix is absurd.
+A second door, from one marker: a heading jump the odometry did not show (graph/heading_jump.py).
+Refused fixes that one jump since the last fix that passed explains, `jump_fixes` of them that
+agree with one another, re-localize too.
 
 The odometry between fixes is kept here too (`on_key`, a bounded trail of the last `window`
 seconds), so that the test costs the same however many keys lie between two fixes.
@@ -34,6 +28,8 @@ import numpy as np
 
 from vitagloc.config.robot import OdomNoise
 from vitagloc.geometry import wrap
+from vitagloc.graph.gate import chi2_cdf
+from vitagloc.graph.heading_jump import JumpEvidence, evidence, explains_one, one_jump_explains
 from vitagloc.messages import Fix
 from vitagloc.planar_pose import ORIGIN, PlanarPose
 
@@ -138,19 +134,6 @@ def odometry_covariance(
     return np.diag([xy, xy, yaw])
 
 
-def jump_covariance(lever: tuple[float, float], sigma: float) -> np.ndarray:
-    """The covariance (map axes: x, y, yaw) a heading jump of `sigma` rad adds to a pose that
-    has moved by `lever` (m, map axes) since the path's start, the jump anywhere on the path
-    with the same chance: δ in yaw, and δ·λ times the lever turned by 90° in position, λ
-    uniform on [0, 1] (E[λ²] = 1/3, E[λ] = 1/2)."""
-    v = np.array([-lever[1], lever[0]])
-    q = np.empty((3, 3))
-    q[:2, :2] = np.outer(v, v) / 3.0
-    q[:2, 2] = q[2, :2] = v / 2.0
-    q[2, 2] = 1.0
-    return sigma * sigma * q
-
-
 def agree(
     a: Placed,
     b: Placed,
@@ -189,9 +172,10 @@ class Consensus(Generic[P]):
         self.per_marker = per_marker
         self.jump_fixes = jump_fixes
         self.trail = OdometryTrail(window)
-        self._kept: deque[tuple[float, P, bool]] = deque(maxlen=MAX_KEPT)
+        self._kept: deque[tuple[float, P, JumpEvidence | None]] = deque(maxlen=MAX_KEPT)
         self._passed_key: int | None = None
         self.by_jump = False  # whether the last consensus was a heading jump's
+        self._probability = chi2_cdf(threshold, 3)  # the gate's, for the jump's joint test
 
     def on_key(self, key: int, t: float, increment: PlanarPose) -> None:
         """The odometry reached a new key (see OdometryTrail.on_key)."""
@@ -208,21 +192,19 @@ class Consensus(Generic[P]):
         if key is not None:
             self._passed_key = key if self._passed_key is None else max(key, self._passed_key)
 
-    def explained_by_jump(self, fix: P, prediction: tuple[PlanarPose, np.ndarray]) -> bool:
-        """Whether the gate passes `fix` once the prediction holds a heading jump since the
-        last fix that passed (`jump_covariance`)."""
+    def _jump_evidence(
+        self, fix: P, prediction: tuple[PlanarPose, np.ndarray]
+    ) -> JumpEvidence | None:
+        """The fix's evidence of a heading jump since the last fix that passed, if a jump
+        explains it (graph/heading_jump.py), else None."""
         sigma, since = self.noise.heading_jump, self._passed_key
         if sigma <= 0.0 or since is None or fix.key < since:
-            return False
+            return None
         along = self.trail.between(since, fix.key)
         if along is None:
-            return False
-        pred, cov = prediction
-        start = pred.compose(along[0].inverse())
-        lever = (pred.x - start.x, pred.y - start.y)
-        e = np.array([fix.x - pred.x, fix.y - pred.y, wrap(fix.yaw - pred.yaw)])
-        total = cov + fix.cov + jump_covariance(lever, sigma)
-        return float(e @ np.linalg.solve(total, e)) <= self.threshold
+            return None
+        ev = evidence(PlanarPose(fix.x, fix.y, fix.yaw), fix.cov, prediction, along[0])
+        return ev if explains_one(ev, sigma, self.threshold) else None
 
     def _agree(self, a: P, b: P) -> bool:
         first, second = (a, b) if a.key <= b.key else (b, a)
@@ -237,7 +219,7 @@ class Consensus(Generic[P]):
         completes (in key order, `fix` among them), or None (it is kept as evidence)."""
         while self._kept and self._kept[0][0] < t - self.window:
             self._kept.popleft()
-        jumped = prediction is not None and self.explained_by_jump(fix, prediction)
+        jump = self._jump_evidence(fix, prediction) if prediction is not None else None
         agreeing = [(f, j) for _, f, j in self._kept if self._agree(f, fix)]
         group = [f for f, _ in agreeing] + [fix]
         per: dict[tuple[str | None, int | None], int] = {}
@@ -246,10 +228,17 @@ class Consensus(Generic[P]):
             per[name] = per.get(name, 0) + 1
         self.by_jump = False
         if sum(n >= self.per_marker for n in per.values()) < self.min_markers:
-            group = [f for f, j in agreeing if j] + [fix]
-            if not jumped or len(group) < self.jump_fixes:
-                self._kept.append((t, fix, jumped))
+            jumps = [(f, j) for f, j in agreeing if j is not None]
+            if (
+                jump is None
+                or len(jumps) + 1 < self.jump_fixes
+                or not one_jump_explains(
+                    [j for _, j in jumps] + [jump], self.noise.heading_jump, self._probability
+                )
+            ):
+                self._kept.append((t, fix, jump))
                 return None
+            group = [f for f, _ in jumps] + [fix]
             self.by_jump = True
         self._kept.clear()
         group.sort(key=lambda f: (f.key, f.fix.t))

@@ -123,6 +123,9 @@ def test_robot_bad_value(tmp_path: Path) -> None:
     p = write(tmp_path, "kinematics: {wheel_radius: -1}\n")
     with pytest.raises(ConfigError, match=r"kinematics.wheel_radius: expected a positive number"):
         load_robot(p)
+    p = write(tmp_path, "noise: {odom: {heading_jump: -0.1}}\n")
+    with pytest.raises(ConfigError, match=r"noise.odom.heading_jump: expected a number ≥ 0"):
+        load_robot(p)
     p = write(tmp_path, "camera: {T_base_camera: {matrix: [[1, 0], [0, 1]]}}\n")
     with pytest.raises(ConfigError, match="matrix: expected a 4×4"):
         load_robot(p)

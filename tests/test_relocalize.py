@@ -1,10 +1,13 @@
 """No lock-out: a run of refused fixes that agree with one another re-localizes the estimator,
 while a lone misread, a burst of absurd fixes on one id and a marker that has moved never get
-in by the same door (graph/relocalize.py, issue 18)."""
+in by the same door (graph/relocalize.py, issue 18); nor by the heading-jump door, which takes
+in from one marker the fixes that a skid the wheels did not show explains
+(graph/heading_jump.py)."""
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -33,19 +36,22 @@ def stream(
     skid_at: float | None = None,
     extra: list[Fix] | None = None,
     moved: int | None = None,
+    skid: tuple[float, float] = (0.2, 2.0),
+    turned: int | None = None,
 ) -> list[Measurement]:
-    """Odometry at 100 Hz (with a 0.2 rad slip of one wheel over 2 s from `skid_at`: the
+    """Odometry at 100 Hz (with a slip of one wheel from `skid_at`, `skid` = (rad, s): the
     encoders turn, the robot does not) and fixes at 10 Hz of the marker 0.3–1.5 m ahead, 1 cm
-    from the truth (marker `moved` is 0.5 m from where the map says), plus `extra` fixes, in
-    time order."""
+    from the truth (marker `moved` is 0.5 m from where the map says; marker `turned` is
+    turned by 0.1 rad on the wall, 1 m to the left of the path), plus `extra` fixes, in time
+    order."""
     rng = np.random.default_rng(7)
     out: list[tuple[float, Measurement]] = []
     n = int(duration * RATE)
     for k in range(n + 1):
         t = k / RATE
         dyaw = 0.0
-        if skid_at is not None and skid_at <= t < skid_at + 2.0:
-            dyaw = 0.2 / (2.0 * RATE)  # within the base's limits: the skid watch cannot see it
+        if skid_at is not None and skid_at <= t < skid_at + skid[1]:
+            dyaw = skid[0] / (skid[1] * RATE)  # within the base's limits: the watch cannot see it
         out.append((t, Odom(t, 0.0 if k == 0 else SPEED / RATE, 0.0, dyaw)))
         if k % 10 == 5:
             p = truth(t, push_at)
@@ -53,13 +59,26 @@ def stream(
             if ahead:
                 e = rng.normal(0.0, 0.01, 3)
                 off = 0.5 if ahead[0] == moved else 0.0
-                out.append((t + 0.05, Fix(t, p.x + e[0] + off, p.y + e[1], e[2], COV, ahead[0])))
+                x, y, yaw = p.x + e[0] + off, p.y + e[1], e[2]
+                if ahead[0] == turned:  # the pose it gives swings about the marker
+                    mx, my, a = ahead[0] * SPACING, 1.0, 0.1
+                    x, y = (
+                        mx + math.cos(a) * (x - mx) - math.sin(a) * (y - my),
+                        my + math.sin(a) * (x - mx) + math.cos(a) * (y - my),
+                    )
+                    yaw += a
+                out.append((t + 0.05, Fix(t, x, y, yaw, COV, ahead[0])))
     out += [(f.t + 0.05, f) for f in extra or []]
     return [m for _, m in sorted(out, key=lambda tm: tm[0])]
 
 
-def run(method: str, measurements: list[Measurement]) -> tuple[dict[str, int], list]:
-    est = make_estimator(method, ROBOT, InitialPose(0.0, 0.0, 0.0))
+def run(
+    method: str, measurements: list[Measurement], heading_jump: float | None = None
+) -> tuple[dict[str, int], list]:
+    robot = ROBOT
+    if heading_jump is not None:
+        robot = replace(ROBOT, odom_noise=replace(ROBOT.odom_noise, heading_jump=heading_jump))
+    est = make_estimator(method, robot, InitialPose(0.0, 0.0, 0.0))
     out = []
     for m in measurements:
         out += est.feed(m)
@@ -88,12 +107,31 @@ def test_a_robot_pushed_aside_is_relocalized_by_two_markers(method: str) -> None
 def test_a_skid_that_turned_the_odometry_is_relocalized(method: str) -> None:
     # One wheel slips from 10 s, slowly enough for the base to have turned (the skid watch
     # corrects only what it cannot have): the odometry turns 0.2 rad, the robot does not, and
-    # the error grows with every metre. Two markers later the estimator has its heading back.
-    stats, out = run(method, stream(40.0, skid_at=10.0))
-    assert stats["relocalizations"] >= 1
+    # the error grows with every metre. Without the heading-jump door the estimator is off
+    # until two markers agree; with it, the next marker's fixes put the heading back.
+    stats, out = run(method, stream(40.0, skid_at=10.0), heading_jump=0.0)
+    assert stats["relocalizations"] >= 1 and "relocalizations_heading_jump" not in stats
     assert error_at(out, 14.0) > 0.1
     assert error_at(out, 30.0) < 0.05 and error_at(out, 39.9) < 0.05
     assert abs(out[-1].yaw) < 0.03
+    stats, out = run(method, stream(40.0, skid_at=10.0))
+    assert stats["relocalizations_heading_jump"] >= 1
+    assert max(error_at(out, t) for t in np.arange(13.0, 40.0, 0.5)) < 0.03
+    assert abs(out[-1].yaw) < 0.03
+
+
+@pytest.mark.parametrize("method", ["fixed-lag", "isam2"])
+def test_a_quick_skid_after_a_marker_is_taken_in_from_the_next_one(method: str) -> None:
+    # Marker 3 is seen until 14.4 s; at 14.5 s the odometry turns 0.08 rad in 0.6 s that the
+    # robot did not (within the base's limits: the skid watch cannot tell). Marker 4, from
+    # 17 s, is the only one in view for 2.4 s: its third fix re-localizes the estimator, where
+    # the two-marker consensus would wait for marker 5 at 22 s.
+    stats, out = run(method, stream(30.0, skid_at=14.5, skid=(0.08, 0.6)))
+    assert stats["relocalizations_heading_jump"] == 1
+    assert stats["fixes_rejected_gate"] <= 3
+    assert max(error_at(out, t) for t in np.arange(17.5, 30.0, 0.25)) < 0.03
+    stats, out = run(method, stream(30.0, skid_at=14.5, skid=(0.08, 0.6)), heading_jump=0.0)
+    assert error_at(out, 19.0) > 0.1
 
 
 @pytest.mark.parametrize("method", ["fixed-lag", "isam2", "kf"])
@@ -123,6 +161,17 @@ def test_a_marker_that_has_moved_never_gets_in(method: str) -> None:
     # Marker 6 hangs 0.5 m from where the map says: its fixes agree with one another, not with
     # the markers before and after it, which pass the gate and clear the evidence.
     stats, out = run(method, stream(40.0, moved=6))
+    assert stats.get("relocalizations", 0) == 0
+    assert stats["fixes_rejected_gate"] >= 15
+    assert max(error_at(out, t) for t in np.arange(5.0, 40.0, 0.5)) < 0.03
+
+
+@pytest.mark.parametrize("method", ["fixed-lag", "isam2"])
+def test_a_marker_turned_on_its_wall_is_no_heading_jump(method: str) -> None:
+    # Marker 6 is turned by 0.1 rad on its wall: its fixes are 0.1 rad off in yaw, and swung
+    # about the marker, not about a point of the path behind the robot. One jump explains
+    # neither the way they move sideways nor along the path: refused, and nothing follows.
+    stats, out = run(method, stream(40.0, turned=6))
     assert stats.get("relocalizations", 0) == 0
     assert stats["fixes_rejected_gate"] >= 15
     assert max(error_at(out, t) for t in np.arange(5.0, 40.0, 0.5)) < 0.03

@@ -11,7 +11,9 @@ fix that passes the gate clears the kept ones: the prediction was right after al
 
 A second door, from one marker: a heading jump the odometry did not show (graph/heading_jump.py).
 Refused fixes that one jump since the last fix that passed explains, `jump_fixes` of them that
-agree with one another, re-localize too.
+agree with one another, re-localize too, if one jump fits every fix their markers gave since
+that pass: a marker that has moved and turned can swing its later fixes as a jump would, but
+not its earlier ones as well.
 
 The odometry between fixes is kept here too (`on_key`, a bounded trail of the last `window`
 seconds), so that the test costs the same however many keys lie between two fixes.
@@ -153,6 +155,18 @@ def agree(
     return float(e @ np.linalg.solve(cov, e)) <= threshold
 
 
+@dataclass(frozen=True)
+class _Kept(Generic[P]):
+    """A refused fix as evidence: when it came, the fix, its evidence of a heading jump (None:
+    the door is off or the path since the last pass has left the trail) and whether one jump
+    explains it alone."""
+
+    t: float
+    fix: P
+    jump: JumpEvidence | None
+    explained: bool
+
+
 class Consensus(Generic[P]):
     """The refused fixes of the last `window` seconds and the test for a consensus among them."""
 
@@ -172,7 +186,7 @@ class Consensus(Generic[P]):
         self.per_marker = per_marker
         self.jump_fixes = jump_fixes
         self.trail = OdometryTrail(window)
-        self._kept: deque[tuple[float, P, JumpEvidence | None]] = deque(maxlen=MAX_KEPT)
+        self._kept: deque[_Kept[P]] = deque(maxlen=MAX_KEPT)
         self._passed_key: int | None = None
         self.by_jump = False  # whether the last consensus was a heading jump's
         self._probability = chi2_cdf(threshold, 3)  # the gate's, for the jump's joint test
@@ -192,19 +206,35 @@ class Consensus(Generic[P]):
         if key is not None:
             self._passed_key = key if self._passed_key is None else max(key, self._passed_key)
 
-    def _jump_evidence(
-        self, fix: P, prediction: tuple[PlanarPose, np.ndarray]
-    ) -> JumpEvidence | None:
-        """The fix's evidence of a heading jump since the last fix that passed, if a jump
-        explains it (graph/heading_jump.py), else None."""
+    def _kept_fix(
+        self, fix: P, t: float, prediction: tuple[PlanarPose, np.ndarray] | None
+    ) -> _Kept[P]:
+        """The refused fix as evidence, with its evidence of a heading jump since the last fix
+        that passed (graph/heading_jump.py) where the door is open and the path is known."""
         sigma, since = self.noise.heading_jump, self._passed_key
-        if sigma <= 0.0 or since is None or fix.key < since:
-            return None
+        if prediction is None or sigma <= 0.0 or since is None or fix.key < since:
+            return _Kept(t, fix, None, False)
         along = self.trail.between(since, fix.key)
         if along is None:
-            return None
+            return _Kept(t, fix, None, False)
         ev = evidence(PlanarPose(fix.x, fix.y, fix.yaw), fix.cov, prediction, along[0])
-        return ev if explains_one(ev, sigma, self.threshold) else None
+        return _Kept(t, fix, ev, explains_one(ev, sigma, self.threshold))
+
+    def _jump_group(self, new: _Kept[P], agreeing: list[_Kept[P]]) -> list[P] | None:
+        """The fixes a heading jump re-localizes on (`new` and the agreeing ones a jump
+        explains), if there are `jump_fixes` of them and one jump fits every refused fix of
+        their markers since the last pass; else None."""
+        jumps = [k for k in agreeing if k.explained] + [new]
+        if not new.explained or len(jumps) < self.jump_fixes:
+            return None
+        names = {_name(k.fix) for k in jumps}
+        fitted = [k for k in self._kept if _name(k.fix) in names] + [new]
+        evidence_all = [k.jump for k in fitted if k.jump is not None]
+        if len(evidence_all) < len(fitted) or not one_jump_explains(
+            evidence_all, self.noise.heading_jump, self._probability
+        ):
+            return None
+        return [k.fix for k in jumps]
 
     def _agree(self, a: P, b: P) -> bool:
         first, second = (a, b) if a.key <= b.key else (b, a)
@@ -217,30 +247,28 @@ class Consensus(Generic[P]):
         """Take a fix the gate refused at robot time `t` against `prediction` (the key's pose
         and covariance, map axes; None: no heading-jump door); return the consensus it
         completes (in key order, `fix` among them), or None (it is kept as evidence)."""
-        while self._kept and self._kept[0][0] < t - self.window:
+        while self._kept and self._kept[0].t < t - self.window:
             self._kept.popleft()
-        jump = self._jump_evidence(fix, prediction) if prediction is not None else None
-        agreeing = [(f, j) for _, f, j in self._kept if self._agree(f, fix)]
-        group = [f for f, _ in agreeing] + [fix]
+        new = self._kept_fix(fix, t, prediction)
+        agreeing = [k for k in self._kept if self._agree(k.fix, fix)]
+        group = [k.fix for k in agreeing] + [fix]
         per: dict[tuple[str | None, int | None], int] = {}
         for f in group:
-            name = (f.fix.family, f.fix.marker)
-            per[name] = per.get(name, 0) + 1
+            per[_name(f)] = per.get(_name(f), 0) + 1
         self.by_jump = False
         if sum(n >= self.per_marker for n in per.values()) < self.min_markers:
-            jumps = [(f, j) for f, j in agreeing if j is not None]
-            if (
-                jump is None
-                or len(jumps) + 1 < self.jump_fixes
-                or not one_jump_explains(
-                    [j for _, j in jumps] + [jump], self.noise.heading_jump, self._probability
-                )
-            ):
-                self._kept.append((t, fix, jump))
+            jumped = self._jump_group(new, agreeing)
+            if jumped is None:
+                self._kept.append(new)
                 return None
-            group = [f for f, _ in jumps] + [fix]
+            group = jumped
             self.by_jump = True
         self._kept.clear()
         group.sort(key=lambda f: (f.key, f.fix.t))
         self.passed(group[-1].key)  # the estimator takes the newest: a jump comes after it
         return group
+
+
+def _name(f: Placed) -> tuple[str | None, int | None]:
+    """The marker a fix names (family, id)."""
+    return (f.fix.family, f.fix.marker)

@@ -37,13 +37,13 @@ def stream(
     extra: list[Fix] | None = None,
     moved: int | None = None,
     skid: tuple[float, float] = (0.2, 2.0),
-    turned: int | None = None,
+    moved_by: tuple[float, float, float] = (0.5, 0.0, 0.0),
 ) -> list[Measurement]:
     """Odometry at 100 Hz (with a slip of one wheel from `skid_at`, `skid` = (rad, s): the
     encoders turn, the robot does not) and fixes at 10 Hz of the marker 0.3–1.5 m ahead, 1 cm
-    from the truth (marker `moved` is 0.5 m from where the map says; marker `turned` is
-    turned by 0.1 rad on the wall, 1 m to the left of the path), plus `extra` fixes, in time
-    order."""
+    from the truth (marker `moved` is not where the map says: `moved_by` (m, m, rad) along the
+    path, sideways and turned about itself, on the wall 1 m to the left of the path), plus
+    `extra` fixes, in time order."""
     rng = np.random.default_rng(7)
     out: list[tuple[float, Measurement]] = []
     n = int(duration * RATE)
@@ -58,13 +58,12 @@ def stream(
             ahead = [m for m in range(1, 1000) if 0.3 <= m * SPACING - p.x <= 1.5]
             if ahead:
                 e = rng.normal(0.0, 0.01, 3)
-                off = 0.5 if ahead[0] == moved else 0.0
-                x, y, yaw = p.x + e[0] + off, p.y + e[1], e[2]
-                if ahead[0] == turned:  # the pose it gives swings about the marker
-                    mx, my, a = ahead[0] * SPACING, 1.0, 0.1
+                x, y, yaw = p.x + e[0], p.y + e[1], e[2]
+                if ahead[0] == moved:  # the pose it gives moves with it, turning about it
+                    (dx, dy, a), mx, my = moved_by, ahead[0] * SPACING, 1.0
                     x, y = (
-                        mx + math.cos(a) * (x - mx) - math.sin(a) * (y - my),
-                        my + math.sin(a) * (x - mx) + math.cos(a) * (y - my),
+                        mx + dx + math.cos(a) * (x - mx) - math.sin(a) * (y - my),
+                        my + dy + math.sin(a) * (x - mx) + math.cos(a) * (y - my),
                     )
                     yaw += a
                 out.append((t + 0.05, Fix(t, x, y, yaw, COV, ahead[0])))
@@ -144,6 +143,21 @@ def test_a_lone_misread_is_refused(method: str) -> None:
     assert max(error_at(out, t) for t in np.arange(19.0, 40.0, 0.5)) < 0.03
 
 
+@pytest.mark.parametrize("method", ["fixed-lag", "isam2"])
+@pytest.mark.parametrize("n", [1, 2])
+def test_misreads_a_heading_jump_would_explain_are_refused_alone(method: str, n: int) -> None:
+    # Between markers 4 and 5, 0.8 m after marker 4's last fix passed, one or two fixes name
+    # marker 900 5–7 cm aside and 0.1 rad off: what a 0.1 rad jump behind the robot would
+    # show, and each passes the gate once a jump is allowed for. Fewer than three: refused.
+    misreads = [
+        Fix(21.0 + 0.3 * i, 10.5 + 0.15 * i, 0.05 + 0.015 * i, 0.1, COV, 900) for i in range(n)
+    ]
+    stats, out = run(method, stream(30.0, extra=misreads))
+    assert stats.get("relocalizations", 0) == 0
+    assert stats["fixes_rejected_gate"] == n
+    assert max(error_at(out, t) for t in np.arange(15.0, 30.0, 0.25)) < 0.03
+
+
 @pytest.mark.parametrize("method", ["fixed-lag", "isam2", "kf"])
 def test_a_burst_of_absurd_fixes_on_one_id_never_gets_in(method: str) -> None:
     # Fifty fixes naming marker 900, all 5 m off and agreeing with one another along the
@@ -154,6 +168,19 @@ def test_a_burst_of_absurd_fixes_on_one_id_never_gets_in(method: str) -> None:
     assert stats.get("relocalizations", 0) == 0
     assert stats["fixes_rejected_gate"] >= 50
     assert max(error_at(out, t) for t in np.arange(19.0, 40.0, 0.5)) < 0.03
+
+
+@pytest.mark.parametrize("method", ["fixed-lag", "isam2"])
+def test_a_burst_on_one_id_near_the_robot_is_no_heading_jump(method: str) -> None:
+    # Between markers 4 and 5 (no fix passes there), 25 fixes name marker 900 10 cm aside and
+    # 0.1 rad off, all alike: 10 of them pass the gate one by one once a jump is allowed for,
+    # but a jump would have swung the earlier ones less: one jump must fit every fix of the
+    # marker since the last pass, and none does.
+    burst = [Fix(t, SPEED * t, 0.1, 0.1, COV, 900) for t in np.arange(19.5, 21.95, 0.1)]
+    stats, out = run(method, stream(30.0, extra=burst))
+    assert stats.get("relocalizations", 0) == 0
+    assert stats["fixes_rejected_gate"] == len(burst)
+    assert max(error_at(out, t) for t in np.arange(15.0, 30.0, 0.25)) < 0.03
 
 
 @pytest.mark.parametrize("method", ["fixed-lag", "isam2", "kf"])
@@ -171,7 +198,19 @@ def test_a_marker_turned_on_its_wall_is_no_heading_jump(method: str) -> None:
     # Marker 6 is turned by 0.1 rad on its wall: its fixes are 0.1 rad off in yaw, and swung
     # about the marker, not about a point of the path behind the robot. One jump explains
     # neither the way they move sideways nor along the path: refused, and nothing follows.
-    stats, out = run(method, stream(40.0, turned=6))
+    stats, out = run(method, stream(40.0, moved=6, moved_by=(0.0, 0.0, 0.1)))
     assert stats.get("relocalizations", 0) == 0
     assert stats["fixes_rejected_gate"] >= 15
+    assert max(error_at(out, t) for t in np.arange(5.0, 40.0, 0.5)) < 0.03
+
+
+@pytest.mark.parametrize("method", ["fixed-lag", "isam2"])
+def test_a_marker_moved_and_turned_is_no_heading_jump(method: str) -> None:
+    # Marker 6 is 0.1 m back along the wall, 0.1 m out from it and turned by 0.1 rad: its
+    # fixes swing as a 0.1 rad jump would, 19 of 24 pass the gate one by one once a jump is
+    # allowed for, three of those in a row did re-localize; its first fixes put the jump ahead
+    # of the robot. One jump must fit every fix of the marker since the last pass: refused.
+    stats, out = run(method, stream(40.0, moved=6, moved_by=(-0.1, 0.1, 0.1)))
+    assert stats.get("relocalizations", 0) == 0
+    assert stats["fixes_rejected_gate"] == 24
     assert max(error_at(out, t) for t in np.arange(5.0, 40.0, 0.5)) < 0.03

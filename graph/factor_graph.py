@@ -161,6 +161,8 @@ class FactorGraphEstimator(Estimator):
         moved = self._moved_to(group[-1], key)
         pose, cov = self._estimate(key, covariance=True)
         e = np.array([moved.x - pose.x, moved.y - pose.y, wrap(moved.yaw - pose.yaw)])
+        if self.consensus.by_jump and self.consensus.jump_effect is not None:
+            e = self.consensus.jump_effect  # a jump explains this much of it, the gate the rest
         inflated = INFLATION * np.outer(e, e) + np.diag(np.square(FLOOR))
         self._reanchor(key, pose, inflated + (cov if cov is not None else 0.0))
         self._forget_estimates()

@@ -71,25 +71,44 @@ def explains_one(ev: JumpEvidence, sigma: float, threshold: float) -> bool:
     return float(ev.residual @ np.linalg.solve(total, ev.residual)) <= threshold
 
 
-def one_jump_explains(group: list[JumpEvidence], sigma: float, probability: float) -> bool:
-    """Whether one jump δ (prior σ = `sigma`) at one point of the path before the group's
-    first fix fits every fix of the group: the least-squares δ at each point tried, and the χ²
-    of what is left (3 per fix and δ's prior, less the point and δ) within the `probability`
-    quantile."""
+@dataclass(frozen=True)
+class JumpFit:
+    """The jump that fits a group best: its size δ (rad) and where on the path it happened,
+    `mu` of the way from the last fix that passed to the group's first fix."""
+
+    delta: float
+    mu: float
+    first: np.ndarray
+
+    def effect(self, ev: JumpEvidence) -> np.ndarray:
+        """What the jump does to the prediction of the fix `ev` (x, y, yaw; map axes): δ in yaw
+        and δ times its arm from the point of the jump, turned by 90°, in position."""
+        arm = ev.lever - self.mu * self.first
+        return self.delta * np.array([-arm[1], arm[0], 1.0])
+
+
+def best_jump(group: list[JumpEvidence], sigma: float, probability: float) -> JumpFit | None:
+    """The one jump δ (prior σ = `sigma`) at one point of the path before the group's first
+    fix that fits every fix of the group, if any does: the least-squares δ at each point tried,
+    and the χ² of what is left (3 per fix and δ's prior, less the point and δ) within the
+    `probability` quantile; the point with the least χ² is kept."""
     first = min(group, key=lambda g: float(g.lever @ g.lever)).lever
     weights = [np.linalg.inv(g.cov) for g in group]
     limit = chi2_quantile(3 * len(group) - 1, probability)
+    best: tuple[float, JumpFit] | None = None
     for mu in np.linspace(0.0, 1.0, POINTS):
-        jac = []
-        for g in group:
-            arm = g.lever - mu * first
-            jac.append(np.array([-arm[1], arm[0], 1.0]))
+        jac = [JumpFit(1.0, float(mu), first).effect(g) for g in group]
         info = 1.0 / (sigma * sigma) + sum(j @ w @ j for j, w in zip(jac, weights, strict=True))
         delta = sum(j @ w @ g.residual for j, w, g in zip(jac, weights, group, strict=True)) / info
         left = delta * delta / (sigma * sigma)
         for j, w, g in zip(jac, weights, group, strict=True):
             r = g.residual - delta * j
             left += float(r @ w @ r)
-        if left <= limit:
-            return True
-    return False
+        if left <= limit and (best is None or left < best[0]):
+            best = (left, JumpFit(float(delta), float(mu), first))
+    return best[1] if best is not None else None
+
+
+def one_jump_explains(group: list[JumpEvidence], sigma: float, probability: float) -> bool:
+    """Whether one jump fits every fix of the group (`best_jump`)."""
+    return best_jump(group, sigma, probability) is not None

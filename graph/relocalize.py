@@ -31,7 +31,7 @@ import numpy as np
 from vitagloc.config.robot import OdomNoise
 from vitagloc.geometry import wrap
 from vitagloc.graph.gate import chi2_cdf
-from vitagloc.graph.heading_jump import JumpEvidence, evidence, explains_one, one_jump_explains
+from vitagloc.graph.heading_jump import JumpEvidence, best_jump, evidence, explains_one
 from vitagloc.messages import Fix
 from vitagloc.planar_pose import ORIGIN, PlanarPose
 
@@ -189,6 +189,9 @@ class Consensus(Generic[P]):
         self._kept: deque[_Kept[P]] = deque(maxlen=MAX_KEPT)
         self._passed_key: int | None = None
         self.by_jump = False  # whether the last consensus was a heading jump's
+        # …and then what that jump does to the newest fix's prediction (x, y, yaw; map axes):
+        # a backend re-localizes that far, not by the whole innovation
+        self.jump_effect: np.ndarray | None = None
         self._probability = chi2_cdf(threshold, 3)  # the gate's, for the jump's joint test
 
     def on_key(self, key: int, t: float, increment: PlanarPose) -> None:
@@ -230,10 +233,12 @@ class Consensus(Generic[P]):
         names = {_name(k.fix) for k in jumps}
         fitted = [k for k in self._kept if _name(k.fix) in names] + [new]
         evidence_all = [k.jump for k in fitted if k.jump is not None]
-        if len(evidence_all) < len(fitted) or not one_jump_explains(
-            evidence_all, self.noise.heading_jump, self._probability
-        ):
+        if len(evidence_all) < len(fitted):
             return None
+        fit = best_jump(evidence_all, self.noise.heading_jump, self._probability)
+        if fit is None or new.jump is None:
+            return None
+        self.jump_effect = fit.effect(new.jump)
         return [k.fix for k in jumps]
 
     def _agree(self, a: P, b: P) -> bool:
@@ -256,6 +261,7 @@ class Consensus(Generic[P]):
         for f in group:
             per[_name(f)] = per.get(_name(f), 0) + 1
         self.by_jump = False
+        self.jump_effect = None
         if sum(n >= self.per_marker for n in per.values()) < self.min_markers:
             jumped = self._jump_group(new, agreeing)
             if jumped is None:

@@ -84,7 +84,8 @@ class JumpFit:
         """What the jump does to the prediction of the fix `ev` (x, y, yaw; map axes): δ in yaw
         and δ times its arm from the point of the jump, turned by 90°, in position."""
         arm = ev.lever - self.mu * self.first
-        return self.delta * np.array([-arm[1], arm[0], 1.0])
+        out: np.ndarray = np.array([-arm[1], arm[0], 1.0]) * self.delta
+        return out
 
 
 def best_jump(group: list[JumpEvidence], sigma: float, probability: float) -> JumpFit | None:

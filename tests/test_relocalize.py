@@ -22,6 +22,7 @@ RATE = 100.0
 SPEED = 0.5  # m/s along +x
 SPACING = 2.5  # m between markers
 COV = (1e-4, 0, 0, 0, 1e-4, 0, 0, 0, 1e-4)
+JUMP = 0.05  # rad: the heading-jump door's sigma in these tests (docs/config.md)
 
 
 def truth(t: float, push_at: float | None) -> PlanarPose:
@@ -72,11 +73,11 @@ def stream(
 
 
 def run(
-    method: str, measurements: list[Measurement], heading_jump: float | None = None
+    method: str, measurements: list[Measurement], heading_jump: float = JUMP
 ) -> tuple[dict[str, int], list]:
-    robot = ROBOT
-    if heading_jump is not None:
-        robot = replace(ROBOT, odom_noise=replace(ROBOT.odom_noise, heading_jump=heading_jump))
+    """The estimator's counts and poses over `measurements`, the heading-jump door open
+    (σ `heading_jump`; 0 shuts it, the robot files' default)."""
+    robot = replace(ROBOT, odom_noise=replace(ROBOT.odom_noise, heading_jump=heading_jump))
     est = make_estimator(method, robot, InitialPose(0.0, 0.0, 0.0))
     out = []
     for m in measurements:

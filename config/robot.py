@@ -53,6 +53,10 @@ class OdomNoise:
     heading, turning costs position. θ is the turn beyond `turn_deadband` rad/s over the
     increment's duration: the wheels' noise and their quantisation make every increment turn a
     little, which at 100 Hz adds up to a radian a minute on a straight, and is not a turn.
+    `heading_jump` is not part of the random walk: the size (sigma) of one sudden heading
+    error the encoders cannot show (a small skid, a turn's scale error), which the gate's
+    re-localisation may take in from one marker (graph/relocalize.py); 0 (the default) turns
+    that off: it also lets in a marker the service's watch suspects (tests/test_moved_marker.py).
     """
 
     floor: tuple[float, float, float] = (1e-4, 1e-4, 1e-4)
@@ -60,6 +64,7 @@ class OdomNoise:
     per_sqrt_rad: float = 0.106
     per_sqrt_rad_xy: float = 0.020
     turn_deadband: float = 0.2  # rad/s
+    heading_jump: float = 0.0  # rad: sigma of a heading jump the odometry does not show
 
     def turned(self, dyaw: float, dt: float) -> float:
         """The turn of an increment that counts as one (rad)."""
@@ -275,7 +280,9 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
     noise = root.child("noise")
     noise.check_unknown({"odom", "imu_yaw", "fix"})
     o = noise.child("odom")
-    o.check_unknown({"floor", "per_sqrt_m", "per_sqrt_rad", "per_sqrt_rad_xy", "turn_deadband"})
+    o.check_unknown(
+        {"floor", "per_sqrt_m", "per_sqrt_rad", "per_sqrt_rad_xy", "turn_deadband", "heading_jump"}
+    )
     do = OdomNoise()
     odom = OdomNoise(
         o.triple("floor", do.floor, positive=True),
@@ -283,6 +290,7 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
         o.number("per_sqrt_rad", do.per_sqrt_rad, minimum=0.0),
         o.number("per_sqrt_rad_xy", do.per_sqrt_rad_xy, minimum=0.0),
         o.number("turn_deadband", do.turn_deadband, minimum=0.0),
+        o.number("heading_jump", do.heading_jump, minimum=0.0),
     )
     i = noise.child("imu_yaw")
     i.check_unknown({"white", "random_walk", "absolute"})

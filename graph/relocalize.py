@@ -9,6 +9,12 @@ never makes one, however often it is seen: a marker that has moved, or a burst o
 naming one id, agrees with itself and with nothing else; a lone misread agrees with nothing. A
 fix that passes the gate clears the kept ones: the prediction was right after all.
 
+A second door, from one marker: a heading jump the odometry did not show (graph/heading_jump.py).
+Refused fixes that one jump since the last fix that passed explains, `jump_fixes` of them that
+agree with one another, re-localize too, if one jump fits every fix their markers gave since
+that pass: a marker that has moved and turned can swing its later fixes as a jump would, but
+not its earlier ones as well.
+
 The odometry between fixes is kept here too (`on_key`, a bounded trail of the last `window`
 seconds), so that the test costs the same however many keys lie between two fixes.
 """
@@ -23,12 +29,15 @@ import numpy as np
 
 from vitagloc.config.robot import OdomNoise
 from vitagloc.geometry import wrap
+from vitagloc.graph.gate import chi2_cdf
+from vitagloc.graph.heading_jump import JumpEvidence, best_jump, evidence, explains_one
 from vitagloc.messages import Fix
 from vitagloc.planar_pose import PlanarPose
 
 WINDOW_S = 60.0  # s of robot time a refused fix stays evidence (two gaps at 20 m spacing)
 MIN_MARKERS = 2
 PER_MARKER = 2
+JUMP_FIXES = 3  # refused fixes a heading jump must explain, agreeing with one another
 MAX_KEPT = 500  # refused fixes held at most (10 Hz × 60 s is 600: the oldest go first)
 # Re-localizing, a backend inflates its prediction's covariance by INFLATION times the outer
 # product of the innovation (2 sigma along it) plus FLOOR² (m, m, rad), then takes the fix.
@@ -144,6 +153,18 @@ def agree(
     return float(e @ np.linalg.solve(cov, e)) <= threshold
 
 
+@dataclass(frozen=True)
+class _Kept(Generic[P]):
+    """A refused fix as evidence: when it came, the fix, its evidence of a heading jump (None:
+    the door is off or the path since the last pass has left the trail) and whether one jump
+    explains it alone."""
+
+    t: float
+    fix: P
+    jump: JumpEvidence | None
+    explained: bool
+
+
 class Consensus(Generic[P]):
     """The refused fixes of the last `window` seconds and the test for a consensus among them."""
 
@@ -154,14 +175,22 @@ class Consensus(Generic[P]):
         window: float = WINDOW_S,
         min_markers: int = MIN_MARKERS,
         per_marker: int = PER_MARKER,
+        jump_fixes: int = JUMP_FIXES,
     ) -> None:
         self.noise = noise
         self.threshold = threshold
         self.window = window
         self.min_markers = min_markers
         self.per_marker = per_marker
+        self.jump_fixes = jump_fixes
         self.trail = OdometryTrail(window)
-        self._kept: deque[tuple[float, P]] = deque(maxlen=MAX_KEPT)
+        self._kept: deque[_Kept[P]] = deque(maxlen=MAX_KEPT)
+        self._passed_key: int | None = None
+        self.by_jump = False  # whether the last consensus was a heading jump's
+        # …and then what that jump does to the newest fix's prediction (x, y, yaw; map axes):
+        # a backend re-localizes that far, not by the whole innovation
+        self.jump_effect: np.ndarray | None = None
+        self._probability = chi2_cdf(threshold, 3)  # the gate's, for the jump's joint test
 
     def on_key(self, key: int, t: float, increment: PlanarPose) -> None:
         """The odometry reached a new key (see OdometryTrail.on_key)."""
@@ -171,27 +200,79 @@ class Consensus(Generic[P]):
         """What the consensus holds: refused fixes and odometry marks (bounded by time)."""
         return {"refused_fixes_kept": len(self._kept), "trail_keys": len(self.trail)}
 
-    def passed(self) -> None:
-        """A fix passed the gate: the refused ones are no evidence against the prediction."""
+    def passed(self, key: int | None = None) -> None:
+        """A fix passed the gate (at `key`): the refused ones are no evidence against the
+        prediction, and a heading jump would have happened after it."""
         self._kept.clear()
+        if key is not None:
+            self._passed_key = key if self._passed_key is None else max(key, self._passed_key)
+
+    def _kept_fix(
+        self, fix: P, t: float, prediction: tuple[PlanarPose, np.ndarray] | None
+    ) -> _Kept[P]:
+        """The refused fix as evidence, with its evidence of a heading jump since the last fix
+        that passed (graph/heading_jump.py) where the door is open and the path is known."""
+        sigma, since = self.noise.heading_jump, self._passed_key
+        if prediction is None or sigma <= 0.0 or since is None or fix.key < since:
+            return _Kept(t, fix, None, False)
+        along = self.trail.between(since, fix.key)
+        if along is None:
+            return _Kept(t, fix, None, False)
+        ev = evidence(PlanarPose(fix.x, fix.y, fix.yaw), fix.cov, prediction, along[0])
+        return _Kept(t, fix, ev, explains_one(ev, sigma, self.threshold))
+
+    def _jump_group(self, new: _Kept[P], agreeing: list[_Kept[P]]) -> list[P] | None:
+        """The fixes a heading jump re-localizes on (`new` and the agreeing ones a jump
+        explains), if there are `jump_fixes` of them and one jump fits every refused fix of
+        their markers since the last pass; else None."""
+        jumps = [k for k in agreeing if k.explained] + [new]
+        if not new.explained or len(jumps) < self.jump_fixes:
+            return None
+        names = {_name(k.fix) for k in jumps}
+        fitted = [k for k in self._kept if _name(k.fix) in names] + [new]
+        evidence_all = [k.jump for k in fitted if k.jump is not None]
+        if len(evidence_all) < len(fitted):
+            return None
+        fit = best_jump(evidence_all, self.noise.heading_jump, self._probability)
+        if fit is None or new.jump is None:
+            return None
+        self.jump_effect = fit.effect(new.jump)
+        return [k.fix for k in jumps]
 
     def _agree(self, a: P, b: P) -> bool:
         first, second = (a, b) if a.key <= b.key else (b, a)
         motion = self.trail.between(first.key, second.key)
         return motion is not None and agree(first, second, motion, self.noise, self.threshold)
 
-    def refused(self, fix: P, t: float) -> list[P] | None:
-        """Take a fix the gate refused at robot time `t`; return the consensus it completes (in
-        key order, `fix` among them), or None (it is kept as evidence)."""
-        while self._kept and self._kept[0][0] < t - self.window:
+    def refused(
+        self, fix: P, t: float, prediction: tuple[PlanarPose, np.ndarray] | None = None
+    ) -> list[P] | None:
+        """Take a fix the gate refused at robot time `t` against `prediction` (the key's pose
+        and covariance, map axes; None: no heading-jump door); return the consensus it
+        completes (in key order, `fix` among them), or None (it is kept as evidence)."""
+        while self._kept and self._kept[0].t < t - self.window:
             self._kept.popleft()
-        group = [f for _, f in self._kept if self._agree(f, fix)] + [fix]
+        new = self._kept_fix(fix, t, prediction)
+        agreeing = [k for k in self._kept if self._agree(k.fix, fix)]
+        group = [k.fix for k in agreeing] + [fix]
         per: dict[tuple[str | None, int | None], int] = {}
         for f in group:
-            name = (f.fix.family, f.fix.marker)
-            per[name] = per.get(name, 0) + 1
-        if sum(n >= self.per_marker for n in per.values()) >= self.min_markers:
-            self._kept.clear()
-            return sorted(group, key=lambda f: (f.key, f.fix.t))
-        self._kept.append((t, fix))
-        return None
+            per[_name(f)] = per.get(_name(f), 0) + 1
+        self.by_jump = False
+        self.jump_effect = None
+        if sum(n >= self.per_marker for n in per.values()) < self.min_markers:
+            jumped = self._jump_group(new, agreeing)
+            if jumped is None:
+                self._kept.append(new)
+                return None
+            group = jumped
+            self.by_jump = True
+        self._kept.clear()
+        group.sort(key=lambda f: (f.key, f.fix.t))
+        self.passed(group[-1].key)  # the estimator takes the newest: a jump comes after it
+        return group
+
+
+def _name(f: Placed) -> tuple[str | None, int | None]:
+    """The marker a fix names (family, id)."""
+    return (f.fix.family, f.fix.marker)

@@ -194,6 +194,15 @@ def _service_arguments(p: argparse.ArgumentParser) -> None:
         metavar="MS",
         help="the service's `serve --round-period` (default: serve's own)",
     )
+    p.add_argument(
+        "--spread",
+        type=Number(0.0, 60.0, "s"),
+        default=d.spread,
+        metavar="S",
+        help="robots start up to S seconds apart, so that their fixes and solves fall at "
+        "different moments as independently started robots' do; 0: all in step within one "
+        "odometry period (default: %(default)s)",
+    )
     p.add_argument("--no-echo", action="store_true", help="skip the bare Zenoh echo runs")
     p.add_argument(
         "--no-imu",
@@ -218,6 +227,7 @@ def bench_service_target(args: argparse.Namespace) -> dict[str, Any]:
         echo=not args.no_echo,
         imu=not args.no_imu,
         round_period_ms=args.round_period,
+        spread=args.spread,
     )
     return bench_service(settings)
 

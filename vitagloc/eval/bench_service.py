@@ -152,6 +152,7 @@ class ServiceBench:
                             *("--connect", endpoint, "--first", str(first)),
                             *("--count", str(min(s.robots_per_load, n - first))),
                             *("--total", str(n), "--duration", str(duration)),
+                            *("--spread", f"{s.spread:g}"),
                             *("--seed", str(s.seed), "--out", str(d / f"load{i}.npy")),
                             *(() if s.imu else ("--no-imu",)),
                         ),
@@ -181,7 +182,7 @@ class ServiceBench:
         ]
         w = self.workload(duration)
         sent = np.concatenate([np.load(d / f"load{i}.npy") for i in range(n_loads)])
-        phases = np.array([phase(r, n) for r in range(n)])
+        phases = np.array([phase(r, n, s.spread) for r in range(n)])
         due = t0 + w.offset[None, :] + phases[:, None]
         with np.load(d / "poses.npz") as z:
             receipts = {k: z[k] for k in ("robot", "t", "recv")}
@@ -330,13 +331,19 @@ def bench_service(
         progress(
             f"bench service: method {s.method}; a robot = 100 Hz odometry + "
             f"{'100 Hz IMU + ' if s.imu else ''}10 Hz fixes (odometry period "
-            f"{1e3 * PERIOD:g} ms); service rounds {1e3 * tick:g} ms; {where}; "
+            f"{1e3 * PERIOD:g} ms), starts up to {s.spread:g} s apart; service rounds "
+            f"{1e3 * tick:g} ms; {where}; "
             f"warm-up {s.warmup:g} s, "
             f"window {s.window:g} s (N = 1: {s.latency_window:g} s)"
         )
         progress(f"criteria: {s.criteria.describe()}")
         cost = service_cost(
-            s.in_process_robots, s.in_process_duration, s.method, tick=tick, imu=s.imu
+            s.in_process_robots,
+            s.in_process_duration,
+            s.method,
+            tick=tick,
+            imu=s.imu,
+            spread=s.spread,
         )
         progress(cost_line(cost))
         progress(HEADER)

@@ -46,6 +46,7 @@ class ServiceBenchSettings:
     echo: bool = True  # measure the bare Zenoh echo at every N too
     imu: bool = True  # the robots send 100 Hz IMU heading beside odometry and fixes
     round_period_ms: float | None = None  # `serve --round-period`; None: serve's default
+    spread: float = 1.0  # s between robots' starts at most (eval/service_load.py, `phase`)
     attempts: int = 2  # runs of one N at most while they do not count
     quiet_wait: float = 20.0  # s at most before a run, waiting for the node's core to be idle
     in_process_robots: int = 10  # the in-process part (eval/service_cost.py)

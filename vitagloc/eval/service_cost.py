@@ -23,6 +23,7 @@ import numpy as np
 
 from vitagloc.eval.service_load import (
     ROBOT_PREFIX,
+    SPREAD,
     STREAMS,
     Workload,
     phase,
@@ -116,10 +117,10 @@ def make_robot_smoother(
     return make
 
 
-def _order(w: Workload, n: int) -> tuple[list[int], list[int], list[float]]:
+def _order(w: Workload, n: int, spread: float) -> tuple[list[int], list[int], list[float]]:
     """Every robot's messages merged in due order: (robot, message index, due time)."""
     m = len(w.payloads)
-    due = np.concatenate([w.offset + phase(r, n) for r in range(n)])
+    due = np.concatenate([w.offset + phase(r, n, spread) for r in range(n)])
     order = np.argsort(due, kind="stable")
     return (order // m).tolist(), (order % m).tolist(), due[order].tolist()
 
@@ -138,12 +139,13 @@ def serve_in_process(
     tick: float = ROUND_PERIOD,
     keep: bool = False,
     then: Callable[[], object] | None = None,
+    spread: float = SPREAD,
 ) -> tuple[StandInSession, float]:
     """The service over `n` robots sending `w`, every message in due order, one round of the
     service thread per `tick` of it; the stand-in session (what was put, with `keep`) and the
     CPU seconds it took. `then` runs at the end while the service and its robots are alive,
     the bench's samples gone."""
-    robots, events, due = _order(w, n)
+    robots, events, due = _order(w, n, spread)
     keys = [[f"vitagloc/{robot_name(r)}/{s}" for s in STREAMS] for r in range(n)]
     samples = [
         _Sample(keys[r][w.stream[e]], w.payloads[e]) for r, e in zip(robots, events, strict=True)
@@ -190,7 +192,12 @@ def collector_pass(n: int, made_before: int) -> dict[str, float]:
 
 
 def service_cost(
-    n: int, duration: float, method: str, tick: float = ROUND_PERIOD, imu: bool = True
+    n: int,
+    duration: float,
+    method: str,
+    tick: float = ROUND_PERIOD,
+    imu: bool = True,
+    spread: float = SPREAD,
 ) -> dict[str, Any]:
     """Microseconds of CPU per input message for `n` robots × `duration` s: the whole service
     path and its parts."""
@@ -204,7 +211,12 @@ def service_cost(
     try:
         before = len(gc.get_objects())
         _, total = serve_in_process(
-            w, n, method, tick, then=lambda: collector.update(collector_pass(n, before))
+            w,
+            n,
+            method,
+            tick,
+            then=lambda: collector.update(collector_pass(n, before)),
+            spread=spread,
         )
     finally:
         gc.unfreeze()

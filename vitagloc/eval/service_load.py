@@ -11,15 +11,19 @@ machine) from stdin, publishes, and writes the actual publish time of every mess
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
+from vitagloc.eval.bench_service_settings import ServiceBenchSettings
 from vitagloc.wire import STREAM_OF_KIND, encode_measurement, key
 
 PERIOD = 0.01  # s, the simulated odometry period: robots' phases spread over it
+SPREAD = ServiceBenchSettings().spread  # s, robots' start times apart at most (see `phase`)
+_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 STREAMS = ("odom", "imu", "fix")
 ROBOT_PREFIX = "bench-"
 
@@ -40,9 +44,13 @@ class Workload:
     payloads: list[bytes]
 
 
-def phase(r: int, n: int) -> float:
-    """Robot `r` of `n` publishes this much later than the run's schedule."""
-    return PERIOD * r / max(n, 1)
+def phase(r: int, n: int, spread: float = SPREAD) -> float:
+    """Robot `r` of `n` publishes this much later than the run's schedule: its share of one
+    odometry period (the fleet's odometry evenly interleaved), plus a whole number of periods
+    up to `spread` s (golden-ratio spaced), so that robots' fixes and solves fall apart as those
+    of robots started independently do; `spread` 0 is every robot in step."""
+    whole = round(((r * _GOLDEN) % 1.0) * spread / PERIOD)
+    return PERIOD * (r / max(n, 1) + whole)
 
 
 def workload(duration: float, seed: int = 1, imu: bool = True) -> Workload:
@@ -66,9 +74,11 @@ def workload(duration: float, seed: int = 1, imu: bool = True) -> Workload:
     )
 
 
-def publish(session: object, w: Workload, robots: range, n_total: int, start: float) -> np.ndarray:
-    """Publish robots `robots` (of `n_total`) from `start`; the publish time of each message,
-    shape (len(robots), messages)."""
+def publish(
+    session: object, w: Workload, robots: range, n_total: int, start: float, spread: float = SPREAD
+) -> np.ndarray:
+    """Publish robots `robots` (of `n_total`, `spread` apart) from `start`; the publish time of
+    each message, shape (len(robots), messages)."""
     import zenoh
 
     assert isinstance(session, zenoh.Session)
@@ -82,7 +92,7 @@ def publish(session: object, w: Workload, robots: range, n_total: int, start: fl
         for r in robots
     ]
     m = len(w.payloads)
-    due = np.concatenate([w.offset + phase(r, n_total) for r in robots])
+    due = np.concatenate([w.offset + phase(r, n_total, spread) for r in robots])
     order = np.argsort(due, kind="stable")
     due_l = (due[order] + start).tolist()
     robot_l = (order // m).tolist()
@@ -114,6 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--first", type=int, required=True, help="first robot index")
     p.add_argument("--count", type=int, required=True, help="robots of this process")
     p.add_argument("--total", type=int, required=True, help="robots of the whole fleet")
+    p.add_argument("--spread", type=float, default=SPREAD, help="s between robots' starts, at most")
     p.add_argument("--duration", type=float, required=True)
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--no-imu", action="store_true", help="robots without IMU messages")
@@ -131,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     probe.undeclare()
     print("ready", flush=True)
     start = float(sys.stdin.readline())
-    sent = publish(session, w, range(a.first, a.first + a.count), a.total, start)
+    sent = publish(session, w, range(a.first, a.first + a.count), a.total, start, a.spread)
     np.save(a.out, sent)
     time.sleep(0.2)  # let the last messages leave before the session closes
     session.close()

@@ -23,7 +23,9 @@ from vitagloc.choices import RobustKernel
 from vitagloc.config.marker_map import MarkerSpec
 from vitagloc.config.robot import RobotConfig
 from vitagloc.geometry import rotate_cov, wrap
-from vitagloc.graph.factors import odom_factor_cov, planar_pose, pose_prior_factor, robust
+from vitagloc.graph.calibration_factors import calibrated_odom_factor
+from vitagloc.graph.calibration_model import CalibrationModel
+from vitagloc.graph.factors import planar_pose, pose_prior_factor, robust
 from vitagloc.graph.keyframes import Keyframer, KeyframeRule, KeyStep, motion_between
 from vitagloc.graph.survey_gyro import (
     BIAS_WINDOW,
@@ -34,6 +36,7 @@ from vitagloc.graph.survey_gyro import (
     reading_factor,
     scale_prior_factor,
 )
+from vitagloc.graph.survey_wheels import wheel_calibration_prior
 from vitagloc.graph.timeline import OdomImuSync, Step
 from vitagloc.messages import ImuYaw, InitialPose, MarkerObs, Measurement, Odom
 from vitagloc.planar_pose import ORIGIN, PlanarPose
@@ -93,6 +96,7 @@ def build_drive(
         KeyframeRule(period, 0.5, 0.3),
         lambda s: s.sigma or robot.odom_noise.sigma(s.dx, s.dy, s.dyaw, s.t1 - s.t0),
         lambda s: s.imu_sigma or robot.imu_noise.sigma(s.t1 - s.t0),
+        calibration=CalibrationModel.of(robot),
     )
     drive = Drive()
     measurements = list(ms)
@@ -186,6 +190,9 @@ class SurveyResult:
     markers: dict[MarkerKey, SurveyedMarker]
     counts: Counter[str]
     trajectories: list[list[tuple[float, PlanarPose]]]
+    wheels: list[tuple[float, ...]] = field(default_factory=list)
+    """Each drive's calibration vector as solved (graph/survey_wheels.py: the robot file's
+    `calibration` keys, [scale_a, scale_b, gyro_bias, camera_yaw, heading_drift])."""
 
 
 def _x(drive: int, key: int) -> int:
@@ -202,6 +209,10 @@ def _s(drive: int) -> int:
 
 def _c(drive: int, key: int) -> int:
     return int(gtsam.symbol("c", drive * 10_000_000 + key))
+
+
+def _w(drive: int) -> int:
+    return int(gtsam.symbol("w", drive))
 
 
 def _l(index: int) -> int:
@@ -262,9 +273,17 @@ class _Builder:
             if k == 0:
                 sigma = start.sigma if start is not None else LOOSE_SIGMA
                 g.add(pose_prior_factor(_x(d, 0), *pose, sigma))
+                mean, prior = wheel_calibration_prior(_w(d), self.robot)
+                v.insert(_w(d), mean)
+                g.add(prior)
             else:
                 step = drive.steps[k - 1]
-                g.add(odom_factor_cov(_x(d, k - 1), _x(d, k), step.motion, step.cov))
+                assert step.cal_g is not None  # build_drive's Keyframer has the calibration
+                g.add(
+                    calibrated_odom_factor(
+                        _x(d, k - 1), _x(d, k), _w(d), step.motion, step.cal_g, step.cov
+                    )
+                )
                 prev = planar_pose(self.estimate.atPose2(_x(d, k - 1)))
                 turn = self._gyro(g, v, d, k, drive)
                 m = step.motion
@@ -417,9 +436,15 @@ def survey(
         times = [drive.t0 or 0.0] + [s.t1 for s in drive.steps]
         poses = [planar_pose(values.atPose2(_x(d, k))) for k in range(drive.n_keys)]
         trajectories.append(list(zip(times, poses, strict=True)))
+    wheels = [
+        tuple(float(x) for x in values.atVector(_w(d)))
+        if values.exists(_w(d))
+        else robot.calibration.vector()
+        for d in range(len(drives))
+    ]
     counts = b.counts
     for drive in drives:
         counts.update(drive.counts)
     counts["markers"] = len(out)
     counts["lm_error_final"] = int(b.graph.error(values))
-    return SurveyResult(out, counts, trajectories)
+    return SurveyResult(out, counts, trajectories, wheels)

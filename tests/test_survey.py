@@ -16,6 +16,7 @@ from vitagloc.config.marker_map import load_marker_map
 from vitagloc.config.robot import load_robot
 from vitagloc.eval.bench_survey import map_errors, pick_anchors
 from vitagloc.frontends.marker_fixes import marker_in_base
+from vitagloc.graph.calibration_model import GYRO_BIAS, HEADING_DRIFT
 from vitagloc.graph.survey import build_drive, predicted_rmse, survey
 from vitagloc.logfile import LogHeader, LogWriter
 from vitagloc.messages import ImuYaw, MarkerObs, Odom
@@ -50,6 +51,20 @@ def test_survey_recovers_the_map_within_bounds(run: SimRun) -> None:
     # the map is as good as its own covariance says (within a factor of the seed's luck)
     predicted = predicted_rmse(m for k, m in result.markers.items() if k not in anchors)
     assert 0.33 * predicted < errors["position_rmse_m"] < 3.0 * predicted
+
+
+def test_survey_learns_the_wheels_heading_drift(run: SimRun) -> None:
+    """The wheels' radii differ (0.3 % on a 0.4 m base: 7.5 mrad of turn counted per metre
+    driven straight, the same all along the drive, which the odometry's white noise cannot
+    carry); the survey estimates it from the IMU and the sightings."""
+    drive = build_drive((m for _, m in run.events), ROBOT, marker_in_base)
+    anchors = pick_anchors(drive, MAP)
+    result = survey([drive], {k: MAP.markers[k] for k in anchors}, ROBOT)
+    left, right = SC.encoders.radius_error
+    drift = -(left - right) / ROBOT.kinematics.wheel_base
+    (wheels,) = result.wheels
+    assert wheels[HEADING_DRIFT] == pytest.approx(drift, abs=0.2 * abs(drift))
+    assert wheels[GYRO_BIAS] == ROBOT.calibration.gyro_bias  # the survey has its own
 
 
 def test_each_observation_sits_on_a_key_of_its_own_time(run: SimRun) -> None:

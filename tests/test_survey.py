@@ -53,18 +53,28 @@ def test_survey_recovers_the_map_within_bounds(run: SimRun) -> None:
     assert 0.33 * predicted < errors["position_rmse_m"] < 3.0 * predicted
 
 
-def test_survey_learns_the_wheels_heading_drift(run: SimRun) -> None:
+def test_survey_learns_the_wheels_heading_drift_when_the_robot_file_says_online(
+    run: SimRun,
+) -> None:
     """The wheels' radii differ (0.3 % on a 0.4 m base: 7.5 mrad of turn counted per metre
     driven straight, the same all along the drive, which the odometry's white noise cannot
-    carry); the survey estimates it from the IMU and the sightings."""
-    drive = build_drive((m for _, m in run.events), ROBOT, marker_in_base)
+    carry); with `calibration.online` the survey estimates it, else it applies the file's."""
+    online = dataclasses.replace(
+        ROBOT, calibration=dataclasses.replace(ROBOT.calibration, online=True)
+    )
+    drive = build_drive((m for _, m in run.events), online, marker_in_base)
     anchors = pick_anchors(drive, MAP)
-    result = survey([drive], {k: MAP.markers[k] for k in anchors}, ROBOT)
+    result = survey([drive], {k: MAP.markers[k] for k in anchors}, online)
     left, right = SC.encoders.radius_error
     drift = -(left - right) / ROBOT.kinematics.wheel_base
     (wheels,) = result.wheels
     assert wheels[HEADING_DRIFT] == pytest.approx(drift, abs=0.2 * abs(drift))
-    assert wheels[GYRO_BIAS] == ROBOT.calibration.gyro_bias  # the survey has its own
+    assert wheels[GYRO_BIAS] == pytest.approx(ROBOT.calibration.gyro_bias, abs=1e-6)
+    given = dataclasses.replace(
+        ROBOT, calibration=dataclasses.replace(ROBOT.calibration, heading_drift=drift)
+    )
+    (held,) = survey([drive], {k: MAP.markers[k] for k in anchors}, given).wheels
+    assert held[HEADING_DRIFT] == pytest.approx(drift, abs=1e-6)
 
 
 def test_each_observation_sits_on_a_key_of_its_own_time(run: SimRun) -> None:

@@ -8,6 +8,7 @@ import json
 import math
 from pathlib import Path
 
+import gtsam
 import numpy as np
 import pytest
 
@@ -16,8 +17,10 @@ from vitagloc.config.marker_map import load_marker_map
 from vitagloc.config.robot import load_robot
 from vitagloc.eval.bench_survey import map_errors, pick_anchors
 from vitagloc.frontends.marker_fixes import marker_in_base
+from vitagloc.graph import survey as sv
 from vitagloc.graph.calibration_model import GYRO_BIAS, HEADING_DRIFT
 from vitagloc.graph.survey import build_drive, predicted_rmse, survey
+from vitagloc.graph.survey_gyro import BIAS_WINDOW
 from vitagloc.logfile import LogHeader, LogWriter
 from vitagloc.messages import ImuYaw, MarkerObs, Odom
 from vitagloc.sim.scenario_file import load_scenario
@@ -207,3 +210,79 @@ def test_bench_sparse_markers_on_a_surveyed_map(tmp_path: Path) -> None:
         assert r["survey_seed"] == 1001
         assert r["survey_imu_noise"]["random_walk"] != ROBOT.imu_noise.random_walk
         assert 0 < r["ate_rmse_m"] < 0.5 and 0 < r["smoothed_ate_max_m"] < 1.0
+
+
+def _whitened_at_truth(run: SimRun, wheels: tuple[float, ...]) -> dict[str, np.ndarray]:
+    """Every factor of the survey's graph of `run` at the simulator's truth (keys, markers, the
+    gyro's scale; each key's IMU offset from its reading, each window's bias from the offsets
+    at its ends; the calibration vector `wheels`), its residual whitened by its noise model,
+    by factor type (the keys' symbols: "xl" a sighting, "xxw" the odometry, ...)."""
+    drive = build_drive((m for _, m in run.events), ROBOT, marker_in_base)
+    anchors = pick_anchors(drive, MAP)
+    b = sv._Builder({k: MAP.markers[k] for k in anchors}, ROBOT)
+    b.add_drive(0, drive, None, lambda text: None)
+    assert drive.t0 is not None
+    times = np.array([drive.t0] + [s.t1 for s in drive.steps])
+    x, y, yaw = run.trajectory.at(times)
+    truth = gtsam.Values()
+    for k in range(drive.n_keys):
+        truth.insert(sv._x(0, k), gtsam.Pose2(x[k], y[k], yaw[k]))
+    for marker, i in b.index.items():
+        m = MAP.markers[marker]
+        truth.insert(sv._l(i), gtsam.Pose2(m.x, m.y, m.yaw))
+    scale = 1.0 / (1.0 + run.scenario.imu.scale_error) - 1.0
+    truth.insert(sv._s(0), np.array([scale]))
+    truth.insert(sv._w(0), np.array(wheels))
+    offsets = {}
+    for key, reading in b.readings.items():
+        k = gtsam.Symbol(key).index()
+        offsets[k] = (1.0 + scale) * reading - yaw[k]
+        truth.insert(key, np.array([offsets[k]]))
+    for key in b.biases:
+        if chr(gtsam.Symbol(key).chr()) == "b":
+            w = gtsam.Symbol(key).index()
+            inside = [
+                k for k in offsets if w * BIAS_WINDOW <= times[k] - times[0] < (w + 1) * BIAS_WINDOW
+            ]
+            k0, k1 = min(inside), max(inside)
+            truth.insert(key, np.array([(offsets[k1] - offsets[k0]) / (times[k1] - times[k0])]))
+    out: dict[str, list[np.ndarray]] = {}
+    for i in range(b.graph.size()):
+        f = b.graph.at(i)
+        keys = f.keys()
+        kinds = "".join(chr(gtsam.Symbol(k).chr()) for k in keys)
+        noise = f.noiseModel()
+        if isinstance(noise, gtsam.noiseModel.Robust):
+            noise = noise.noise()
+        out.setdefault(kinds, []).append(np.asarray(noise.whiten(f.unwhitenedError(truth))))
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def test_every_factor_type_is_near_unit_variance_at_the_truth() -> None:
+    """A model that describes its sensors gives whitened residuals of about unit variance at
+    the truth, or less where the robot file is loose; never far more (docs/survey.md, "The
+    IMU's noise model"). A bare gyro (the offsets at the truth follow from its readings) and
+    the camera's clock in step (its 3 ms stamps are not modelled: χ²/dim 1.6)."""
+    sc = load_scenario(Path(__file__).resolve().parents[1] / "docs/survey-budget/bare_gyro.yaml")
+    clocks = {**sc.clocks, "camera": dataclasses.replace(sc.clocks["camera"], offset=0.0)}
+    run = simulate(dataclasses.replace(sc, clocks=clocks), MAP, ROBOT, duration=60.0, seed=21)
+    left, right = sc.encoders.radius_error
+    drift = -(left - right) / ROBOT.kinematics.wheel_base
+    wheels = dataclasses.replace(ROBOT.calibration, heading_drift=drift).vector()
+    by_kind = _whitened_at_truth(run, wheels)
+    chi2 = {k: float(np.mean(v**2)) for k, v in by_kind.items()}
+    # measured (60 s, seed 21): sightings 0.92 (1.54 with the camera's 3 ms), odometry 0.06,
+    # IMU offset walk 0.04, bias walk 0.01, readings 0.00 (the robot file's IMU is loose)
+    assert 0.7 < chi2["xl"] < 1.3
+    assert chi2["xxw"] < 1.0 and chi2["ccb"] < 1.0 and chi2["xcs"] < 1.0 and chi2["bb"] < 1.0
+
+    def drift_ratio(by: dict[str, np.ndarray]) -> float:
+        """The odometry's heading residuals summed over 10 s of keys, against one key's."""
+        h, n = by["xxw"][:, 2], 50
+        sums = h[: len(h) // n * n].reshape(-1, n).sum(1) / math.sqrt(n)
+        return float(np.sqrt(np.mean(sums**2)) / np.sqrt(np.mean(h**2)))
+
+    # the wheels' radii differ: without their heading drift the odometry's heading errors add
+    # up along the drive (measured ×3.8), with it they are about white (measured ×0.84)
+    assert drift_ratio(_whitened_at_truth(run, ROBOT.calibration.vector())) > 2.5
+    assert drift_ratio(by_kind) < 2.0

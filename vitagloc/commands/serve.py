@@ -128,9 +128,10 @@ def register(sub: Subparsers) -> None:
         type=Number(0.0, 50.0, "ms"),
         default=3.0,
         metavar="MS",
-        help="under load, look for new messages at most every MS milliseconds and take what "
-        "came for every robot at once: fewer wake-ups, more robots a core, poses up to MS "
-        "later (a quiet service answers each message at once; default: %(default)s)",
+        help="under load (a round that served more than one robot), look for new messages at "
+        "most every MS milliseconds and take what came for every robot at once: fewer "
+        "wake-ups, more robots a core, poses up to MS later (one robot, or a quiet service, "
+        "is answered at once; default: %(default)s)",
     )
     p.add_argument(
         "--idle-exit",

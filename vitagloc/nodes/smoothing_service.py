@@ -241,29 +241,29 @@ class SmoothingService:
             self._work.wait(timeout=0.1)
             self._work.clear()
             began = time.monotonic()
-            worked = self.serve_pending()
+            robots = self.serve_pending()
             now = time.monotonic()
-            if worked:
+            if robots:
                 last_msg = now
                 rest = began + self.settings.round_period - now
-                if rest > 0.0:
+                if robots > 1 and rest > 0.0:  # a fleet's traffic: gather, then serve at once
                     time.sleep(rest)
             elif idle_exit is not None and now - last_msg > idle_exit:
                 break
         for served in list(self.robots.values()):
             self._publish_status(served, time.monotonic())
 
-    def serve_pending(self) -> bool:
+    def serve_pending(self) -> int:
         """One round of the service thread: events, every robot's queued messages, queries,
-        the statuses that are due, silent robots; whether any message was processed."""
+        the statuses that are due, silent robots; how many robots had messages processed."""
         if self.settings.standby or not self._events.empty():
             self._handle_events()
-        worked = False
+        worked = 0
         for _ in range(len(self._ready)):  # those that came later wait for the next round
             served = self._ready.popleft()
             if len(served.inbox) and self.robots.get(served.name) is served:
                 self._process(served)
-                worked = True
+                worked += 1
         if not self._queries.empty():
             self._answer_queries()
         now = time.monotonic()

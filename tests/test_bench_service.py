@@ -16,12 +16,7 @@ from vitagloc.demo import vitagloc_process
 from vitagloc.eval.bench_service import ECHO, SERVE, ServiceBench, search_largest
 from vitagloc.eval.bench_service_settings import Criteria, ServiceBenchSettings
 from vitagloc.eval.pose_probe import robot_index
-from vitagloc.eval.service_cost import (
-    StandInSession,
-    make_robot_smoother,
-    serve_in_process,
-    service_cost,
-)
+from vitagloc.eval.service_cost import make_robot_smoother, serve_in_process, service_cost
 from vitagloc.eval.service_load import STREAMS, robot_name, workload
 from vitagloc.eval.service_metrics import (
     completing_sent,
@@ -29,8 +24,6 @@ from vitagloc.eval.service_metrics import (
     first_receipts,
     pose_lags,
 )
-from vitagloc.nodes import smoothing_service
-from vitagloc.nodes.smoothing_service import FleetSettings, SmoothingService
 from vitagloc.wire import decode_measurement, encode_pose
 
 
@@ -150,46 +143,6 @@ def test_a_robot_keeps_few_objects_for_the_collector_to_scan() -> None:
     # With 10 robots, the service's own first-use objects (~1800) add ~180 a robot.
     c = service_cost(10, 4.0, "fixed-lag", imu=False)
     assert 0 < c["collector"]["tracked_objects_per_robot"] < 700
-
-
-class _Sample:
-    def __init__(self, key_expr: str, payload: bytes) -> None:
-        self.key_expr = key_expr
-        self.payload = self
-        self._data = payload
-
-    def to_bytes(self) -> bytes:
-        return self._data
-
-
-def test_one_robot_is_answered_at_once_a_fleet_in_rounds(monkeypatch: pytest.MonkeyPatch) -> None:
-    # A round that served one robot goes straight on to the next message (its odometry and
-    # IMU heading, 5 ms apart, must not wait out a round each); one that served several waits
-    # out the round to gather the fleet's next messages. Sleeps are recorded, not slept.
-    slept: list[float] = []
-    monkeypatch.setattr(smoothing_service.time, "sleep", slept.append)
-    w = workload(2.0)
-    session = StandInSession()
-    settings = FleetSettings(robots="bench-*", round_period=3600.0)
-    service = SmoothingService(
-        session,  # type: ignore[arg-type]  # the stand-in has what the service calls
-        make_robot_smoother("fixed-lag"),
-        settings,
-        log=lambda _msg: None,
-    )
-
-    def send(robots: list[str]) -> None:
-        for r in robots:
-            for stream, payload in list(zip(w.stream.tolist(), w.payloads, strict=True))[:50]:
-                key = f"vitagloc/{r}/{STREAMS[stream]}"
-                session.subscribers[f"vitagloc/*/{STREAMS[stream]}"](_Sample(key, payload))
-
-    send([robot_name(0)])
-    service.run(idle_exit=0.0)
-    assert service.robots[robot_name(0)].smoother is not None and slept == []
-    send([robot_name(1), robot_name(2)])
-    service.run(idle_exit=0.0)
-    assert len(slept) == 1 and slept[0] > 3000.0
 
 
 def test_bad_settings_are_one_line(capsys: pytest.CaptureFixture[str]) -> None:

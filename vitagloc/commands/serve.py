@@ -128,8 +128,8 @@ def register(sub: Subparsers) -> None:
         type=Number(0.0, 50.0, "ms"),
         default=3.0,
         metavar="MS",
-        help="under load (a round that served more than one robot), look for new messages at "
-        "most every MS milliseconds and take what came for every robot at once: fewer "
+        help="under load (more than a message every MS milliseconds), look for new messages "
+        "at most every MS milliseconds and take what came for every robot at once: fewer "
         "wake-ups, more robots a core, poses up to MS later (one robot, or a quiet service, "
         "is answered at once; default: %(default)s)",
     )

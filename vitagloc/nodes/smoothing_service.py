@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any
 from vitagloc.messages import MessageError, PoseEstimate
 from vitagloc.nodes.inbox import Inbox
 from vitagloc.nodes.robot_smoother import RobotSmoother
+from vitagloc.nodes.round_pacer import RoundPacer
 from vitagloc.wire import (
     INPUT_STREAMS,
     alive_key,
@@ -237,16 +238,17 @@ class SmoothingService:
     def run(self, idle_exit: float | None = None) -> None:
         """Serve until stopped (or `idle_exit` seconds without any message)."""
         last_msg = time.monotonic()
+        pacer = RoundPacer(self.settings.round_period)
         while not self.stopped:
             self._work.wait(timeout=0.1)
             self._work.clear()
             began = time.monotonic()
-            robots = self.serve_pending()
+            messages = self.serve_pending()
             now = time.monotonic()
-            if robots:
+            if messages:
                 last_msg = now
-                rest = began + self.settings.round_period - now
-                if robots > 1 and rest > 0.0:  # a fleet's traffic: gather, then serve at once
+                rest = pacer.rest(began, now, messages)
+                if rest > 0.0:
                     time.sleep(rest)
             elif idle_exit is not None and now - last_msg > idle_exit:
                 break
@@ -255,15 +257,14 @@ class SmoothingService:
 
     def serve_pending(self) -> int:
         """One round of the service thread: events, every robot's queued messages, queries,
-        the statuses that are due, silent robots; how many robots had messages processed."""
+        the statuses that are due, silent robots; how many messages it took."""
         if self.settings.standby or not self._events.empty():
             self._handle_events()
         worked = 0
         for _ in range(len(self._ready)):  # those that came later wait for the next round
             served = self._ready.popleft()
             if len(served.inbox) and self.robots.get(served.name) is served:
-                self._process(served)
-                worked += 1
+                worked += self._process(served)
         if not self._queries.empty():
             self._answer_queries()
         now = time.monotonic()
@@ -273,16 +274,18 @@ class SmoothingService:
             self._forget_silent(now)
         return worked
 
-    def _process(self, served: _Served) -> None:
+    def _process(self, served: _Served) -> int:
+        """Feed the robot what its inbox holds and publish its poses; how many messages."""
         items = served.inbox.take_all()
         served.last_seen = time.monotonic()
         if served.smoother is None and served.refused is None:
             self._start_robot(served)
         if served.smoother is None:
-            return
+            return len(items)
         poses = served.smoother.feed_payloads(items)
         for p in poses:
             served.pose_pub.put(encode_pose(p))
+        return len(items)
 
     def _start_robot(self, served: _Served) -> None:
         """Make the robot's smoother and declare its publishers (and token, unless a standby

@@ -61,31 +61,22 @@ def _adjoint(c: Cov, co: float, si: float, x: float, y: float) -> Cov:
 
 def compose(ca: Cov, b: PlanarPose, cb: Cov) -> Cov:
     """Covariance of a∘b from independent a and b (tangent space at the end of a∘b)."""
-    # sandwich(ca, b.inverse()) + cb, written out: this runs at every odometry step
+    # sandwich(ca, b.inverse()) + cb, with b⁻¹ made inline: this runs at every odometry step
     bx, by, byaw = b
     co, si = math.cos(byaw), math.sin(byaw)
     x, y = -co * bx - si * by, si * bx - co * by  # b⁻¹ as PlanarPose.inverse makes it
     iyaw = (-byaw + _PI) % TWO_PI - _PI  # -byaw wrapped, as `wrap` does it
-    a00, a01, a02 = math.cos(iyaw), -math.sin(iyaw), y
-    a10, a11, a12 = -a01, a00, -x
-    s00, s01, s02, s10, s11, s12, s20, s21, s22 = ca
-    t00 = a00 * s00 + a01 * s10 + a02 * s20
-    t01 = a00 * s01 + a01 * s11 + a02 * s21
-    t02 = a00 * s02 + a01 * s12 + a02 * s22
-    t10 = a10 * s00 + a11 * s10 + a12 * s20
-    t11 = a10 * s01 + a11 * s11 + a12 * s21
-    t12 = a10 * s02 + a11 * s12 + a12 * s22
-    m01 = t00 * a10 + t01 * a11 + t02 * a12
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = _adjoint(ca, math.cos(iyaw), math.sin(iyaw), x, y)
     return (
-        t00 * a00 + t01 * a01 + t02 * a02 + cb[0],
+        m00 + cb[0],
         m01 + cb[1],
-        t02 + cb[2],
-        m01 + cb[3],
-        t10 * a10 + t11 * a11 + t12 * a12 + cb[4],
-        t12 + cb[5],
-        t02 + cb[6],
-        t12 + cb[7],
-        s22 + cb[8],
+        m02 + cb[2],
+        m10 + cb[3],
+        m11 + cb[4],
+        m12 + cb[5],
+        m20 + cb[6],
+        m21 + cb[7],
+        m22 + cb[8],
     )
 
 

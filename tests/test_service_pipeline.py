@@ -142,6 +142,26 @@ def test_a_backlog_keeps_the_newest_fix_per_marker_and_every_odometry() -> None:
     assert sum(m.dx for m in out if isinstance(m, Odom)) == pytest.approx(1.0)
 
 
+def test_a_robot_whose_starting_fixes_come_in_a_backlog_starts() -> None:
+    """A loaded service may take a robot's first 2 s in one batch, its two starting fixes 0.1 s
+    apart inside it. Composed, that batch lost the odometry the fixes are placed on (and one
+    fix to thinning) and the robot never started (CI saw it once); it starts, and once it has
+    started the rest of a backlog is composed as before."""
+    cov = (0.02**2, 0, 0, 0, 0.02**2, 0, 0, 0, 0.01**2)
+    ms: list[Measurement] = [Odom(0.01 * k, 0.0, 0.0, 0.0) for k in range(1, 31)]
+    ms += [Fix(0.31, 0.0, 0.0, 0.0, cov), Fix(0.41, 0.0, 0.0, 0.0, cov)]
+    ms += [Odom(0.01 * k, 0.0, 0.0, 0.0) for k in range(31, 201)]
+    rs = smoother()
+    poses = rs.feed(ms)
+    assert rs.counts["backlogs_composed"] == 1 and rs.counts["odom_composed_overload"] > 100
+    assert poses and poses[-1].t == pytest.approx(2.0)
+    assert abs(poses[-1].x) < 0.05
+    again = [Fix(2.0 + 0.01 * k, 0.0, 0.0, 0.0, cov) for k in range(50)]
+    again += [Odom(2.0 + 0.01 * k, 0.0, 0.0, 0.0) for k in range(1, 101)]
+    rs.feed(again)  # once started, a backlog's fixes are thinned as before
+    assert rs.counts["fixes_dropped_overload"] > 0
+
+
 def test_the_inbox_is_bounded_per_stream_and_keeps_arrival_order() -> None:
     box = Inbox({"odom": 100, "imu": 100, "fix": 5})
     for k in range(50):

@@ -155,6 +155,15 @@ class RobotSmoother:
         if not self.active:
             self._keep(ms)
             return []
+        out: list[PoseEstimate] = []
+        if self.last_pose is None and self._backlog(ms) is not None:
+            # Not started yet: its backlog one message at a time until it starts. Composed, the
+            # odometry its two starting fixes are placed on would be gone, and it never starts.
+            i = 0
+            while i < len(ms) and self.last_pose is None:
+                self._run(ms[i : i + 1], out)
+                i += 1
+            ms = ms[i:]
         span = self._backlog(ms) if len(ms) > 1 else None
         if span is not None:
             lim = self.limits
@@ -162,7 +171,11 @@ class RobotSmoother:
             ms, thinned = thin_backlog(ms, period, lim.compose_period)
             self.counts.update(thinned)
             self.counts["backlogs_composed"] += 1
-        out: list[PoseEstimate] = []
+        self._run(ms, out)
+        return out
+
+    def _run(self, ms: list[Measurement], out: list[PoseEstimate]) -> None:
+        """Feed `ms` through the stamp guard to the estimator; its poses go to `out`."""
         record, check, source = self.record, self.guard.check, self.fix_source
         for m in ms:
             if record is not None:
@@ -183,7 +196,6 @@ class RobotSmoother:
                     self._restart("the robot's clock started again")
                 for held in d.held:
                     out.extend(self._estimate(held))
-        return out
 
     def _backlog(self, ms: list[Measurement]) -> float | None:
         """How far this batch's odometry reaches back from its newest stamp (robot seconds),

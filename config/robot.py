@@ -55,8 +55,8 @@ class OdomNoise:
     little, which at 100 Hz adds up to a radian a minute on a straight, and is not a turn.
     `heading_jump` is not part of the random walk: the size (sigma) of one sudden heading
     error the encoders cannot show (a small skid, a turn's scale error), which the gate's
-    re-localisation may take in from one marker (graph/relocalize.py); 0 (the default) turns
-    that off: it also lets in a marker the service's watch suspects (tests/test_moved_marker.py).
+    re-localisation may take in from one marker (graph/relocalize.py), never from a marker the
+    service's watch suspects has moved; 0 turns that off.
     """
 
     floor: tuple[float, float, float] = (1e-4, 1e-4, 1e-4)
@@ -64,7 +64,7 @@ class OdomNoise:
     per_sqrt_rad: float = 0.106
     per_sqrt_rad_xy: float = 0.020
     turn_deadband: float = 0.2  # rad/s
-    heading_jump: float = 0.0  # rad: sigma of a heading jump the odometry does not show
+    heading_jump: float = 0.05  # rad: sigma of a heading jump the odometry does not show
 
     def turned(self, dyaw: float, dt: float) -> float:
         """The turn of an increment that counts as one (rad)."""

@@ -160,7 +160,7 @@ class MarkerWatch:
             return fix
         self.counts["fixes_downweighted_suspect"] += 1
         cov = self._cov(fix) * self.settings.downweight
-        return replace(fix, cov=tuple(float(v) for v in cov.ravel()))
+        return replace(fix, cov=tuple(float(v) for v in cov.ravel()), suspect=True)
 
     def _carried(self, fix: Fix, st: _Marker) -> Fix:
         """A fix made with the map's pose of its marker, moved to the confirmed pose."""

@@ -212,9 +212,13 @@ class Consensus(Generic[P]):
         self, fix: P, t: float, prediction: tuple[PlanarPose, np.ndarray] | None
     ) -> _Kept[P]:
         """The refused fix as evidence, with its evidence of a heading jump since the last fix
-        that passed (graph/heading_jump.py) where the door is open and the path is known."""
+        that passed (graph/heading_jump.py) where the door is open and the path is known. A
+        marker the service's watch suspects has moved is none: its down-weighted fixes would
+        fit a jump, and the watch has a better explanation for them."""
         sigma, since = self.noise.heading_jump, self._passed_key
         if prediction is None or sigma <= 0.0 or since is None or fix.key < since:
+            return _Kept(t, fix, None, False)
+        if fix.fix.suspect:
             return _Kept(t, fix, None, False)
         along = self.trail.between(since, fix.key)
         if along is None:

@@ -134,6 +134,20 @@ def test_a_quick_skid_after_a_marker_is_taken_in_from_the_next_one(method: str) 
     assert error_at(out, 19.0) > 0.1
 
 
+@pytest.mark.parametrize("method", ["fixed-lag", "isam2"])
+def test_a_suspect_markers_fixes_are_no_heading_jump(method: str) -> None:
+    # The same quick skid, but marker 4's fixes come marked by the service's watch as those of
+    # a marker it suspects has moved (graph/marker_watch.py): they are no evidence of a jump,
+    # and the estimator waits for marker 5 and 6 to agree, as with the door shut.
+    ms = [
+        replace(m, suspect=True) if isinstance(m, Fix) and m.marker == 4 else m
+        for m in stream(30.0, skid_at=14.5, skid=(0.08, 0.6))
+    ]
+    stats, out = run(method, ms)
+    assert "relocalizations_heading_jump" not in stats
+    assert error_at(out, 19.0) > 0.1
+
+
 @pytest.mark.parametrize("method", ["fixed-lag", "isam2", "kf"])
 def test_a_lone_misread_is_refused(method: str) -> None:
     # One fix names marker 900 and lands 3 m from the robot: refused, and nothing follows it.

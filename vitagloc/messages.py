@@ -59,6 +59,9 @@ class Fix:
     family: str | None = None
     range: float | None = None
     alt: PlanarPose | None = None
+    # Set by the service's marker watch (graph/marker_watch.py) on a fix of a marker it suspects
+    # has moved; never on the wire. Such a fix is no evidence of a heading jump.
+    suspect: bool = False
 
     kind = "fix"
 

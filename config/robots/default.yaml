@@ -16,7 +16,7 @@ noise:                     # what the estimator assumes when a measurement carri
     per_sqrt_rad: 0.106               # rad/√rad: yaw's growth with the turn
     per_sqrt_rad_xy: 0.020            # m/√rad: position's growth with the turn
     turn_deadband: 0.2                # rad/s: turning slower than this is not a turn (noise)
-    heading_jump: 0.0                 # rad: sigma of a sudden heading error the encoders miss
+    heading_jump: 0.05                # rad: sigma of a sudden heading error the encoders miss
                                       # (0: off; docs/graph.md, "A heading jump")
   imu_yaw:                 # sigma of a yaw increment over dt: sqrt(white² + random_walk²·dt)
     white: 0.0001          # rad

@@ -402,7 +402,11 @@ def test_a_standby_takes_over_from_the_last_pose_and_its_recording_replays(
     # the standby's recording starts at the pose it took over from and replays to its poses
     initial = json.loads((record / "r1.jsonl").read_text().splitlines()[0])["initial"]
     start = (initial["x"], initial["y"], initial["yaw"])
-    assert any((p.x, p.y, p.yaw) == start for p in watch.pose_list("r1"))  # the active's last
+    # The active's last pose the standby saw. Poses go out with congestion control DROP
+    # (docs/wire.md), so on a loaded machine the watcher may have lost that one (CI saw it):
+    # then it is within a step or two of the last the watcher did get.
+    seen = any((p.x, p.y, p.yaw) == start for p in watch.pose_list("r1"))
+    assert seen or math.hypot(start[0] - last.x, start[1] - last.y) < 0.2, (start, last)
     replayed = replay_poses(record / "r1.jsonl", tmp_path)
     with watch.lock:
         published = distinct([p for w, p in watch.poses["r1"] if w > killed_at])

@@ -13,7 +13,14 @@ from waiting import wait_until
 
 from vitagloc.cli import main
 from vitagloc.demo import vitagloc_process
-from vitagloc.eval.bench_service import ECHO, SERVE, ServiceBench, search_largest
+from vitagloc.eval.bench_service import (
+    ECHO,
+    SERVE,
+    ServiceBench,
+    cpu_model,
+    echo_ratio,
+    search_largest,
+)
 from vitagloc.eval.bench_service_settings import Criteria, ServiceBenchSettings
 from vitagloc.eval.pose_probe import robot_index
 from vitagloc.eval.service_cost import make_robot_smoother, serve_in_process, service_cost
@@ -43,6 +50,16 @@ def test_the_search_finds_the_largest_n_that_keeps_up(limit: int) -> None:
 def test_the_search_stops_within_its_precision() -> None:
     found = search_largest(lambda n: n <= 150, 8, 256, 0.05)
     assert 150 * 0.95 <= found <= 150
+
+
+def test_the_report_names_the_cpu_and_the_ratio_against_bare_zenoh(tmp_path: Path) -> None:
+    info = tmp_path / "cpuinfo"
+    info.write_text("processor\t: 0\nmodel name\t: AMD EPYC 7B13\nflags\t: fpu\n")
+    assert cpu_model(info) == "AMD EPYC 7B13"
+    assert cpu_model(tmp_path / "missing") == "unknown"
+    assert echo_ratio({"node_cores": 0.9}, {"node_cores": 0.3}) == 3.0
+    assert echo_ratio({"node_cores": 0.9}, None) is None
+    assert echo_ratio({"node_cores": 0.9}, {"node_cores": None}) is None
 
 
 def test_robot_names_and_keys_agree() -> None:

@@ -336,7 +336,7 @@ def bench_service(
             f"warm-up {s.warmup:g} s, "
             f"window {s.window:g} s (N = 1: {s.latency_window:g} s)"
         )
-        progress(f"criteria: {s.criteria.describe()}")
+        progress(f"criteria: {s.criteria.describe()}; CPU: {cpu_model()}")
         cost = service_cost(
             s.in_process_robots,
             s.in_process_duration,
@@ -364,6 +364,7 @@ def bench_service(
         "runs": sum(t["node"] == SERVE for t in trials),
         "runs_not_counted": sum(t["node"] == SERVE and not t["counts"] for t in trials),
         "robots_per_core_by_cpu": _by_cpu(_find(trials, best, SERVE)),
+        "cpu_over_echo": echo_ratio(_find(trials, best, SERVE), _find(trials, best, ECHO)),
     }
     progress(f"N = 1: {_pair(one, one_echo)} (asked p99 ≤ 5 ms: {_met(verdict['n1_e2e_p99_met'])})")
     progress(
@@ -377,6 +378,11 @@ def bench_service(
             f"by CPU time: {best} robots took {at_best['node_cores']} core, "
             f"so one core's worth is {verdict['robots_per_core_by_cpu']} robots at that cost per "
             "robot (an extrapolation, less sensitive to a shared core than the search)"
+        )
+    if verdict["cpu_over_echo"] is not None:
+        progress(
+            f"against bare Zenoh: at {best} robots the service takes {verdict['cpu_over_echo']}× "
+            "the echo's CPU (a ratio, which carries to another machine; robots per core do not)"
         )
     if above:
         first_fail = _find(trials, above[0], SERVE)
@@ -396,6 +402,7 @@ def bench_service(
         "settings": {k: v for k, v in asdict(s).items() if k != "criteria"},
         "criteria": asdict(s.criteria),
         "criteria_text": s.criteria.describe(),
+        "cpu": cpu_model(),
         "node_cores": sorted(bench.node_cores) if bench.node_cores else None,
         "load_cores": sorted(bench.load_cores) if bench.load_cores else None,
         "in_process": cost,
@@ -403,6 +410,26 @@ def bench_service(
         "verdict": verdict,
         "trials": trials,
     }
+
+
+def cpu_model(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
+    """The machine's CPU model, for the report: robots per core depend on the machine (the
+    same commit kept up with 46 on one machine of a kind and 58 on another)."""
+    try:
+        for line in cpuinfo.read_text(encoding="utf-8", errors="replace").splitlines():
+            if line.startswith("model name") and ":" in line:
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return "unknown"
+
+
+def echo_ratio(serve: dict[str, Any] | None, echo: dict[str, Any] | None) -> float | None:
+    """The service's CPU per robot over the bare Zenoh echo's at the same N: the figure that
+    carries from one machine to another, where robots per core do not."""
+    if serve is None or echo is None or not serve["node_cores"] or not echo["node_cores"]:
+        return None
+    return round(float(serve["node_cores"]) / float(echo["node_cores"]), 2)
 
 
 def _by_cpu(r: dict[str, Any] | None) -> int | None:

@@ -104,15 +104,21 @@ class OdomNoise:
 
 @dataclass(frozen=True)
 class ImuNoise:
-    """Yaw increment noise: sqrt(white² + random_walk²·dt), in rad and rad/√s."""
+    """Yaw increment noise: sqrt(white² + random_walk²·dt + per_sqrt_rad²·|turn|), in rad,
+    rad/√s and rad/√rad. The last term is what a gyro's scale error does in a turn, which
+    a random walk in time does not cover: a turn in place of π at 0.5 % is 16 mrad in 4 s."""
 
     white: float = 0.0001
     random_walk: float = 0.0015
     absolute: float = 0.05  # rad: how far the chip's absolute heading strays (steel, magnets)
+    per_sqrt_rad: float = 0.008  # rad/√rad: growth with the turn (the gyro's scale error)
 
-    def sigma(self, dt: float) -> float:
-        """Sigma of a yaw increment over `dt` seconds."""
-        return math.sqrt(self.white**2 + self.random_walk**2 * max(dt, 0.0))
+    def sigma(self, dt: float, turn: float = 0.0) -> float:
+        """Sigma of a yaw increment over `dt` seconds that turned `turn` rad."""
+        var = self.white**2 + self.random_walk**2 * max(dt, 0.0)
+        if self.per_sqrt_rad:
+            var += self.per_sqrt_rad**2 * abs(turn)
+        return math.sqrt(var)
 
 
 @dataclass(frozen=True)
@@ -293,12 +299,13 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
         o.number("heading_jump", do.heading_jump, minimum=0.0),
     )
     i = noise.child("imu_yaw")
-    i.check_unknown({"white", "random_walk", "absolute"})
+    i.check_unknown({"white", "random_walk", "absolute", "per_sqrt_rad"})
     di = ImuNoise()
     imu = ImuNoise(
         i.number("white", di.white, positive=True),
         i.number("random_walk", di.random_walk, minimum=0.0),
         i.number("absolute", di.absolute, positive=True),
+        i.number("per_sqrt_rad", di.per_sqrt_rad, minimum=0.0),
     )
     f = noise.child("fix")
     f.check_unknown({"sigma"})

@@ -310,7 +310,7 @@ class Estimator(ABC):
         )
 
     def _imu_sigma(self, step: Step) -> float:
-        return step.imu_sigma or self.robot.imu_noise.sigma(step.t1 - step.t0)
+        return step.imu_sigma or self.robot.imu_noise.sigma(step.t1 - step.t0, step.imu_dyaw or 0.0)
 
     def _on_steps(self, steps: list[Step]) -> list[PoseEstimate]:
         out: list[PoseEstimate] = []

@@ -131,6 +131,19 @@ def test_robot_bad_value(tmp_path: Path) -> None:
         load_robot(p)
 
 
+def test_the_imu_sigma_grows_with_the_turn(tmp_path: Path) -> None:
+    """noise.imu_yaw.per_sqrt_rad: a random walk in the turn beside the one in time."""
+    r = load_robot(write(tmp_path, "noise: {imu_yaw: {white: 0.001, random_walk: 0.002, "
+                                   "per_sqrt_rad: 0.01}}\n"))  # fmt: skip
+    n = r.imu_noise
+    assert n.sigma(0.5) == pytest.approx(math.sqrt(1e-6 + 4e-6 * 0.5))
+    assert n.sigma(0.5, -math.pi) == pytest.approx(math.sqrt(1e-6 + 4e-6 * 0.5 + 1e-4 * math.pi))
+    assert n.sigma(0.5, 2.0) == n.sigma(0.5, -2.0)
+    p = write(tmp_path, "noise: {imu_yaw: {per_sqrt_rad: -0.01}}\n")
+    with pytest.raises(ConfigError, match=r"noise.imu_yaw.per_sqrt_rad: expected a number ≥ 0"):
+        load_robot(p)
+
+
 def test_a_robot_name_is_one_key_chunk(tmp_path: Path) -> None:
     for name in ("a/b", "r 1", "''", "'*'"):
         with pytest.raises(ConfigError, match=r"line 1: name: expected 1–64 letters"):

@@ -20,10 +20,13 @@ noise:                     # what the estimator assumes when a measurement carri
     turn_deadband: 0.2                # rad/s: turning slower than this is not a turn (noise)
     heading_jump: 0.05                # rad: sigma of a sudden heading error the encoders miss
                                       # (0: off; docs/graph.md, "A heading jump")
-  imu_yaw:                 # sigma of a yaw increment over dt: sqrt(white² + random_walk²·dt)
+  imu_yaw:                 # sigma of a yaw increment over dt that turned θ:
+                           # sqrt(white² + random_walk²·dt + per_sqrt_rad²·|θ|)
     white: 0.0001          # rad
     random_walk: 0.0015    # rad/√s
     absolute: 0.05         # rad: error of the chip's absolute heading (--imu-mode absolute)
+    per_sqrt_rad: 0.008    # rad/√rad: growth with the turn (chosen for an honest online NEES
+                           # in turns; docs/graph.md, "The IMU's noise in turns")
   fix:
     sigma: [0.05, 0.05, 0.05]   # x, y (m), yaw (rad) of a fix that carries no covariance
 camera:

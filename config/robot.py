@@ -56,7 +56,9 @@ class OdomNoise:
     `heading_jump` is not part of the random walk: the size (sigma) of one sudden heading
     error the encoders cannot show (a small skid, a turn's scale error), which the gate's
     re-localisation may take in from one marker (graph/relocalize.py), never from a marker the
-    service's watch suspects has moved; 0 turns that off.
+    service's watch suspects has moved; 0 turns that off. `heading_drift` widens that jump's
+    prior with the distance driven since the last fix that passed: a heading drift per metre
+    (wheels of different size) that no random walk holds.
     """
 
     floor: tuple[float, float, float] = (1e-4, 1e-4, 1e-4)
@@ -65,6 +67,7 @@ class OdomNoise:
     per_sqrt_rad_xy: float = 0.020
     turn_deadband: float = 0.2  # rad/s
     heading_jump: float = 0.05  # rad: sigma of a heading jump the odometry does not show
+    heading_drift: float = 0.01  # rad/m: sigma of a heading drift it does not hold either
 
     def turned(self, dyaw: float, dt: float) -> float:
         """The turn of an increment that counts as one (rad)."""
@@ -287,7 +290,15 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
     noise.check_unknown({"odom", "imu_yaw", "fix"})
     o = noise.child("odom")
     o.check_unknown(
-        {"floor", "per_sqrt_m", "per_sqrt_rad", "per_sqrt_rad_xy", "turn_deadband", "heading_jump"}
+        {
+            "floor",
+            "per_sqrt_m",
+            "per_sqrt_rad",
+            "per_sqrt_rad_xy",
+            "turn_deadband",
+            "heading_jump",
+            "heading_drift",
+        }
     )
     do = OdomNoise()
     odom = OdomNoise(
@@ -297,6 +308,7 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
         o.number("per_sqrt_rad_xy", do.per_sqrt_rad_xy, minimum=0.0),
         o.number("turn_deadband", do.turn_deadband, minimum=0.0),
         o.number("heading_jump", do.heading_jump, minimum=0.0),
+        o.number("heading_drift", do.heading_drift, minimum=0.0),
     )
     i = noise.child("imu_yaw")
     i.check_unknown({"white", "random_walk", "absolute", "per_sqrt_rad"})

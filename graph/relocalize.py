@@ -31,11 +31,14 @@ import numpy as np
 from vitagloc.config.robot import OdomNoise
 from vitagloc.geometry import wrap
 from vitagloc.graph.gate import chi2_cdf
-from vitagloc.graph.heading_jump import JumpEvidence, best_jump, evidence, explains_one
+from vitagloc.graph.heading_jump import POINTS, JumpEvidence, best_jump, evidence, explains_one
 from vitagloc.messages import Fix
 from vitagloc.planar_pose import PlanarPose
 
 WINDOW_S = 60.0  # s of robot time a refused fix stays evidence (two gaps at 20 m spacing)
+TRAIL_S = 150.0
+"""s of odometry kept: back to the last fix that passed, which may lie a turn in place and two
+gaps of 20 m spacing behind (97 s on `long_corridor_20m`); a heading jump is looked for there."""
 MIN_MARKERS = 2
 PER_MARKER = 2
 JUMP_FIXES = 3  # refused fixes a heading jump must explain, agreeing with one another
@@ -120,6 +123,20 @@ class OdometryTrail:
         pa, pb = PlanarPose(ma[2], ma[3], ma[4]), PlanarPose(mb[2], mb[3], mb[4])
         return pa.inverse().compose(pb), mb[5] - ma[5], mb[6] - ma[6]
 
+    def points(self, a: int, b: int, n: int) -> list[PlanarPose] | None:
+        """The odometry from key a to `n` keys evenly spaced from a to b (a ≤ b), None if
+        either has left the trail: where on the way a heading jump may have happened."""
+        ma = self._mark(a)
+        if ma is None or self._mark(b) is None:
+            return None
+        pa = PlanarPose(ma[2], ma[3], ma[4]).inverse()
+        out = []
+        for k in np.linspace(a, b, n):
+            m = self._mark(round(float(k)))
+            assert m is not None  # between a and b, both on the trail
+            out.append(pa.compose(PlanarPose(m[2], m[3], m[4])))
+        return out
+
 
 def odometry_covariance(
     noise: OdomNoise, path: float, turned: float, displacement: float
@@ -184,7 +201,7 @@ class Consensus(Generic[P]):
         self.min_markers = min_markers
         self.per_marker = per_marker
         self.jump_fixes = jump_fixes
-        self.trail = OdometryTrail(window)
+        self.trail = OdometryTrail(max(window, TRAIL_S))
         self._kept: deque[_Kept[P]] = deque(maxlen=MAX_KEPT)
         self._passed_key: int | None = None
         self.by_jump = False  # whether the last consensus was a heading jump's
@@ -223,7 +240,12 @@ class Consensus(Generic[P]):
         along = self.trail.between(since, fix.key)
         if along is None:
             return _Kept(t, fix, None, False)
-        ev = evidence(PlanarPose(fix.x, fix.y, fix.yaw), fix.cov, prediction, along[0])
+        # The path since: where the jump may have happened, and how far a drift the noise model
+        # does not hold (a wheel larger than the other) may have turned the heading meanwhile.
+        path = self.trail.points(since, fix.key, POINTS)
+        sigma = math.hypot(sigma, self.noise.heading_drift * along[1])
+        pose = PlanarPose(fix.x, fix.y, fix.yaw)
+        ev = evidence(pose, fix.cov, prediction, along[0], path, sigma)
         return _Kept(t, fix, ev, explains_one(ev, sigma, self.threshold))
 
     def _jump_group(self, new: _Kept[P], agreeing: list[_Kept[P]]) -> list[P] | None:

@@ -209,7 +209,8 @@ def test_what_an_estimator_holds_is_bounded_by_time_not_by_the_run(method: str) 
     for s in range(0, 300, 10):
         circle(est, 10.0, t0=s)
         held.append(est.held())
-    early, late = held[5:10], held[-5:]  # 60–100 s and 260–300 s
+    # 160–200 s (past the longest memory: the re-localisation's 150 s trail) and 260–300 s
+    early, late = held[16:21], held[-5:]
     for what in held[-1]:
         if what.startswith("kept_"):
             continue  # the kept table: one row of 32 bytes per key that left

@@ -14,6 +14,7 @@ import pytest
 
 from vitagloc.config.robot import load_robot
 from vitagloc.graph.methods import make_estimator
+from vitagloc.graph.relocalize import OdometryTrail
 from vitagloc.messages import Fix, InitialPose, Measurement, Odom
 from vitagloc.planar_pose import PlanarPose
 
@@ -229,3 +230,21 @@ def test_a_marker_moved_and_turned_is_no_heading_jump(method: str) -> None:
     assert stats.get("relocalizations", 0) == 0
     assert stats["fixes_rejected_gate"] == 24
     assert max(error_at(out, t) for t in np.arange(5.0, 40.0, 0.5)) < 0.03
+
+
+def test_the_trail_gives_the_points_of_a_path_that_turned_round() -> None:
+    # 10 keys out along x (1 m each), a turn in place of π over 5 keys, 10 keys back: the
+    # points a heading jump is tried at follow the path, out to its far end and back.
+    trail = OdometryTrail(150.0)
+    noise = ROBOT.odom_noise
+    steps = [PlanarPose(1.0, 0.0, 0.0)] * 10 + [PlanarPose(0.0, 0.0, math.pi / 5)] * 5
+    steps += [PlanarPose(1.0, 0.0, 0.0)] * 10
+    trail.on_key(0, 0.0, PlanarPose(0.0, 0.0, 0.0), noise)
+    for k, inc in enumerate(steps, start=1):
+        trail.on_key(k, 0.1 * k, inc, noise)
+    points = trail.points(0, 25, 6)
+    assert points is not None and len(points) == 6
+    xs = [round(p.x, 6) for p in points]
+    assert xs == [0.0, 5.0, 10.0, 10.0, 5.0, 0.0]
+    assert abs(math.cos(points[-1].yaw) + 1.0) < 1e-9  # facing back
+    assert trail.points(-1, 25, 6) is None

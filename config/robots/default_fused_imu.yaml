@@ -20,6 +20,8 @@ noise:                     # what the estimator assumes when a measurement carri
     turn_deadband: 0.2                # rad/s: turning slower than this is not a turn (noise)
     heading_jump: 0.05                # rad: sigma of a sudden heading error the encoders miss
                                       # (0: off; docs/graph.md, "A heading jump")
+    heading_drift: 0.01               # rad/m: widens that jump's sigma with the distance since
+                                      # the last fix that passed (wheels of different size)
   imu_yaw:                 # sigma of a yaw increment over dt that turned θ:
                            # sqrt(white² + random_walk²·dt + per_sqrt_rad²·|θ|)
     white: 0.0001          # rad

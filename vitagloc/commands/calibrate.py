@@ -388,6 +388,9 @@ def run_noise(args: argparse.Namespace) -> int:
             "per_sqrt_rad": round(after.per_sqrt_rad, 6),
             "per_sqrt_rad_xy": round(after.per_sqrt_rad_xy, 6),
             "turn_deadband": after.turn_deadband,
+            # not fitted here, and the section is written whole: kept as they were
+            "heading_jump": before.heading_jump,
+            "heading_drift": before.heading_drift,
         }
         if path is not None:
             update_robot_file(path, "noise.odom", values)

@@ -15,7 +15,7 @@ agree with one another, re-localize too, if one jump fits every fix their marker
 that pass: a marker that has moved and turned can swing its later fixes as a jump would, but
 not its earlier ones as well.
 
-The odometry between fixes is kept here too (`on_key`, a bounded trail of the last `window`
+The odometry between fixes is kept here too (`on_key`, a bounded trail of the last `TRAIL_S`
 seconds), so that the test costs the same however many keys lie between two fixes.
 """
 

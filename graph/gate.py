@@ -16,6 +16,8 @@ from enum import Enum
 
 import numpy as np
 
+from vitagloc.geometry import cholesky3
+
 
 def chi2_cdf(x: float, dof: int) -> float:
     """P(X ≤ x) for X ~ χ²(dof): the regularized lower incomplete gamma P(dof/2, x/2), by its
@@ -54,22 +56,13 @@ def _cholesky_distance2(e: list[float], c: list[float]) -> float | None:
     """eᵀ·C⁻¹·e for a 3×3 C (row-major, its lower triangle read) through its Cholesky factor, in
     floats: np.linalg.solve costs ten times more for a 3×3, and every fix is gated. None when
     C is not clearly positive definite (then numpy decides, its errors included)."""
-    c00, c10, c11, c20, c21, c22 = c[0], c[3], c[4], c[6], c[7], c[8]
-    if not c00 > 0.0:
+    factor = cholesky3(c, 1e-12)
+    if factor is None:
         return None
-    l00 = math.sqrt(c00)
-    l10, l20 = c10 / l00, c20 / l00
-    p11 = c11 - l10 * l10
-    if not p11 > 1e-12 * c11:
-        return None
-    l11 = math.sqrt(p11)
-    l21 = (c21 - l20 * l10) / l11
-    p22 = c22 - l20 * l20 - l21 * l21
-    if not p22 > 1e-12 * c22:
-        return None
+    l00, l10, l11, l20, l21, l22 = factor
     y0 = e[0] / l00
     y1 = (e[1] - l10 * y0) / l11
-    y2 = (e[2] - l20 * y0 - l21 * y1) / math.sqrt(p22)
+    y2 = (e[2] - l20 * y0 - l21 * y1) / l22
     d2 = y0 * y0 + y1 * y1 + y2 * y2
     return d2 if math.isfinite(d2) else None
 

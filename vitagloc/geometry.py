@@ -44,3 +44,24 @@ def yaw_to_quaternion(yaw: float) -> tuple[float, float, float, float]:
 def quaternion_to_yaw(qx: float, qy: float, qz: float, qw: float) -> float:
     """Heading of a quaternion's rotation (the z part of its ZYX Euler angles)."""
     return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
+def cholesky3(c: list[float] | tuple[float, ...], rel: float) -> tuple[float, ...] | None:
+    """The lower Cholesky factor (l00, l10, l11, l20, l21, l22) of a 3×3 matrix given row-major
+    (its lower triangle read, as `np.linalg.cholesky` reads it), in plain floats: numpy costs
+    ten times more for a 3×3. None unless every pivot is clearly positive, more than `rel`
+    times its diagonal entry (the callers then ask numpy)."""
+    c00, c10, c11, c20, c21, c22 = c[0], c[3], c[4], c[6], c[7], c[8]
+    if not c00 > 0.0:
+        return None
+    l00 = math.sqrt(c00)
+    l10, l20 = c10 / l00, c20 / l00
+    p11 = c11 - l10 * l10
+    if not p11 > rel * c11:
+        return None
+    l11 = math.sqrt(p11)
+    l21 = (c21 - l20 * l10) / l11
+    p22 = c22 - l20 * l20 - l21 * l21
+    if not p22 > rel * c22:
+        return None
+    return l00, l10, l11, l20, l21, math.sqrt(p22)

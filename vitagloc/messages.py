@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from vitagloc.geometry import cholesky3
 from vitagloc.planar_pose import PlanarPose
 
 
@@ -225,16 +226,7 @@ def _clearly_spd(c: tuple[float, ...]) -> bool:
         a, b = c[i], c[j]
         if not (abs(a - b) <= 1e-12 + 1e-6 * abs(b) and abs(b - a) <= 1e-12 + 1e-6 * abs(a)):
             return False
-    m00, m10, m11, m20, m21, m22 = c[0], c[3], c[4], c[6], c[7], c[8]
-    if not m00 > 0.0:
-        return False
-    s0 = math.sqrt(m00)
-    l10, l20 = m10 / s0, m20 / s0
-    a11 = m11 - l10 * l10
-    if not a11 > 1e-9 * m11:
-        return False
-    l21 = (m21 - l20 * l10) / math.sqrt(a11)
-    return m22 - l20 * l20 - l21 * l21 > 1e-9 * m22
+    return cholesky3(c, 1e-9) is not None
 
 
 def check_covariance(cov: tuple[float, ...], key: str = "cov") -> tuple[float, ...]:

@@ -115,6 +115,7 @@ class ImuNoise:
     random_walk: float = 0.0015
     absolute: float = 0.05  # rad: how far the chip's absolute heading strays (steel, magnets)
     per_sqrt_rad: float = 0.008  # rad/√rad: growth with the turn (the gyro's scale error)
+    bias_walk: float = 1e-4  # rad/s/√s: how fast the gyro's bias wanders (the survey's windows)
 
     def sigma(self, dt: float, turn: float = 0.0) -> float:
         """Sigma of a yaw increment over `dt` seconds that turned `turn` rad."""
@@ -311,13 +312,14 @@ def parse_robot(data: Any, source: str) -> RobotConfig:
         o.number("heading_drift", do.heading_drift, minimum=0.0),
     )
     i = noise.child("imu_yaw")
-    i.check_unknown({"white", "random_walk", "absolute", "per_sqrt_rad"})
+    i.check_unknown({"white", "random_walk", "absolute", "per_sqrt_rad", "bias_walk"})
     di = ImuNoise()
     imu = ImuNoise(
         i.number("white", di.white, positive=True),
         i.number("random_walk", di.random_walk, minimum=0.0),
         i.number("absolute", di.absolute, positive=True),
         i.number("per_sqrt_rad", di.per_sqrt_rad, minimum=0.0),
+        i.number("bias_walk", di.bias_walk, positive=True),
     )
     f = noise.child("fix")
     f.check_unknown({"sigma"})

@@ -317,7 +317,9 @@ class _Builder:
             g.add(
                 bias_prior_factor(key)
                 if w == 0
-                else bias_walk_factor(_b(d, w - 1), key, BIAS_WINDOW)
+                else bias_walk_factor(
+                    _b(d, w - 1), key, BIAS_WINDOW, self.robot.imu_noise.bias_walk
+                )
             )
         scale = _s(d)
         if scale not in self.biases:

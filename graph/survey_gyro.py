@@ -8,9 +8,9 @@ on the key's heading θ, an offset variable c of that key and the gyro's scale e
 θ + c = (1 + s)·Y, within the reading's own white noise (quantisation, the chip's output
 noise: it does not add up along the drive). The offset walks from key to key with the gyro's
 angle random walk and its bias b: c(k+1) − c(k) = b·dt (a 0.2 % scale error turns every U-turn
-by 0.36°). The bias walks from window to window. All are GTSAM CustomFactors with analytic
-Jacobians (a Pose2's tangent is (x, y, θ) in its own frame, so its heading has the Jacobian
-[0, 0, 1]).
+by 0.36°). The bias walks from window to window by the robot file's `noise.imu_yaw.bias_walk`.
+All are GTSAM CustomFactors with analytic Jacobians (a Pose2's tangent is (x, y, θ) in its own
+frame, so its heading has the Jacobian [0, 0, 1]).
 """
 
 from __future__ import annotations
@@ -26,7 +26,6 @@ from vitagloc.messages import ImuYaw
 
 BIAS_WINDOW = 30.0  # s: one bias variable per window of robot time
 BIAS_PRIOR = 0.01  # rad/s: sigma of the bias before the drive (a few tenths of °/s)
-BIAS_WALK = 1e-4  # rad/s/√s: how fast the bias may wander between windows
 SCALE_PRIOR = 0.02  # sigma of the gyro's scale error (a fraction) before the drive
 
 
@@ -102,8 +101,9 @@ def scale_prior_factor(scale: int) -> gtsam.PriorFactorVector:
     )
 
 
-def bias_walk_factor(b0: int, b1: int, window: float) -> gtsam.CustomFactor:
-    """The bias of one window beside the next: a random walk of BIAS_WALK rad/s/√s."""
+def bias_walk_factor(b0: int, b1: int, window: float, walk: float) -> gtsam.CustomFactor:
+    """The bias of one window beside the next, `window` s apart: a random walk of `walk`
+    rad/s/√s (the robot file's `noise.imu_yaw.bias_walk`)."""
 
     def error(
         this: gtsam.CustomFactor, v: gtsam.Values, jac: list[np.ndarray] | None
@@ -113,7 +113,7 @@ def bias_walk_factor(b0: int, b1: int, window: float) -> gtsam.CustomFactor:
             jac[1] = np.array([[1.0]])
         return np.array([float(v.atVector(b1)[0] - v.atVector(b0)[0])])
 
-    noise = gtsam.noiseModel.Isotropic.Sigma(1, BIAS_WALK * math.sqrt(window))
+    noise = gtsam.noiseModel.Isotropic.Sigma(1, walk * math.sqrt(window))
     return gtsam.CustomFactor(noise, [b0, b1], error)
 
 

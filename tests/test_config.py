@@ -144,6 +144,18 @@ def test_the_imu_sigma_grows_with_the_turn(tmp_path: Path) -> None:
         load_robot(p)
 
 
+def test_the_gyro_bias_walk_is_the_robot_files(tmp_path: Path) -> None:
+    """noise.imu_yaw.bias_walk: how fast the survey lets the gyro's bias wander."""
+    assert load_robot("default").imu_noise.bias_walk == 1e-4
+    r = load_robot(write(tmp_path, "noise: {imu_yaw: {bias_walk: 2.0e-5}}\n"))
+    assert r.imu_noise.bias_walk == 2e-5
+    for bad in ("0", "-0.00001", "fast"):
+        p = write(tmp_path, f"noise: {{imu_yaw: {{bias_walk: {bad}}}}}\n")
+        says = r"noise.imu_yaw.bias_walk: expected a (positive|finite) number"
+        with pytest.raises(ConfigError, match=says):
+            load_robot(p)
+
+
 def test_a_robot_name_is_one_key_chunk(tmp_path: Path) -> None:
     for name in ("a/b", "r 1", "''", "'*'"):
         with pytest.raises(ConfigError, match=r"line 1: name: expected 1–64 letters"):

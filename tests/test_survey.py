@@ -80,6 +80,24 @@ def test_survey_learns_the_wheels_heading_drift_when_the_robot_file_says_online(
     assert held[HEADING_DRIFT] == pytest.approx(drift, abs=1e-6)
 
 
+def test_the_gyro_bias_walks_as_the_robot_file_says(run: SimRun) -> None:
+    """noise.imu_yaw.bias_walk sets how far the survey lets the gyro's bias wander from one
+    window to the next: sigma = bias_walk·√window on each pair of windows."""
+    drive = build_drive((m for _, m in run.events), ROBOT, marker_in_base)
+    anchors = {k: MAP.markers[k] for k in pick_anchors(drive, MAP)}
+    for walk in (2e-5, 1e-3):
+        robot = dataclasses.replace(
+            ROBOT, imu_noise=dataclasses.replace(ROBOT.imu_noise, bias_walk=walk)
+        )
+        b = sv._Builder(anchors, robot)
+        b.add_drive(0, drive, None, lambda text: None)
+        pair = {sv._b(0, 0), sv._b(0, 1)}
+        walks = [b.graph.at(i) for i in range(b.graph.size()) if set(b.graph.at(i).keys()) == pair]
+        assert len(walks) == 1
+        sigma = walks[0].noiseModel().sigmas()[0]
+        assert sigma == pytest.approx(walk * math.sqrt(BIAS_WINDOW))
+
+
 def test_each_observation_sits_on_a_key_of_its_own_time(run: SimRun) -> None:
     drive = build_drive((m for _, m in run.events), ROBOT, marker_in_base)
     assert drive.t0 is not None
@@ -170,15 +188,32 @@ BUDGET = {
     "ideal_imu": lambda sc: sc.imu.gyro_bias == 0.0 and sc.imu.mag_tau == 0.0,
     "ideal_encoders": lambda sc: sc.encoders.wheel_base_error == 0.0 and sc.encoders.noise == 0.0,
     "fine_camera": lambda sc: sc.camera.bearing_sigma == SC.camera.bearing_sigma / 10,
+    "ideal_sensors": lambda sc: (
+        sc.imu.gyro_noise == 0.0 and sc.encoders.noise == 0.0 and sc.camera == SC.camera
+    ),
+    "ideal_sensors_fine_camera": lambda sc: (
+        sc.imu.gyro_noise == 0.0
+        and sc.encoders.noise == 0.0
+        and sc.camera.orient_sigma == pytest.approx([v / 10 for v in SC.camera.orient_sigma])
+    ),
 }
 
 
 @pytest.mark.parametrize("name", sorted(BUDGET))
-def test_error_budget_scenarios_change_one_sensor(name: str) -> None:
+def test_error_budget_scenarios_change_only_the_sensors(name: str) -> None:
     path = Path(__file__).resolve().parents[1] / "docs" / "survey-budget" / f"{name}.yaml"
     sc = load_scenario(path)
     assert sc.map == SC.map and sc.path == SC.path and sc.robot == SC.robot
     assert BUDGET[name](sc)
+
+
+def test_the_budget_robot_file_trusts_the_imu() -> None:
+    """docs/survey-budget/trusting_imu.yaml: the default robot but for the IMU's noise model."""
+    path = Path(__file__).resolve().parents[1] / "docs" / "survey-budget" / "trusting_imu.yaml"
+    r = load_robot(path)
+    assert r.imu_noise.random_walk < ROBOT.imu_noise.random_walk / 50
+    assert r.imu_noise.bias_walk < ROBOT.imu_noise.bias_walk / 100
+    assert r.odom_noise == ROBOT.odom_noise and r.kinematics == ROBOT.kinematics
 
 
 @pytest.mark.slow  # whole runs: `make test` has them, `make test-fast` not

@@ -29,6 +29,8 @@ noise:                     # what the estimator assumes when a measurement carri
     absolute: 0.05         # rad: error of the chip's absolute heading (--imu-mode absolute)
     per_sqrt_rad: 0.008    # rad/√rad: growth with the turn (chosen for an honest online NEES
                            # in turns; docs/graph.md, "The IMU's noise in turns")
+    bias_walk: 0.0001      # rad/s/√s: how fast the gyro's bias wanders (`vitagloc survey`'s
+                           # bias windows; docs/survey.md, "The IMU's noise model")
   fix:
     sigma: [0.05, 0.05, 0.05]   # x, y (m), yaw (rad) of a fix that carries no covariance
 camera:

@@ -513,6 +513,7 @@ def _imu_noise_fit(
         "random_walk": round(after.random_walk, 7),
         "absolute": before.absolute,
         "per_sqrt_rad": before.per_sqrt_rad,  # the estimator's, not fitted here: kept
+        "bias_walk": before.bias_walk,  # the survey's, not fitted here: kept
     }
     if path is not None:
         update_robot_file(path, "noise.imu_yaw", values)

@@ -26,6 +26,7 @@ from vitagloc.commands.arg_types import (
     InputFile,
     Integer,
     Number,
+    NumberList,
     OutputFile,
     WordList,
     add_json_argument,
@@ -36,6 +37,7 @@ from vitagloc.eval.bench_processes import on_signal
 from vitagloc.json_out import STDOUT, write_json
 from vitagloc.sim.scenario import DEFAULT_SCENARIO
 
+SPACING = Number(0.5, 200.0, "m")  # as `compare --spacings`
 BOTH_CAMERAS = "both"  # `bench sim --camera`: time the model camera and the rendered one
 
 
@@ -411,6 +413,38 @@ def bench_sparse_target(args: argparse.Namespace) -> dict[str, Any]:
     return {"rows": rows}
 
 
+def _gap_floor_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--spacings",
+        type=NumberList(SPACING),
+        default=(2.5, 5.0, 10.0, 20.0),
+        metavar="M,M,…",
+        help="marker spacings of the long corridor, in metres (default: 2.5,5,10,20)",
+    )
+    p.add_argument(
+        "--seeds",
+        type=IdList(100),
+        default=(1,),
+        metavar="N,N-M,…",
+        help="simulator seeds, one run each (default: 1)",
+    )
+    _duration_argument(p, None, "simulated seconds (default: the scenario's, 600)")
+    p.add_argument(
+        "--online-calibration",
+        action="store_true",
+        help="fixed-lag with online calibration (the oracles are the same either way)",
+    )
+
+
+def bench_gap_floor_target(args: argparse.Namespace) -> dict[str, Any]:
+    """`vitagloc bench gap-floor`: dead reckoning from the truth at every fix, beside fixed-lag."""
+    from vitagloc.eval.dead_reckoning_floor import gap_floor, print_gap_floor
+
+    rows = gap_floor(args.spacings, args.seeds, args.duration, args.online_calibration, _progress)
+    print_gap_floor(rows, args.online_calibration)
+    return {"online_calibration": args.online_calibration, "rows": rows}
+
+
 def _progress(text: str) -> None:
     print(f"… {text}", file=sys.stderr, flush=True)
 
@@ -535,6 +569,12 @@ TARGETS: dict[str, Target] = {
         "ATE with markers every 10 m against every 2.5 m, with and without online calibration",
         _sparse_arguments,
         bench_sparse_target,
+    ),
+    "gap-floor": Target(
+        "encoder-only, markers every N m: the error of dead reckoning from the true pose at "
+        "every fix (the floor under any online estimate with these wheels) beside fixed-lag's",
+        _gap_floor_arguments,
+        bench_gap_floor_target,
     ),
     "survey": Target(
         "survey one drive from two anchors: marker pose errors against the truth, and the "

@@ -413,7 +413,7 @@ def bench_sparse_target(args: argparse.Namespace) -> dict[str, Any]:
     return {"rows": rows}
 
 
-def _gap_floor_arguments(p: argparse.ArgumentParser) -> None:
+def _dead_reckoning_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--spacings",
         type=NumberList(SPACING),
@@ -436,12 +436,17 @@ def _gap_floor_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
-def bench_gap_floor_target(args: argparse.Namespace) -> dict[str, Any]:
-    """`vitagloc bench gap-floor`: dead reckoning from the truth at every fix, beside fixed-lag."""
-    from vitagloc.eval.dead_reckoning_floor import gap_floor, print_gap_floor
+def bench_dead_reckoning_target(args: argparse.Namespace) -> dict[str, Any]:
+    """`vitagloc bench dead-reckoning`: dead reckoning from the truth at each fix, and fixed-lag."""
+    from vitagloc.eval.dead_reckoning_reference import (
+        dead_reckoning_reference,
+        print_dead_reckoning_reference,
+    )
 
-    rows = gap_floor(args.spacings, args.seeds, args.duration, args.online_calibration, _progress)
-    print_gap_floor(rows, args.online_calibration)
+    rows = dead_reckoning_reference(
+        args.spacings, args.seeds, args.duration, args.online_calibration, _progress
+    )
+    print_dead_reckoning_reference(rows, args.online_calibration)
     return {"online_calibration": args.online_calibration, "rows": rows}
 
 
@@ -570,11 +575,11 @@ TARGETS: dict[str, Target] = {
         _sparse_arguments,
         bench_sparse_target,
     ),
-    "gap-floor": Target(
+    "dead-reckoning": Target(
         "encoder-only, markers every N m: the error of dead reckoning from the true pose at "
-        "every fix (the floor under any online estimate with these wheels) beside fixed-lag's",
-        _gap_floor_arguments,
-        bench_gap_floor_target,
+        "every fix (what the wheels alone cost an online estimate) beside fixed-lag's",
+        _dead_reckoning_arguments,
+        bench_dead_reckoning_target,
     ),
     "survey": Target(
         "survey one drive from two anchors: marker pose errors against the truth, and the "

@@ -1,5 +1,5 @@
-"""`vitagloc bench gap-floor`: dead reckoning from the true pose at every fix, the floor under
-any online estimate with the same wheels."""
+"""`vitagloc bench dead-reckoning`: dead reckoning from the true pose at every fix, the
+reference for an online estimate with the same wheels."""
 
 from __future__ import annotations
 
@@ -10,11 +10,11 @@ from pathlib import Path
 import pytest
 
 from vitagloc.cli import main
-from vitagloc.eval.dead_reckoning_floor import (
+from vitagloc.eval.dead_reckoning_reference import (
     TruthTrack,
     dead_reckoned,
-    floor_of,
     hindsight_calibration,
+    reference_of,
 )
 from vitagloc.messages import Fix, Odom, Truth
 
@@ -62,21 +62,21 @@ def test_dead_reckoning_starts_again_from_the_truth_at_every_fix() -> None:
     assert max(math.hypot(p.x - track.at(p.t).x, p.y - track.at(p.t).y) for p in fixed) < 1e-6
 
 
-def test_the_floor_of_a_log_scores_both_oracles() -> None:
+def test_the_reference_of_a_log_scores_both_oracles() -> None:
     odom, truth = _drive()
     fixes = [Fix(t, 0.0, 0.0, 0.0) for t in (10.0, 20.0, 40.0, 50.0)]
-    floor = floor_of([*odom, *truth, *fixes])
-    assert floor["fixes"] == 4
-    assert floor["wheels"]["rmse_m"] > 10 * floor["calibrated"]["rmse_m"]
-    assert floor["wheels"]["max_over_rmse"] > 1.0
+    ref = reference_of([*odom, *truth, *fixes])
+    assert ref["fixes"] == 4
+    assert ref["wheels"]["rmse_m"] > 10 * ref["calibrated"]["rmse_m"]
+    assert ref["wheels"]["max_over_rmse"] > 1.0
     with pytest.raises(ValueError, match="headings"):
-        floor_of([*odom, Truth(0.0, 0.0, 0.0), Truth(1.0, 1.0, 0.0)])
+        reference_of([*odom, Truth(0.0, 0.0, 0.0), Truth(1.0, 1.0, 0.0)])
 
 
 @pytest.mark.slow  # a simulated run and a replay: `make test` has it, `make test-fast` not
 def test_the_bench_writes_the_oracles_beside_fixed_lag(tmp_path: Path) -> None:
-    out = tmp_path / "floor.json"
-    args = ["bench", "gap-floor", "--spacings", "10", "--seeds", "1", "--duration", "60"]
+    out = tmp_path / "dead_reckoning.json"
+    args = ["bench", "dead-reckoning", "--spacings", "10", "--seeds", "1", "--duration", "60"]
     assert main([*args, "--json", str(out)]) == 0
     (row,) = json.loads(out.read_text())["rows"]
     assert row["spacing_m"] == 10 and row["seed"] == 1 and row["fixes"] > 0

@@ -1,13 +1,14 @@
-"""`vitagloc bench gap-floor`: how far off dead reckoning is between fixes when the pose at
-every fix is the truth, the floor under any online estimate with the same wheels.
+"""`vitagloc bench dead-reckoning`: how far off dead reckoning is between fixes when the pose at
+every fix is the truth, the reference for an online estimate with the same wheels.
 
 Between two fixes an online estimator has only the odometry, so the error it reaches at a gap's
-end is the wheels' error over the gap; no estimator that publishes as it goes can do better
-than an oracle that knows the true pose at every fix's stamp. Two oracles: the wheels as the
-robot file reads them, and the wheels with the best constant calibration (turn scale, heading
-drift per metre) fitted to the whole run in hindsight, the most online calibration could learn.
-Both are scored by the same ATE as the estimators, beside fixed-lag's on the same log, so the
-shape of the error (its max over its RMSE) can be told apart from what the estimator adds.
+end is mostly the wheels' error over the gap. An oracle that knows the true pose at every fix's
+stamp and dead-reckons from it shows that part alone (not a strict bound: an estimator's
+heading, fitted to the fixes' track, can lean against a drift the oracle's true heading does
+not). Two oracles: the wheels as the robot file reads them, and the wheels with one constant
+turn scale and heading drift per metre fitted to the whole run in hindsight. Both are scored
+by the same ATE as the estimators, beside fixed-lag's on the same log, so the shape of the
+error (its max over its RMSE) can be told apart from what the estimator adds.
 """
 
 from __future__ import annotations
@@ -102,7 +103,7 @@ def _scores(estimate: Sequence[PoseEstimate], truth: Sequence[Truth]) -> dict[st
     return {"rmse_m": a.rmse, "max_m": a.max, "max_over_rmse": a.max / a.rmse}
 
 
-def floor_of(items: Sequence[Measurement]) -> dict[str, Any]:
+def reference_of(items: Sequence[Measurement]) -> dict[str, Any]:
     """Both oracles' ATE on one log (its odometry, fixes and truth)."""
     truth = [m for m in items if isinstance(m, Truth)]
     odom = [m for m in items if isinstance(m, Odom)]
@@ -124,7 +125,7 @@ def floor_of(items: Sequence[Measurement]) -> dict[str, Any]:
     }
 
 
-def gap_floor(
+def dead_reckoning_reference(
     spacings: Sequence[float],
     seeds: Sequence[int],
     duration: float | None,
@@ -146,7 +147,7 @@ def gap_floor(
             progress(f"spacing {spacing:g} m, seed {seed}: simulating {sc.duration:g} s")
             run = simulate(sc, markers, robot, seed=seed)
             items = [m for _, m in run.events]
-            row: dict[str, Any] = {"spacing_m": spacing, "seed": seed, **floor_of(items)}
+            row: dict[str, Any] = {"spacing_m": spacing, "seed": seed, **reference_of(items)}
             progress(f"spacing {spacing:g} m, seed {seed}: fixed-lag")
             r = run_estimator("fixed-lag", items, robot, run.initial, options)
             truth = [m for m in items if isinstance(m, Truth)]
@@ -155,7 +156,9 @@ def gap_floor(
     return rows
 
 
-def print_gap_floor(rows: Sequence[dict[str, Any]], online_calibration: bool) -> None:
+def print_dead_reckoning_reference(
+    rows: Sequence[dict[str, Any]], online_calibration: bool
+) -> None:
     """The table: RMSE / max (max ÷ RMSE) of each oracle and of fixed-lag."""
     label = "fixed-lag" + (" (online calibration)" if online_calibration else "")
     print(

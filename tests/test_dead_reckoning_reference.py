@@ -74,10 +74,13 @@ def test_the_reference_of_a_log_scores_both_oracles() -> None:
 
 
 @pytest.mark.slow  # a simulated run and a replay: `make test` has it, `make test-fast` not
-def test_the_bench_writes_the_oracles_beside_fixed_lag(tmp_path: Path) -> None:
+def test_the_bench_writes_the_oracles_beside_fixed_lag_and_plots_them(tmp_path: Path) -> None:
     out = tmp_path / "dead_reckoning.json"
     args = ["bench", "dead-reckoning", "--spacings", "10", "--seeds", "1", "--duration", "60"]
-    assert main([*args, "--json", str(out)]) == 0
+    plot = tmp_path / "dr.png"
+    assert main([*args, "--json", str(out), "--plot", str(plot)]) == 0
+    for suffix in ("", "-error", "-since-fix"):
+        assert (tmp_path / f"dr-10m-seed1{suffix}.png").stat().st_size > 10_000
     (row,) = json.loads(out.read_text())["rows"]
     assert row["spacing_m"] == 10 and row["seed"] == 1 and row["fixes"] > 0
     for kind in ("wheels", "calibrated", "fixed_lag"):

@@ -434,6 +434,14 @@ def _dead_reckoning_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="fixed-lag with online calibration (the oracles are the same either way)",
     )
+    p.add_argument(
+        "--plot",
+        type=OutputFile((".png", ".pdf", ".svg")),
+        default=None,
+        metavar="FILE.png",
+        help="each run's plots beside FILE (FILE-10m-seed1.png: the trajectories; …-error.png: "
+        "the error against time; …-since-fix.png: against the distance since the last fix)",
+    )
 
 
 def bench_dead_reckoning_target(args: argparse.Namespace) -> dict[str, Any]:
@@ -444,7 +452,12 @@ def bench_dead_reckoning_target(args: argparse.Namespace) -> dict[str, Any]:
     )
 
     rows = dead_reckoning_reference(
-        args.spacings, args.seeds, args.duration, args.online_calibration, _progress
+        args.spacings,
+        args.seeds,
+        args.duration,
+        args.online_calibration,
+        _progress,
+        None if args.plot is None else Path(args.plot),
     )
     print_dead_reckoning_reference(rows, args.online_calibration)
     return {"online_calibration": args.online_calibration, "rows": rows}

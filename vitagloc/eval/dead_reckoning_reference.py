@@ -14,7 +14,8 @@ error (its max over its RMSE) can be told apart from what the estimator adds.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -103,8 +104,20 @@ def _scores(estimate: Sequence[PoseEstimate], truth: Sequence[Truth]) -> dict[st
     return {"rmse_m": a.rmse, "max_m": a.max, "max_over_rmse": a.max / a.rmse}
 
 
-def reference_of(items: Sequence[Measurement]) -> dict[str, Any]:
-    """Both oracles' ATE on one log (its odometry, fixes and truth)."""
+@dataclass(frozen=True)
+class Oracles:
+    """Both oracles' tracks on one log, the calibration fitted in hindsight and the fixes'
+    stamps they were reset at."""
+
+    wheels: list[PoseEstimate]
+    calibrated: list[PoseEstimate]
+    turn_scale: float
+    heading_drift: float  # rad/m
+    fixes: list[float]
+
+
+def oracles_of(items: Sequence[Measurement]) -> Oracles:
+    """Both oracles on one log (its odometry, fixes and truth)."""
     truth = [m for m in items if isinstance(m, Truth)]
     odom = [m for m in items if isinstance(m, Odom)]
     resets = [m.t for m in items if isinstance(m, Fix)]
@@ -114,15 +127,34 @@ def reference_of(items: Sequence[Measurement]) -> dict[str, Any]:
         raise ValueError("the truth needs headings to dead-reckon from")
     track = TruthTrack(truth)
     scale, drift = hindsight_calibration(odom, track)
+    return Oracles(
+        dead_reckoned(odom, track, resets),
+        dead_reckoned(odom, track, resets, scale, drift),
+        scale,
+        drift,
+        resets,
+    )
+
+
+def reference_of(items: Sequence[Measurement]) -> dict[str, Any]:
+    """Both oracles' ATE on one log."""
+    return _reference(oracles_of(items), [m for m in items if isinstance(m, Truth)])
+
+
+def _reference(o: Oracles, truth: Sequence[Truth]) -> dict[str, Any]:
     return {
-        "fixes": len(resets),
-        "wheels": _scores(dead_reckoned(odom, track, resets), truth),
+        "fixes": len(o.fixes),
+        "wheels": _scores(o.wheels, truth),
         "calibrated": {
-            **_scores(dead_reckoned(odom, track, resets, scale, drift), truth),
-            "turn_scale": scale,
-            "heading_drift_rad_per_m": drift,
+            **_scores(o.calibrated, truth),
+            "turn_scale": o.turn_scale,
+            "heading_drift_rad_per_m": o.heading_drift,
         },
     }
+
+
+ORACLE, CALIBRATED = "oracle, wheels as read", "oracle, calibrated in hindsight"
+PLOT_COLOURS = {ORACLE: "#8c564b", CALIBRATED: "#e377c2"}
 
 
 def dead_reckoning_reference(
@@ -131,15 +163,21 @@ def dead_reckoning_reference(
     duration: float | None,
     online_calibration: bool,
     progress: Callable[[str], None],
+    plot: Path | None = None,
 ) -> list[dict[str, Any]]:
     """One row per (spacing, seed) of the marker-spacing sweep's corridor, encoder-only: the
-    two oracles and fixed-lag on the same log."""
+    two oracles and fixed-lag on the same log; with `plot`, each run's plots (the trajectories,
+    the error against time, the error against the distance since the last fix) beside it,
+    named STEM-SPACINGm-seedN."""
+    from vitagloc.eval.plots import plot_comparison
+
     kind = SWEEPS["marker-spacing"]
     base = load_scenario(kind.scenario)
     if duration is not None:
         base = replace(base, duration=duration)
     robot = load_robot(base.robot)
     options = EstimatorOptions(use_imu=False, online_calibration=online_calibration)
+    label = "fixed-lag" + (" (online calibration)" if online_calibration else "")
     rows = []
     for spacing in spacings:
         sc, markers = variant(kind, base, spacing)
@@ -147,12 +185,30 @@ def dead_reckoning_reference(
             progress(f"spacing {spacing:g} m, seed {seed}: simulating {sc.duration:g} s")
             run = simulate(sc, markers, robot, seed=seed)
             items = [m for _, m in run.events]
-            row: dict[str, Any] = {"spacing_m": spacing, "seed": seed, **reference_of(items)}
+            truth = [m for m in items if isinstance(m, Truth)]
+            o = oracles_of(items)
             progress(f"spacing {spacing:g} m, seed {seed}: fixed-lag")
             r = run_estimator("fixed-lag", items, robot, run.initial, options)
-            truth = [m for m in items if isinstance(m, Truth)]
-            row["fixed_lag"] = _scores(r.online, truth)
-            rows.append(row)
+            rows.append(
+                {
+                    "spacing_m": spacing,
+                    "seed": seed,
+                    **_reference(o, truth),
+                    "fixed_lag": _scores(r.online, truth),
+                }
+            )
+            if plot is not None:
+                path = plot.with_name(f"{plot.stem}-{spacing:g}m-seed{seed}{plot.suffix}")
+                written = plot_comparison(
+                    path,
+                    truth,
+                    {ORACLE: o.wheels, CALIBRATED: o.calibrated, label: r.online},
+                    markers,
+                    o.fixes,
+                    title=f"long corridor, markers every {spacing:g} m, seed {seed}",
+                    colours=PLOT_COLOURS,
+                )
+                progress("plots: " + ", ".join(str(p) for p in written))
     return rows
 
 

@@ -86,6 +86,18 @@ def compose_derivative(g: np.ndarray, step: PlanarPose, g_step: np.ndarray) -> n
     return out
 
 
+def corrected_motion(motion: PlanarPose, g: np.ndarray, c: np.ndarray) -> PlanarPose:
+    """The odometry's motion as the calibration `c` corrects it, Z∘Exp(G·c) with G = `g` its
+    derivative: to first order the true motion, as the calibrated odometry factor reads it."""
+    vx, vy, w = (float(v) for v in np.asarray(g).reshape(3, CAL_DIM) @ c)
+    if abs(w) < 1e-9:
+        dx, dy = vx, vy
+    else:
+        si, one_co = math.sin(w), 1.0 - math.cos(w)
+        dx, dy = (si * vx - one_co * vy) / w, (one_co * vx + si * vy) / w
+    return motion.compose(PlanarPose(dx, dy, w))
+
+
 def no_derivative() -> np.ndarray:
     """d/dc of no motion."""
     return np.zeros((3, CAL_DIM))

@@ -168,6 +168,11 @@ class Estimator(ABC):
         first measurement; a backend without calibration ignores it."""
         return None
 
+    def _calibrated(self, motion: PlanarPose, g: np.ndarray | None) -> PlanarPose:
+        """An odometry motion (its derivative `g` by the calibration) as the calibration the
+        backend applies now corrects it; a backend without calibration leaves it."""
+        return motion
+
     def _through_calibration(self, fix: Fix) -> Fix:
         """The fix as the calibration now makes it (the camera's yaw error taken out), before
         the gate, the start-up rule and the placement see it; a backend without calibration
@@ -379,7 +384,7 @@ class Estimator(ABC):
         key, prev = self._latest
         if key != self.last_key - 1:
             prev, _ = self._estimate(self.last_key - 1, covariance=False)
-        return prev.compose(step.motion)
+        return prev.compose(self._calibrated(step.motion, step.cal_g))
 
     def _solved_estimate(self, covariance: bool) -> tuple[int, PlanarPose, Cov | None]:
         """The newest solved key, its estimate (and covariance, map axes), once per update."""
@@ -404,7 +409,7 @@ class Estimator(ABC):
         for k in range(start + 1, key + 1):
             step = self.keys.step(k)
             assert step is not None  # keys after a solved one have their odometry
-            moved = pose.compose(step.motion)
+            moved = pose.compose(self._calibrated(step.motion, step.cal_g))
             if cov is not None:
                 cov = pose_cov.moved_on(cov, step.motion, pose_cov.from_array(step.cov), moved.yaw)
             pose = moved
@@ -433,7 +438,7 @@ class Estimator(ABC):
         if pending is None:
             return pose_estimate_of(self.keys.last_time, pose.x, pose.y, pose.yaw, cov)
         motion, motion_cov, t = pending
-        x, y, yaw = pose.compose(motion)
+        x, y, yaw = pose.compose(self._calibrated(motion, self.frames.pending_derivative()))
         if cov is not None:
             cov = pose_cov.moved_on(cov, motion, motion_cov, yaw)
         return pose_estimate_of(t, x, y, yaw, cov)

@@ -20,7 +20,7 @@ from vitagloc.graph.calibration_factors import (
     calibrated_odom_factor,
     turn_out,
 )
-from vitagloc.graph.calibration_model import CAMERA_YAW, CalibrationEstimate
+from vitagloc.graph.calibration_model import CAMERA_YAW, CalibrationEstimate, corrected_motion
 from vitagloc.graph.calibration_track import CAL_PERIOD, CalibrationTrack, heading_terms
 from vitagloc.graph.estimator import Estimator, PlacedFix
 from vitagloc.graph.factors import (
@@ -235,6 +235,11 @@ class FactorGraphEstimator(Estimator):
     @abstractmethod
     def _solved_vector(self, key: int) -> np.ndarray:
         """The solver's estimate of a vector key (a calibration)."""
+
+    def _calibrated(self, motion: PlanarPose, g: np.ndarray | None) -> PlanarPose:
+        if g is None or self._cal_now is None:
+            return motion
+        return corrected_motion(motion, g, self._cal_now)
 
     def _read_calibration(self, covariance: bool = False) -> None:
         """The newest calibration key's estimate (and sigmas) from the solver, if it has it."""

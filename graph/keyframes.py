@@ -185,6 +185,10 @@ class Keyframer:
         c = self._c
         return c.motion, c.cov, self.steps[-1].t1
 
+    def pending_derivative(self) -> np.ndarray | None:
+        """d(pending motion)/d(calibration) (None without a calibration model)."""
+        return self._c.g
+
     @property
     def t_end(self) -> float:
         """Time of the newest odometry (the newest key's when nothing is pending)."""

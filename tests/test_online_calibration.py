@@ -20,7 +20,7 @@ from vitagloc.eval.online_calibration import calibration_check
 from vitagloc.graph.calibration_model import CalibrationEstimate
 from vitagloc.graph.estimator_options import EstimatorOptions
 from vitagloc.graph.methods import make_estimator
-from vitagloc.messages import Odom
+from vitagloc.messages import InitialPose, Odom
 from vitagloc.nodes.robot_smoother import RobotSmoother
 
 
@@ -60,6 +60,24 @@ def test_calibration_is_published_from_the_robot_file_values() -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("solve_period", [0.5, 0.0])
+def test_the_published_pose_moves_on_by_the_calibrated_odometry(solve_period: float) -> None:
+    """Between solves (keys held, and the odometry since the newest key) the pose is moved on
+    by the odometry as the calibration corrects it, as the graph's factors read it: wheels 2 %
+    larger than nominal (the robot file says so) put the robot 0.459 m on after 0.45 m of
+    encoder travel, whether or not the keys have been solved yet."""
+    cal = RobotCalibration(False, (0.02, 0.0), 0.0, 0.0)
+    robot = replace(load_robot("default"), calibration=cal)
+    options = EstimatorOptions(use_imu=False, solve_period=solve_period)
+    est = make_estimator("fixed-lag", robot, InitialPose(0.0, 0.0, 0.0), options)
+    out = []
+    for k in range(46):
+        out += est.feed(Odom(0.01 * k, 0.01 if k else 0.0, 0.0, 0.0))
+    assert out[-1].t == pytest.approx(0.45)
+    assert out[-1].x == pytest.approx(0.45 * 1.02, abs=1e-6)
+    assert out[-1].y == pytest.approx(0.0, abs=1e-9)
+
+
 def test_replay_writes_the_learnt_calibration_into_the_robot_file(tmp_path: Path) -> None:
     """`replay --write-calibration`: the robot file gains the calibration section, its
     comments kept; the next replay applies it and localises well without online calibration."""

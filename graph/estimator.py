@@ -353,9 +353,10 @@ class Estimator(ABC):
         """The first `n` pending odometry steps (all by default) become the next key."""
         step = self.frames.cut(n)
         key = self.keys.append(step.t1, step)
-        self.consensus.on_key(key, step.t1, step.motion)
+        motion = self._calibrated(step.motion, step.cal_g)
+        self.consensus.on_key(key, step.t1, motion)
         if self.started:
-            self._add_step(key, step, self._guess(step))
+            self._add_step(key, step, self._guess(motion))
             self._unsolved += 1
             if step.t1 - self.keys.time(key - self._unsolved) >= self._solve_period:
                 self._run_update()
@@ -379,12 +380,13 @@ class Estimator(ABC):
             pose = self._final(k) if self.started else self._local.pop(k)
             self.kept.append(keys.pop_oldest(), pose)
 
-    def _guess(self, step: KeyStep) -> PlanarPose:
-        """Dead-reckoned initial value for the new key from the previous key's estimate."""
+    def _guess(self, motion: PlanarPose) -> PlanarPose:
+        """Dead-reckoned initial value for the new key from the previous key's estimate, moved
+        on by the key step's (calibrated) `motion`."""
         key, prev = self._latest
         if key != self.last_key - 1:
             prev, _ = self._estimate(self.last_key - 1, covariance=False)
-        return prev.compose(self._calibrated(step.motion, step.cal_g))
+        return prev.compose(motion)
 
     def _solved_estimate(self, covariance: bool) -> tuple[int, PlanarPose, Cov | None]:
         """The newest solved key, its estimate (and covariance, map axes), once per update."""

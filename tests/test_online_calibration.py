@@ -78,6 +78,24 @@ def test_the_published_pose_moves_on_by_the_calibrated_odometry(solve_period: fl
     assert out[-1].y == pytest.approx(0.0, abs=1e-9)
 
 
+def test_the_consensus_weighs_refused_fixes_against_the_calibrated_odometry() -> None:
+    """The re-localisation's trail (graph/relocalize.py) keeps the odometry as the calibration
+    corrects it, so that fixes are checked against the motion the graph believes."""
+    cal = RobotCalibration(False, (0.02, 0.0), 0.0, 0.0)
+    robot = replace(load_robot("default"), calibration=cal)
+    est = make_estimator("fixed-lag", robot, InitialPose(0.0, 0.0, 0.0))
+    for k in range(101):
+        est.feed(Odom(0.01 * k, 0.01 if k else 0.0, 0.0, 0.0))
+    trail = est.consensus.trail
+    first, last = est.keys.first, est.keys.last
+    along = trail.between(first, last)
+    assert along is not None
+    motion, path, _ = along
+    travelled = 0.01 * sum(1 for k in range(1, 101) if 0.01 * k <= est.keys.time(last))
+    assert motion.x == pytest.approx(1.02 * travelled, abs=1e-6)
+    assert path == pytest.approx(1.02 * travelled, abs=1e-6)
+
+
 def test_replay_writes_the_learnt_calibration_into_the_robot_file(tmp_path: Path) -> None:
     """`replay --write-calibration`: the robot file gains the calibration section, its
     comments kept; the next replay applies it and localises well without online calibration."""

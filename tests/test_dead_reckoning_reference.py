@@ -49,6 +49,14 @@ def test_the_hindsight_calibration_finds_the_wheels_errors() -> None:
     assert drift == pytest.approx(-DRIFT, abs=2e-4)
 
 
+def test_a_drive_without_turns_fits_no_turn_scale() -> None:
+    """Straight on: the heading drift alone, the turn scale left at zero (not learnable)."""
+    odom, truth = _drive(25.0)
+    scale, drift = hindsight_calibration(odom, TruthTrack(truth))
+    assert scale == 0.0
+    assert drift == pytest.approx(-DRIFT, abs=2e-4)
+
+
 def test_dead_reckoning_starts_again_from_the_truth_at_every_fix() -> None:
     odom, truth = _drive(20.0)
     track = TruthTrack(truth)

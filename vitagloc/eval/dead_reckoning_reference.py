@@ -13,6 +13,7 @@ error (its max over its RMSE) can be told apart from what the estimator adds.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -30,6 +31,7 @@ from vitagloc.planar_pose import PlanarPose
 from vitagloc.sim.scenario_file import load_scenario
 from vitagloc.sim.simulator import simulate
 
+MIN_TURN_RAD = math.pi / 2  # rad turned in all, at least, before a turn scale is fitted
 FIT_WINDOW_S = 1.0  # s: the hindsight calibration fits the true heading change per window
 
 
@@ -68,7 +70,11 @@ def hindsight_calibration(odom: Sequence[Odom], truth: TruthTrack) -> tuple[floa
         rhs.append(true - turn)
     if len(rows) < 2:
         return 0.0, 0.0
-    (scale, drift), *_ = np.linalg.lstsq(np.array(rows), np.array(rhs), rcond=None)
+    a, b = np.array(rows), np.array(rhs)
+    if float(np.abs(a[:, 0]).sum()) < MIN_TURN_RAD:  # no turn to learn a turn scale from
+        drift = float(a[:, 1] @ b / max(float(a[:, 1] @ a[:, 1]), 1e-12))
+        return 0.0, drift
+    (scale, drift), *_ = np.linalg.lstsq(a, b, rcond=None)
     return float(scale), float(drift)
 
 

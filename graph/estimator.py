@@ -440,7 +440,10 @@ class Estimator(ABC):
         if pending is None:
             return pose_estimate_of(self.keys.last_time, pose.x, pose.y, pose.yaw, cov)
         motion, motion_cov, t = pending
-        x, y, yaw = pose.compose(self._calibrated(motion, self.frames.pending_derivative()))
+        moved = motion  # as the calibration corrects it, if there is one (every step's path)
+        if self.frames.calibration is not None:
+            moved = self._calibrated(motion, self.frames.pending_derivative())
+        x, y, yaw = pose.compose(moved)
         if cov is not None:
             cov = pose_cov.moved_on(cov, motion, motion_cov, yaw)
         return pose_estimate_of(t, x, y, yaw, cov)

@@ -189,6 +189,8 @@ SIM_DURATION = Number(
 RATE = Number(0.01, 1000.0, "× real time")
 """How much faster than real time a simulated run is published."""
 SEED = Integer(0, 2**32 - 1)
+
+MARKER_SPACING = Number(0.5, 200.0, "m")  # --spacings of the marker-spacing sweep
 """A random seed (numpy takes 32-bit unsigned ones)."""
 PORT = Integer(0, 65535, "a TCP port")
 """A TCP port to listen on (0: the system's choice)."""

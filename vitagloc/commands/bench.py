@@ -18,6 +18,7 @@ from typing import Any
 from vitagloc.choices import Method, SimCamera
 from vitagloc.commands import Subparsers
 from vitagloc.commands.arg_types import (
+    MARKER_SPACING,
     SEED,
     SIM_DURATION,
     Choice,
@@ -37,7 +38,6 @@ from vitagloc.eval.bench_processes import on_signal
 from vitagloc.json_out import STDOUT, write_json
 from vitagloc.sim.scenario import DEFAULT_SCENARIO
 
-SPACING = Number(0.5, 200.0, "m")  # as `compare --spacings`
 BOTH_CAMERAS = "both"  # `bench sim --camera`: time the model camera and the rendered one
 
 
@@ -416,7 +416,7 @@ def bench_sparse_target(args: argparse.Namespace) -> dict[str, Any]:
 def _dead_reckoning_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--spacings",
-        type=NumberList(SPACING),
+        type=NumberList(MARKER_SPACING),
         default=(2.5, 5.0, 10.0, 20.0),
         metavar="M,M,…",
         help="marker spacings of the long corridor, in metres (default: 2.5,5,10,20)",

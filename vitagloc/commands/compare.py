@@ -13,6 +13,7 @@ from typing import Any, TextIO
 from vitagloc.choices import Method
 from vitagloc.commands import Subparsers
 from vitagloc.commands.arg_types import (
+    MARKER_SPACING,
     SEED,
     SIM_DURATION,
     ConfigRef,
@@ -60,7 +61,6 @@ SWEEP_SENSORS = ("encoders", "imu")  # eval/sweep.py's SENSORS, without loading 
 SWEEP_VALUE_FLAGS = {"marker-spacing": "spacings", "fix-rate": "rates", "dark-time": "dark"}
 # The values a sweep takes: beyond them a run is meaningless or never ends (a map of 10^11
 # markers, a camera at 1 MHz).
-SPACING = Number(0.5, 200.0, "m")
 CAMERA_RATE = Number(0.1, 60.0, "Hz")
 DARK_TIME = Number(0.1, 86400.0, "s")
 SEEDS = Integer(1, 1000, "a number of seeds")
@@ -121,7 +121,7 @@ def register(sub: Subparsers) -> None:
     )
     s.add_argument(
         "--spacings",
-        type=NumberList(SPACING),
+        type=NumberList(MARKER_SPACING),
         default=None,
         metavar="M,M,…",
         help="marker spacings in metres (default: 1,2.5,5,10,20)",

@@ -440,8 +440,8 @@ class Estimator(ABC):
         if pending is None:
             return pose_estimate_of(self.keys.last_time, pose.x, pose.y, pose.yaw, cov)
         motion, motion_cov, t = pending
-        moved = motion  # as the calibration corrects it, if there is one (every step's path)
-        if self.frames.calibration is not None:
+        moved = motion  # as the calibration corrects it; every odometry step runs this, so the
+        if self.frames.calibration is not None:  # backend is asked only when there is one
             moved = self._calibrated(motion, self.frames.pending_derivative())
         x, y, yaw = pose.compose(moved)
         if cov is not None:

@@ -69,50 +69,70 @@ class Placed(Protocol):
 P = TypeVar("P", bound=Placed)
 
 
-# The odometry chain at one key: (key, t, x, y, yaw, path, turned): its dead-reckoned pose (in
-# the trail's own frame), the distance driven and the angle turned since the trail began. A
-# plain tuple of numbers, which the garbage collector stops tracking: a trail holds a minute.
-_Mark = tuple[int, float, float, float, float, float, float]
+# The odometry chain at each key, one row of the trail's ring: (t, x, y, yaw, path, turned): its
+# dead-reckoned pose (in the trail's own frame), the distance driven and the angle turned since
+# the trail began. Keys are consecutive, so a row's key is the first row's plus its place.
+_T, _X, _Y, _YAW, _PATH, _TURNED = range(6)
+_FIRST_ROWS = 256  # the ring's first size; it doubles when a window of keys needs more
 
 
 class OdometryTrail:
-    """The odometry of the last `window` seconds, key by key, for motions between any two."""
+    """The odometry of the last `window` seconds, key by key, for motions between any two: a
+    ring of float rows (48 bytes a key, no object per key for the garbage collector)."""
 
     def __init__(self, window: float) -> None:
         self.window = window
-        self._marks: deque[_Mark] = deque()
+        self._rows = np.zeros((_FIRST_ROWS, 6))
+        self._head = 0  # row of the oldest key
+        self._count = 0
+        self._first_key = 0
 
     def on_key(self, key: int, t: float, increment: PlanarPose, noise: OdomNoise) -> None:
         """Key `key` at time `t`, reached from the previous key by `increment` (its turn
         counted as the noise model counts it)."""
-        marks = self._marks
-        if not marks:
-            marks.append((key, t, 0.0, 0.0, 0.0, 0.0, 0.0))
+        rows = self._rows
+        if not self._count:
+            self._first_key = key
+            rows[self._head] = (t, 0.0, 0.0, 0.0, 0.0, 0.0)
+            self._count = 1
             return
-        _, last_t, x, y, yaw, path, turned = marks[-1]
+        last_t, x, y, yaw, path, turned = rows[(self._head + self._count - 1) % len(rows)].tolist()
         px, py, pyaw = PlanarPose(x, y, yaw).compose(increment)
-        marks.append(
-            (
-                key,
-                t,
-                px,
-                py,
-                pyaw,
-                path + math.hypot(increment.x, increment.y),
-                turned + noise.turned(increment.yaw, t - last_t),
-            )
+        if self._count == len(rows):
+            rows = self._grow()
+        rows[(self._head + self._count) % len(rows)] = (
+            t,
+            px,
+            py,
+            pyaw,
+            path + math.hypot(increment.x, increment.y),
+            turned + noise.turned(increment.yaw, t - last_t),
         )
-        while marks and marks[0][1] < t - self.window:
-            marks.popleft()
+        self._count += 1
+        while self._count and rows[self._head, _T] < t - self.window:
+            self._head = (self._head + 1) % len(rows)
+            self._count -= 1
+            self._first_key += 1
+
+    def _grow(self) -> np.ndarray:
+        """Twice the rows, the oldest key first."""
+        n = len(self._rows)
+        order = (self._head + np.arange(n)) % n
+        grown = np.zeros((2 * n, 6))
+        grown[:n] = self._rows[order]
+        self._rows, self._head = grown, 0
+        return grown
 
     def __len__(self) -> int:
-        return len(self._marks)
+        return self._count
 
-    def _mark(self, key: int) -> _Mark | None:
-        if not self._marks:
+    def _mark(self, key: int) -> list[float] | None:
+        """The row of `key` as floats (t, x, y, yaw, path, turned), None if not on the trail."""
+        k = key - self._first_key
+        if not 0 <= k < self._count:
             return None
-        k = key - self._marks[0][0]
-        return self._marks[k] if 0 <= k < len(self._marks) else None
+        row: list[float] = self._rows[(self._head + k) % len(self._rows)].tolist()
+        return row
 
     def between(self, a: int, b: int) -> tuple[PlanarPose, float, float] | None:
         """(motion, distance driven, angle turned) from key a to key b (a ≤ b), None if either
@@ -120,8 +140,8 @@ class OdometryTrail:
         ma, mb = self._mark(a), self._mark(b)
         if ma is None or mb is None:
             return None
-        pa, pb = PlanarPose(ma[2], ma[3], ma[4]), PlanarPose(mb[2], mb[3], mb[4])
-        return pa.inverse().compose(pb), mb[5] - ma[5], mb[6] - ma[6]
+        pa, pb = PlanarPose(ma[_X], ma[_Y], ma[_YAW]), PlanarPose(mb[_X], mb[_Y], mb[_YAW])
+        return pa.inverse().compose(pb), mb[_PATH] - ma[_PATH], mb[_TURNED] - ma[_TURNED]
 
     def points(self, a: int, b: int, n: int) -> list[PlanarPose] | None:
         """The odometry from key a to `n` keys evenly spaced from a to b (a ≤ b), None if
@@ -129,12 +149,12 @@ class OdometryTrail:
         ma = self._mark(a)
         if ma is None or self._mark(b) is None:
             return None
-        pa = PlanarPose(ma[2], ma[3], ma[4]).inverse()
+        pa = PlanarPose(ma[_X], ma[_Y], ma[_YAW]).inverse()
         out = []
         for k in np.linspace(a, b, n):
             m = self._mark(round(float(k)))
             assert m is not None  # between a and b, both on the trail
-            out.append(pa.compose(PlanarPose(m[2], m[3], m[4])))
+            out.append(pa.compose(PlanarPose(m[_X], m[_Y], m[_YAW])))
         return out
 
 

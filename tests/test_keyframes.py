@@ -332,9 +332,10 @@ def test_cheap_constructors_make_what_the_constructors_make() -> None:
 
 
 def test_what_the_keys_and_the_trail_hold_is_left_untracked_by_the_collector() -> None:
-    """A key's steps and the relocalize trail's marks are plain tuples of numbers, which the
-    garbage collector stops tracking at its first pass: what a robot holds costs a full
-    collection little however many keys it holds (issue 12: its passes stalled the service)."""
+    """A key's steps are plain tuples of numbers, which the garbage collector stops tracking at
+    its first pass, and the relocalize trail's marks are rows of one array: what a robot holds
+    costs a full collection little however many keys it holds (issue 12: its passes stalled
+    the service)."""
     est = make_estimator("fixed-lag", ROBOT, InitialPose(0, 0, 0), EstimatorOptions())
     circle(est, 12.0)
     # A tuple is untracked by the first pass that finds none of its items tracked; a full
@@ -346,5 +347,5 @@ def test_what_the_keys_and_the_trail_hold_is_left_untracked_by_the_collector() -
     for step in held:
         assert step is not None and step.steps
         assert not gc.is_tracked(step.steps)
-    marks = list(est.consensus.trail._marks)
-    assert len(marks) > 100 and not any(gc.is_tracked(m) for m in marks)
+    trail = est.consensus.trail
+    assert len(trail) > 100 and not gc.is_tracked(trail._rows)  # one array of numbers

@@ -248,3 +248,34 @@ def test_the_trail_gives_the_points_of_a_path_that_turned_round() -> None:
     assert xs == [0.0, 5.0, 10.0, 10.0, 5.0, 0.0]
     assert abs(math.cos(points[-1].yaw) + 1.0) < 1e-9  # facing back
     assert trail.points(-1, 25, 6) is None
+
+
+def test_the_trail_keeps_its_window_through_wrap_and_growth() -> None:
+    """The trail's ring wraps and doubles as keys come and go; what it answers is the odometry
+    composed key by key over the last `window` seconds, whatever the ring did meanwhile."""
+    noise = load_robot("default").odom_noise
+    trail = OdometryTrail(30.0)
+    rng = np.random.default_rng(7)
+    steps = [PlanarPose(0.05, 0.0, float(w)) for w in rng.normal(0.0, 0.05, 3000)]
+    rate = 10.0
+    for k, step in enumerate(steps):
+        if k == 1200:
+            rate = 40.0  # keys come faster: the ring must grow to hold 30 s of them
+        t = k / 10.0 if k < 1200 else 120.0 + (k - 1200) / rate
+        trail.on_key(k, t, step, noise)
+    last = len(steps) - 1
+    held = len(trail)
+    assert abs(held - 30 * 40) <= 1  # the last 30 s at 40 keys a second (256 rows at first)
+    first = last - held + 1
+    assert trail.between(first - 1, last) is None  # left the window
+    motion = PlanarPose(0.0, 0.0, 0.0)
+    for step in steps[first + 1 : last + 1]:
+        motion = motion.compose(step)
+    along = trail.between(first, last)
+    assert along is not None
+    got, path, _ = along
+    assert (got.x, got.y, got.yaw) == pytest.approx((motion.x, motion.y, motion.yaw), abs=1e-9)
+    assert path == pytest.approx(0.05 * (held - 1))
+    points = trail.points(first, last, 5)
+    assert points is not None and len(points) == 5
+    assert (points[-1].x, points[-1].y) == pytest.approx((got.x, got.y), abs=1e-9)

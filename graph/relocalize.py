@@ -86,6 +86,7 @@ class OdometryTrail:
         self._head = 0  # row of the oldest key
         self._count = 0
         self._first_key = 0
+        self._last = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # the newest row, as floats
 
     def on_key(self, key: int, t: float, increment: PlanarPose, noise: OdomNoise) -> None:
         """Key `key` at time `t`, reached from the previous key by `increment` (its turn
@@ -93,14 +94,15 @@ class OdometryTrail:
         rows = self._rows
         if not self._count:
             self._first_key = key
-            rows[self._head] = (t, 0.0, 0.0, 0.0, 0.0, 0.0)
+            self._last = (t, 0.0, 0.0, 0.0, 0.0, 0.0)
+            rows[self._head] = self._last
             self._count = 1
             return
-        last_t, x, y, yaw, path, turned = rows[(self._head + self._count - 1) % len(rows)].tolist()
+        last_t, x, y, yaw, path, turned = self._last
         px, py, pyaw = PlanarPose(x, y, yaw).compose(increment)
         if self._count == len(rows):
             rows = self._grow()
-        rows[(self._head + self._count) % len(rows)] = (
+        self._last = (
             t,
             px,
             py,
@@ -108,8 +110,9 @@ class OdometryTrail:
             path + math.hypot(increment.x, increment.y),
             turned + noise.turned(increment.yaw, t - last_t),
         )
+        rows[(self._head + self._count) % len(rows)] = self._last
         self._count += 1
-        while self._count and rows[self._head, _T] < t - self.window:
+        while rows[self._head, _T] < t - self.window:  # the newest row stays: its t is t
             self._head = (self._head + 1) % len(rows)
             self._count -= 1
             self._first_key += 1

@@ -333,6 +333,17 @@ def bench_view_target(args: argparse.Namespace) -> dict[str, Any]:
 GRAPH_METHODS = ("fixed-lag", "isam2", "batch")
 
 
+def _seeds_argument(p: argparse.ArgumentParser, default: str) -> None:
+    """--seeds: the simulator seeds of a bench that runs once per seed."""
+    p.add_argument(
+        "--seeds",
+        type=IdList(100),
+        default=default,
+        metavar="N,N-M,…",
+        help="simulator seeds, one run each (default: %(default)s)",
+    )
+
+
 def _calibration_arguments(p: argparse.ArgumentParser, seeds: str, scenario: str) -> None:
     """The options of `vitagloc bench calibration` and `bench sparse-markers`."""
     _scenario_argument(
@@ -340,13 +351,7 @@ def _calibration_arguments(p: argparse.ArgumentParser, seeds: str, scenario: str
         scenario,
         "scenario (default: %(default)s: 2 %% wheel scale, 0.5 °/s gyro bias, camera 2° off)",
     )
-    p.add_argument(
-        "--seeds",
-        type=IdList(100),
-        default=seeds,
-        metavar="N,N-M,…",
-        help="simulator seeds, one run each (default: %(default)s)",
-    )
+    _seeds_argument(p, seeds)
     _duration_argument(p, None, "simulated seconds (default: the scenario's)")
     p.add_argument(
         "--method",
@@ -421,13 +426,7 @@ def _dead_reckoning_arguments(p: argparse.ArgumentParser) -> None:
         metavar="M,M,…",
         help="marker spacings of the long corridor, in metres (default: 2.5,5,10,20)",
     )
-    p.add_argument(
-        "--seeds",
-        type=IdList(100),
-        default=(1,),
-        metavar="N,N-M,…",
-        help="simulator seeds, one run each (default: 1)",
-    )
+    _seeds_argument(p, "1")
     _duration_argument(p, None, "simulated seconds (default: the scenario's, 600)")
     p.add_argument(
         "--online-calibration",

@@ -112,14 +112,15 @@ def _scores(estimate: Sequence[PoseEstimate], truth: Sequence[Truth]) -> dict[st
 
 @dataclass(frozen=True)
 class Oracles:
-    """Both oracles' tracks on one log, the calibration fitted in hindsight and the fixes'
-    stamps they were reset at."""
+    """Both oracles' tracks on one log, the calibration fitted in hindsight, the fixes' stamps
+    they were reset at and the log's truth they are scored against."""
 
     wheels: list[PoseEstimate]
     calibrated: list[PoseEstimate]
     turn_scale: float
     heading_drift: float  # rad/m
     fixes: list[float]
+    truth: list[Truth]
 
 
 def oracles_of(items: Sequence[Measurement]) -> Oracles:
@@ -139,20 +140,21 @@ def oracles_of(items: Sequence[Measurement]) -> Oracles:
         scale,
         drift,
         resets,
+        truth,
     )
 
 
 def reference_of(items: Sequence[Measurement]) -> dict[str, Any]:
     """Both oracles' ATE on one log."""
-    return _reference(oracles_of(items), [m for m in items if isinstance(m, Truth)])
+    return _reference(oracles_of(items))
 
 
-def _reference(o: Oracles, truth: Sequence[Truth]) -> dict[str, Any]:
+def _reference(o: Oracles) -> dict[str, Any]:
     return {
         "fixes": len(o.fixes),
-        "wheels": _scores(o.wheels, truth),
+        "wheels": _scores(o.wheels, o.truth),
         "calibrated": {
-            **_scores(o.calibrated, truth),
+            **_scores(o.calibrated, o.truth),
             "turn_scale": o.turn_scale,
             "heading_drift_rad_per_m": o.heading_drift,
         },
@@ -160,6 +162,13 @@ def _reference(o: Oracles, truth: Sequence[Truth]) -> dict[str, Any]:
 
 
 ORACLE, CALIBRATED = "oracle, wheels as read", "oracle, calibrated in hindsight"
+
+
+def fixed_lag_label(online_calibration: bool) -> str:
+    """How the table and the plots name the fixed-lag run."""
+    return "fixed-lag" + (" (online calibration)" if online_calibration else "")
+
+
 PLOT_COLOURS = {ORACLE: "#8c564b", CALIBRATED: "#e377c2"}
 
 
@@ -183,7 +192,7 @@ def dead_reckoning_reference(
         base = replace(base, duration=duration)
     robot = load_robot(base.robot)
     options = EstimatorOptions(use_imu=False, online_calibration=online_calibration)
-    label = "fixed-lag" + (" (online calibration)" if online_calibration else "")
+    label = fixed_lag_label(online_calibration)
     rows = []
     for spacing in spacings:
         sc, markers = variant(kind, base, spacing)
@@ -191,7 +200,6 @@ def dead_reckoning_reference(
             progress(f"spacing {spacing:g} m, seed {seed}: simulating {sc.duration:g} s")
             run = simulate(sc, markers, robot, seed=seed)
             items = [m for _, m in run.events]
-            truth = [m for m in items if isinstance(m, Truth)]
             o = oracles_of(items)
             progress(f"spacing {spacing:g} m, seed {seed}: fixed-lag")
             r = run_estimator("fixed-lag", items, robot, run.initial, options)
@@ -199,15 +207,15 @@ def dead_reckoning_reference(
                 {
                     "spacing_m": spacing,
                     "seed": seed,
-                    **_reference(o, truth),
-                    "fixed_lag": _scores(r.online, truth),
+                    **_reference(o),
+                    "fixed_lag": _scores(r.online, o.truth),
                 }
             )
             if plot is not None:
                 path = plot.with_name(f"{plot.stem}-{spacing:g}m-seed{seed}{plot.suffix}")
                 written = plot_comparison(
                     path,
-                    truth,
+                    o.truth,
                     {ORACLE: o.wheels, CALIBRATED: o.calibrated, label: r.online},
                     markers,
                     o.fixes,
@@ -222,7 +230,7 @@ def print_dead_reckoning_reference(
     rows: Sequence[dict[str, Any]], online_calibration: bool
 ) -> None:
     """The table: RMSE / max (max ÷ RMSE) of each oracle and of fixed-lag."""
-    label = "fixed-lag" + (" (online calibration)" if online_calibration else "")
+    label = fixed_lag_label(online_calibration)
     print(
         "dead reckoning from the true pose at every fix (encoder-only), against "
         f"{label}: ATE RMSE / max, m (max ÷ RMSE)"

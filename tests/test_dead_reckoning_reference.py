@@ -77,6 +77,9 @@ def test_the_reference_of_a_log_scores_both_oracles() -> None:
     assert ref["fixes"] == 4
     assert ref["wheels"]["rmse_m"] > 10 * ref["calibrated"]["rmse_m"]
     assert ref["wheels"]["max_over_rmse"] > 1.0
+    exact = reference_of([*odom, *truth, *(Fix(m.t, 0.0, 0.0, 0.0) for m in truth)])
+    assert exact["wheels"]["rmse_m"] == 0.0  # reset at every sample: no error, and no crash
+    assert math.isnan(exact["wheels"]["max_over_rmse"])
     with pytest.raises(ValueError, match="headings"):
         reference_of([*odom, Truth(0.0, 0.0, 0.0), Truth(1.0, 1.0, 0.0)])
 

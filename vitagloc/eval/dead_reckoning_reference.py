@@ -107,7 +107,8 @@ def dead_reckoned(
 
 def _scores(estimate: Sequence[PoseEstimate], truth: Sequence[Truth]) -> dict[str, float]:
     a = ate(estimate, truth)
-    return {"rmse_m": a.rmse, "max_m": a.max, "max_over_rmse": a.max / a.rmse}
+    ratio = a.max / a.rmse if a.rmse > 0.0 else math.nan  # no error at all: no shape either
+    return {"rmse_m": a.rmse, "max_m": a.max, "max_over_rmse": ratio}
 
 
 @dataclass(frozen=True)
